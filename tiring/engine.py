@@ -1,0 +1,323 @@
+"""Host side of the batched engine: allocate a batch, load it, run kernels in chunks, read results.
+
+``run_batch`` advances S independent swarms that share an algorithm and N but may differ in every
+other parameter (per-swarm data, so one compiled kernel serves a whole sweep). ``simulate`` and
+``control`` are the public entry points of SPEC section 7.
+"""
+from __future__ import annotations
+
+import time
+from typing import Callable, Iterable, Sequence
+
+import numpy as np
+
+from . import runtime, registry
+from .errors import ConfigError, SimulationError
+from .initial import initial_state
+from .params import Params
+from .result import Result, METRICS
+
+CHUNK_MAX = 8192  # steps per launch at most; Python returns between launches (progress, Ctrl-C)
+CHUNK_SECONDS = 0.4  # aim for launches of about this long
+HASH_CROSSOVER = 96  # "auto" uses the spatial hash from this N on (see benchmarks/README.md)
+
+
+def _hash_available() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("tiring.kernels.spatial_hash") is not None
+
+
+def neighbour_mode(params: Params) -> str:
+    """'all_pairs' or 'hash' for this parameter set (resolving 'auto' by N)."""
+    if params.neighbours == "auto":
+        return "hash" if (params.n_agents >= HASH_CROSSOVER and _hash_available()) else "all_pairs"
+    if params.neighbours == "hash" and not _hash_available():
+        raise ConfigError("neighbours: 'hash' is not available in this build")
+    return params.neighbours
+
+
+def initial_neighbour_capacity(params: Params, mode: str) -> int:
+    n = params.n_agents - 1
+    return n if mode == "all_pairs" else min(n, 32)
+
+
+def parse_seeds(seeds) -> list[int]:
+    if isinstance(seeds, (int, np.integer)):
+        seeds = [int(seeds)]
+    try:
+        out = [int(s) for s in seeds]
+    except (TypeError, ValueError):
+        raise ConfigError(f"seeds: expected integers, got {seeds!r}") from None
+    if not out:
+        raise ConfigError("seeds: at least one seed is needed")
+    if any(s < 0 for s in out):
+        raise ConfigError(f"seeds: must be >= 0, got {min(out)}")
+    return out
+
+
+def _check_initial(name: str, arr, S: int, N: int) -> np.ndarray:
+    a = np.asarray(arr, dtype=np.float64)
+    if a.shape != (S, N, 2):
+        raise ConfigError(f"{name}: expected shape [{S}, {N}, 2] (seeds, n_agents, 2), got {list(a.shape)}")
+    if not np.all(np.isfinite(a)):
+        raise ConfigError(f"{name}: contains NaN or infinite values")
+    return a
+
+
+def _state(S, N, H, K, R, is64, L=None):
+    from .kernels import cache
+    from .kernels.state import SwarmState
+
+    key = ("state", S, N, H, K, R, is64, L)
+    return cache.state(key, lambda: SwarmState(S, N, H, K, R, is64, L))
+
+
+def _kernel(kind: str, algorithm: str, mode: str):
+    from .kernels import cache, step
+
+    build = {"run": step.make_run_kernel, "control": step.make_control_kernel}[kind]
+    return cache.kernel((kind, algorithm, mode), lambda: build(algorithm, mode))
+
+
+def _load_swarm_data(sw, plist: Sequence[Params], fdt):
+    S = len(plist)
+    floats = {
+        "radius": [p.radius for p in plist],
+        "sensing": [p.sensing for p in plist],
+        "caut": [p.cautiousness for p in plist],
+        "dt": [p.time_step for p in plist],
+        "alpha": [p.alpha for p in plist],
+        "beta": [p.beta for p in plist],
+        "v0": [p.v0 for p in plist],
+        "a_max": [p.a_max for p in plist],
+    }
+    for name, vals in floats.items():
+        getattr(sw, name).from_numpy(np.asarray(vals, dtype=fdt))
+    ints = {
+        "delay_steps": [p.delay_steps for p in plist],
+        "n_steps": [p.n_steps for p in plist],
+        "win_first": [p.n_steps - p.window_steps + 1 for p in plist],
+        "sample_every": [p.sample_every for p in plist],
+        "collide": [int(p.collisions) for p in plist],
+    }
+    for name, vals in ints.items():
+        getattr(sw, name).from_numpy(np.asarray(vals, dtype=np.int32))
+    zeros_i = np.zeros(S, dtype=np.int32)
+    for name in sw.COUNTERS:
+        getattr(sw, name).from_numpy(zeros_i)
+    sw.nbr_need.from_numpy(zeros_i)
+    sw.failed_step.from_numpy(np.full(S, -1, dtype=np.int32))
+    for name in ("sum_phi", "sum_tau", "sum_radius", "sum_speed"):
+        getattr(sw, name).from_numpy(np.zeros(S))
+    big = np.finfo(fdt).max
+    sw.min_d2.from_numpy(np.full(S, big, dtype=fdt))
+
+
+def validate_batch(plist: Sequence[Params]):
+    if not plist:
+        raise ConfigError("batch: no parameter sets")
+    p0 = plist[0]
+    for p in plist:
+        if not isinstance(p, Params):
+            raise ConfigError(f"params: expected tiring.Params, got {type(p).__name__}")
+        for name in ("algorithm", "n_agents", "neighbours", "cbc_solver"):
+            if getattr(p, name) != getattr(p0, name):
+                raise ConfigError(f"{name}: every swarm of one batch must share it "
+                                  f"({getattr(p0, name)!r} and {getattr(p, name)!r})")
+
+
+def run_batch(plist: Sequence[Params], seeds: Sequence[int], *, arch=None, precision=None,
+              record_every: int | None = None, initial_positions=None, initial_velocities=None,
+              progress: Callable[[int, int], None] | None = None) -> dict:
+    """Run S = len(plist) swarms; swarm s uses ``plist[s]`` and ``seeds[s]``.
+
+    Returns a dict of numpy arrays [S] (every name in ``tiring.result.METRICS``) plus ``dt``,
+    ``delay_steps`` and, with ``record_every``, ``times [T]``, ``positions [S, T, N, 2]`` and
+    ``velocities [S, T, N, 2]``. ``progress(done, total)`` is called between launches with the
+    steps done by the longest swarm.
+    """
+    validate_batch(plist)
+    seeds = parse_seeds(seeds)
+    if len(seeds) != len(plist):
+        raise ConfigError(f"seeds: {len(seeds)} seeds for {len(plist)} parameter sets")
+    arch, precision = runtime.check(arch, precision)
+    S, N = len(plist), plist[0].n_agents
+    if initial_positions is not None:
+        initial_positions = _check_initial("initial_positions", initial_positions, S, N)
+    if initial_velocities is not None:
+        initial_velocities = _check_initial("initial_velocities", initial_velocities, S, N)
+    if record_every is not None:
+        if isinstance(record_every, bool) or not isinstance(record_every, (int, np.integer)) or record_every < 1:
+            raise ConfigError(f"record_every: expected an integer >= 1, got {record_every!r}")
+        if len({(p.n_steps, p.time_step) for p in plist}) != 1:
+            raise ConfigError("record_every: every swarm of the batch must share dt and t_end")
+        record_every = int(record_every)
+    p0 = plist[0]
+    if p0.algorithm == "cbc" and p0.cbc_solver == "osqp":
+        from . import cbc_osqp
+
+        return cbc_osqp.run_batch(plist, seeds, arch=arch, precision=precision,
+                                  record_every=record_every, initial_positions=initial_positions,
+                                  initial_velocities=initial_velocities, progress=progress)
+
+    pos0 = np.empty((S, N, 2))
+    vel0 = np.empty((S, N, 2))
+    for s, (p, seed) in enumerate(zip(plist, seeds)):
+        pos0[s], vel0[s] = initial_state(N, p.radius, p.sensing, p.v0, seed)
+    if initial_positions is not None:
+        pos0 = initial_positions
+    if initial_velocities is not None:
+        vel0 = initial_velocities
+
+    runtime.ensure(arch, precision)
+    mode = neighbour_mode(p0)
+    K = initial_neighbour_capacity(p0, mode)
+    while True:
+        out = _run(plist, seeds, pos0, vel0, mode, K, precision, record_every, progress)
+        if out is not None:
+            return out
+        K = min(N - 1, 2 * K)  # a neighbour list overflowed: grow and redo the batch
+
+
+def _run(plist, seeds, pos0, vel0, mode, K, precision, record_every, progress):
+    S, N = pos0.shape[0], pos0.shape[1]
+    is64 = precision == "f64"
+    fdt = np.float64 if is64 else np.float32
+    D = max(p.delay_steps for p in plist)
+    H = ((D + 1 + 63) // 64) * 64
+    R = (CHUNK_MAX // record_every + 2) if record_every else 1
+    sw = _state(S, N, H, K, R, is64)
+    run = _kernel("run", plist[0].algorithm, mode)
+
+    _load_swarm_data(sw, plist, fdt)
+    sw.pos.from_numpy(pos0.astype(fdt))
+    sw.vel.from_numpy(vel0.astype(fdt))
+    sw.hist.from_numpy(np.broadcast_to(pos0[:, None], (S, H, N, 2)).astype(fdt))
+
+    total = max(p.n_steps for p in plist)
+    records_p, records_v = [pos0.copy()[:, None]], [vel0.copy()[:, None]]
+    done, chunk = 0, 16
+    t_start = time.perf_counter()
+    while done < total:
+        n = min(chunk, total - done, CHUNK_MAX)
+        if record_every:
+            # a launch covers steps done .. done+n-1, recording states (done, done+n]
+            base = done // record_every + 1
+        t0 = time.perf_counter()
+        run(sw, n, record_every or 0, base if record_every else 0)
+        failed = sw.failed_step.to_numpy()
+        elapsed = time.perf_counter() - t0
+        if K < N - 1 and int(sw.nbr_need.to_numpy().max()) > K:
+            return None
+        if np.any(failed >= 0):
+            s = int(np.argmax(failed >= 0))
+            k = int(failed[s])
+            raise SimulationError(
+                f"non-finite state in swarm {s} (seed {seeds[s]}) at step {k} "
+                f"(t = {(k + 1) * plist[s].time_step:.6g} s)")
+        if record_every:
+            count = (done + n) // record_every - (done // record_every)
+            if count:
+                records_p.append(sw.rec_pos.to_numpy()[:, :count].astype(np.float64))
+                records_v.append(sw.rec_vel.to_numpy()[:, :count].astype(np.float64))
+        done += n
+        if progress is not None:
+            progress(done, total)
+        if elapsed < CHUNK_SECONDS / 2:
+            chunk = min(CHUNK_MAX, chunk * 2)
+        elif elapsed > CHUNK_SECONDS * 2 and chunk > 16:
+            chunk //= 2
+    wall = time.perf_counter() - t_start
+
+    n_samples = np.maximum(sw.n_samples.to_numpy(), 1)
+    fat = sw.sum_phi.to_numpy() / n_samples
+    tan = sw.sum_tau.to_numpy() / n_samples
+    radii = np.array([p.radius for p in plist])
+    min_d = np.sqrt(sw.min_d2.to_numpy().astype(np.float64))
+    min_d[radii == 0] = np.nan
+    out = {
+        "lam": 1.0 - np.maximum(fat, tan),
+        "fatness": fat,
+        "tangentness": tan,
+        "collisions": sw.collisions.to_numpy().astype(np.int64),
+        "collisions_window": sw.collisions_window.to_numpy().astype(np.int64),
+        "brakes": sw.brakes.to_numpy().astype(np.int64),
+        "min_distance": min_d,
+        "ring_radius": sw.sum_radius.to_numpy() / n_samples,
+        "speed": sw.sum_speed.to_numpy() / n_samples,
+        "lp3": sw.lp3.to_numpy().astype(np.int64),
+        "fallbacks": sw.fallbacks.to_numpy().astype(np.int64),
+        "dt": np.array([p.time_step for p in plist]),
+        "delay_steps": np.array([p.delay_steps for p in plist]),
+        "wall_seconds": wall,
+        "neighbour_mode": mode,
+        "neighbour_capacity": K,
+    }
+    if record_every:
+        out["positions"] = np.concatenate(records_p, axis=1)
+        out["velocities"] = np.concatenate(records_v, axis=1)
+        out["times"] = np.arange(out["positions"].shape[1]) * record_every * plist[0].time_step
+    return out
+
+
+def simulate(params: Params, seeds: Iterable[int], *, arch=None, precision=None, record_every=None,
+             initial_positions=None, initial_velocities=None, progress=None) -> Result:
+    """Run ``params`` once per seed, all seeds in one batch. See SPEC section 7.
+
+    initial_positions, initial_velocities: [len(seeds), N, 2] float, replacing the SPEC 5 start.
+    """
+    if not isinstance(params, Params):
+        raise ConfigError(f"params: expected tiring.Params, got {type(params).__name__}")
+    seeds = parse_seeds(seeds)
+    arch, precision = runtime.check(arch, precision)
+    out = run_batch([params] * len(seeds), seeds, arch=arch, precision=precision,
+                    record_every=record_every, initial_positions=initial_positions,
+                    initial_velocities=initial_velocities, progress=progress)
+    res = Result(params=params, seeds=np.asarray(seeds), **{m: out[m] for m in METRICS},
+                 dt=params.time_step, delay_steps=params.delay_steps,
+                 effective_delay=params.effective_delay, precision=precision,
+                 arch=runtime.actual_arch() or arch, wall_seconds=float(out["wall_seconds"]))
+    if record_every:
+        res.times, res.positions, res.velocities = out["times"], out["positions"], out["velocities"]
+    res.extra = {k: out[k] for k in ("neighbour_mode", "neighbour_capacity") if k in out}
+    return res
+
+
+def control(params: Params, positions, velocities, u_desired, *, dt=None, arch=None,
+            precision="f64") -> np.ndarray:
+    """One application of F and the clip to B swarms sharing ``params``.
+
+    positions [B, N, 2] length, velocities [B, N, 2] length/s, u_desired [B, N, 2] length/s^2;
+    returns u [B, N, 2] float64, length/s^2. ``dt`` (seconds) defaults to ``params.time_step``.
+    """
+    if not isinstance(params, Params):
+        raise ConfigError(f"params: expected tiring.Params, got {type(params).__name__}")
+    pos = np.asarray(positions, dtype=np.float64)
+    if pos.ndim != 3 or pos.shape[2] != 2:
+        raise ConfigError(f"positions: expected shape [B, N, 2], got {list(pos.shape)}")
+    B, N = pos.shape[0], pos.shape[1]
+    if N != params.n_agents:
+        raise ConfigError(f"positions: {N} agents but params.n_agents = {params.n_agents}")
+    pos = _check_initial("positions", pos, B, N)
+    vel = _check_initial("velocities", velocities, B, N)
+    ustar = _check_initial("u_desired", u_desired, B, N)
+    if dt is not None:
+        params = params.replace(dt=float(dt))
+    if params.algorithm == "cbc" and params.cbc_solver == "osqp":
+        from . import cbc_osqp
+
+        return cbc_osqp.control(params, pos, vel, ustar)
+    arch, precision = runtime.check(arch, precision)
+    runtime.ensure(arch, precision)
+    is64 = precision == "f64"
+    fdt = np.float64 if is64 else np.float32
+    mode = neighbour_mode(params)
+    K = N - 1
+    sw = _state(B, N, 1, K, 1, is64)
+    _load_swarm_data(sw, [params] * B, fdt)
+    sw.pos.from_numpy(pos.astype(fdt))
+    sw.vel.from_numpy(vel.astype(fdt))
+    sw.ustar.from_numpy(ustar.astype(fdt))
+    _kernel("control", params.algorithm, mode)(sw)
+    return sw.u.to_numpy().astype(np.float64)

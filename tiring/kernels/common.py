@@ -1,0 +1,59 @@
+"""Small Taichi functions shared by every method: clip, the desired input, finiteness."""
+
+import taichi as ti
+
+vec2 = ti.math.vec2
+
+
+@ti.func
+def clip(x, a):
+    """Scale ``x`` (vec2) to 2-norm ``a`` when it is longer (SPEC 2.3)."""
+    n2 = x.dot(x)
+    out = x
+    if n2 > a * a:
+        out = x * (a / ti.sqrt(n2))
+    return out
+
+
+@ti.func
+def cross(a, b):
+    """The z component of the 3-D cross product of two plane vectors."""
+    return a[0] * b[1] - a[1] * b[0]
+
+
+@ti.func
+def nonfinite(sw: ti.template(), x):
+    """True when the float ``x`` is NaN or infinite (a bit test: fast_math folds x != x away)."""
+    bad = False
+    if ti.static(sw.is64):
+        bad = (ti.bit_cast(x, ti.u64) & ti.u64(0x7FF0000000000000)) == ti.u64(0x7FF0000000000000)
+    else:
+        bad = (ti.bit_cast(x, ti.u32) & ti.u32(0x7F800000)) == ti.u32(0x7F800000)
+    return bad
+
+
+@ti.func
+def delay_slot(sw: ti.template(), s, k):
+    """Ring-buffer slot read by step k (time k-D) and written with the state at time k+1."""
+    return (k + 1) % (sw.delay_steps[s] + 1)
+
+
+@ti.func
+def desired_inputs(sw: ti.template(), s, k):
+    """u*_i = beta (v0^2 - |v_i|^2) v_i + alpha/(N-1) sum_{j != i} (p_j(t - t_d) - p_i(t)).
+
+    The sum uses the delayed-sum identity S(t - t_d) - p_i(t - t_d) - (N-1) p_i(t), O(N) per swarm.
+    Writes ``sw.ustar[s, :]``.
+    """
+    N = ti.static(sw.N)
+    slot = delay_slot(sw, s, k)
+    delayed_sum = vec2(0.0, 0.0)
+    for j in range(N):
+        delayed_sum += sw.hist[s, slot, j]
+    beta, v0, alpha = sw.beta[s], sw.v0[s], sw.alpha[s]
+    gain = alpha / (N - 1)
+    for i in range(N):
+        v = sw.vel[s, i]
+        p = sw.pos[s, i]
+        attraction = delayed_sum - sw.hist[s, slot, i] - (N - 1) * p
+        sw.ustar[s, i] = beta * (v0 * v0 - v.dot(v)) * v + gain * attraction

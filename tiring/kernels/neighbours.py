@@ -1,0 +1,31 @@
+"""Neighbour sets N_i = { j != i : |p_i - p_j| <= l_r } (SPEC 2.1), in ascending j.
+
+``all_pairs`` checks every pair: O(N^2) per swarm and step, the fastest choice for small N.
+The lists have capacity K per agent; a larger count is recorded in ``sw.nbr_need[s]`` (the host
+grows K and redoes the chunk), never silently dropped.
+"""
+
+import taichi as ti
+
+
+@ti.func
+def all_pairs(sw: ti.template(), s):
+    N = ti.static(sw.N)
+    K = ti.static(sw.K)
+    l_r = sw.sensing[s]
+    l_r2 = l_r * l_r
+    need = sw.nbr_need[s]
+    for i in range(N):
+        count = 0
+        if l_r > 0:
+            p = sw.pos[s, i]
+            for j in range(N):
+                if j != i:
+                    dp = p - sw.pos[s, j]
+                    if dp.dot(dp) <= l_r2:
+                        if count < K:
+                            sw.nbr[s, i, count] = j
+                        count += 1
+        need = ti.max(need, count)
+        sw.nbr_count[s, i] = ti.min(count, K)
+    sw.nbr_need[s] = need

@@ -1,0 +1,56 @@
+"""The fields of a batch of S independent swarms of N agents.
+
+Every array has the swarm dimension first. Shapes and units:
+  pos, vel:        [S, N] vec2, length units and length/s (the current state)
+  ustar:           [S, N] vec2, length/s^2, the desired input u* of SPEC 2.2
+  u:               [S, N] vec2, length/s^2, the applied input after avoidance and clip
+  hist:            [S, H, N] vec2, length units: ring buffer of past positions; slot t mod (D+1)
+                   holds the state at time t*dt (D = the swarm's delay in steps, H >= D+1)
+  nbr:             [S, N, K] i32, neighbour indices of each agent in ascending order
+  nbr_count:       [S, N] i32, how many of nbr are valid
+  nbr_need:        [S] i32, the largest neighbour count seen (> K means the list overflowed)
+  lines:           [S, L] vec4, scratch half-planes (point, direction) for ORCA and CBC
+  per-swarm data:  radius, sensing, caut, dt, alpha, beta, v0, a_max  ([S] float)
+                   delay_steps, n_steps, win_first, sample_every, collide  ([S] i32)
+  counters:        step, collisions, collisions_window, brakes, lp3, fallbacks, failed_step ([S] i32)
+  accumulators:    sum_phi, sum_tau, sum_radius, sum_speed ([S] f64), n_samples ([S] i32),
+                   min_d2 ([S] float, squared length units)
+  rec_pos, rec_vel: [S, R, N] vec2, recorded states of the current chunk (R = 1 when unused)
+"""
+
+import taichi as ti
+
+
+@ti.data_oriented
+class SwarmState:
+    def __init__(self, S: int, N: int, H: int, K: int, R: int = 1, is64: bool = True,
+                 L: int | None = None):
+        self.S, self.N, self.H, self.K, self.R = S, N, H, K, R
+        self.L = L if L is not None else K + 4
+        self.is64 = is64
+        v2 = ti.math.vec2
+        self.pos = v2.field(shape=(S, N))
+        self.vel = v2.field(shape=(S, N))
+        self.ustar = v2.field(shape=(S, N))
+        self.u = v2.field(shape=(S, N))
+        self.hist = v2.field(shape=(S, H, N))
+        self.nbr = ti.field(ti.i32, shape=(S, N, max(K, 1)))
+        self.nbr_count = ti.field(ti.i32, shape=(S, N))
+        self.nbr_need = ti.field(ti.i32, shape=S)
+        self.lines = ti.Vector.field(4, float, shape=(S, self.L))
+        self.respawned = ti.field(ti.i32, shape=(S, N))
+        self.rec_pos = v2.field(shape=(S, R, N))
+        self.rec_vel = v2.field(shape=(S, R, N))
+        for name in ("radius", "sensing", "caut", "dt", "alpha", "beta", "v0", "a_max", "min_d2"):
+            setattr(self, name, ti.field(float, shape=S))
+        for name in ("delay_steps", "n_steps", "win_first", "sample_every", "collide", "step",
+                     "collisions", "collisions_window", "brakes", "lp3", "fallbacks", "failed_step",
+                     "n_samples"):
+            setattr(self, name, ti.field(ti.i32, shape=S))
+        for name in ("sum_phi", "sum_tau", "sum_radius", "sum_speed"):
+            setattr(self, name, ti.field(ti.f64, shape=S))
+
+    PER_SWARM_FLOAT = ("radius", "sensing", "caut", "dt", "alpha", "beta", "v0", "a_max")
+    PER_SWARM_INT = ("delay_steps", "n_steps", "win_first", "sample_every", "collide")
+    COUNTERS = ("step", "collisions", "collisions_window", "brakes", "lp3", "fallbacks",
+                "n_samples")

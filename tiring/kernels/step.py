@@ -1,0 +1,203 @@
+"""One Euler step of every swarm (SPEC section 2), and the kernels built from it.
+
+The step is split as in RVO2: first every agent's new input from the same state (neighbour sets,
+desired input, avoidance, clip), then every agent moves; then collisions, the delay buffer and the
+metrics. One thread advances one swarm through many steps inside a single kernel launch.
+"""
+
+import taichi as ti
+
+from .common import vec2, clip, nonfinite, delay_slot, desired_inputs
+from . import neighbours as nb
+
+
+def neighbour_func(mode: str):
+    """The neighbour-set builder for ``mode`` ('all_pairs' or 'hash')."""
+    if mode == "hash":
+        from . import spatial_hash
+
+        return spatial_hash.neighbours
+    return nb.all_pairs
+
+
+def collision_func(mode: str):
+    if mode == "hash":
+        from . import spatial_hash
+
+        return spatial_hash.collisions
+    return collisions_all_pairs
+
+
+@ti.func
+def respawn_pair(sw: ti.template(), s, i, j, k, r_safe):
+    """C1: p_i = r_safe - 4(r, r), p_j = r_safe - 8(r, r), both at rest. Returns the new r_safe."""
+    r = sw.radius[s]
+    sw.pos[s, i] = r_safe - 4.0 * vec2(r, r)
+    sw.pos[s, j] = r_safe - 8.0 * vec2(r, r)
+    sw.vel[s, i] = vec2(0.0, 0.0)
+    sw.vel[s, j] = vec2(0.0, 0.0)
+    sw.respawned[s, i] = 1
+    sw.respawned[s, j] = 1
+    sw.collisions[s] += 1
+    if k + 1 >= sw.win_first[s]:
+        sw.collisions_window[s] += 1
+    # the new lower-left corner: both respawned agents lie below and left of every other agent
+    return r_safe - 8.0 * vec2(r, r)
+
+
+@ti.func
+def lower_left(sw: ti.template(), s):
+    N = ti.static(sw.N)
+    corner = sw.pos[s, 0]
+    for i in range(1, N):
+        corner = ti.min(corner, sw.pos[s, i])
+    return corner
+
+
+@ti.func
+def collisions_all_pairs(sw: ti.template(), s, k):
+    """SPEC 2.5 over all pairs (i, j), i < j ascending; also tracks the smallest pair distance."""
+    N = ti.static(sw.N)
+    r = sw.radius[s]
+    if r > 0:
+        limit2 = 4.0 * r * r
+        min_d2 = sw.min_d2[s]
+        r_safe = vec2(0.0, 0.0)
+        have_corner = False
+        for i in range(N):
+            sw.respawned[s, i] = 0
+        for i in range(N):
+            for j in range(i + 1, N):
+                dp = sw.pos[s, i] - sw.pos[s, j]
+                d2 = dp.dot(dp)
+                if sw.respawned[s, i] == 0 and sw.respawned[s, j] == 0:
+                    min_d2 = ti.min(min_d2, d2)
+                    if d2 < limit2 and sw.collide[s] != 0:
+                        if not have_corner:
+                            r_safe = lower_left(sw, s)
+                            have_corner = True
+                        r_safe = respawn_pair(sw, s, i, j, k, r_safe)
+        sw.min_d2[s] = min_d2
+
+
+@ti.func
+def integrate(sw: ti.template(), s, k):
+    """Semi-implicit Euler: v <- v + dt u, then p <- p + dt v (SPEC 2.4)."""
+    N = ti.static(sw.N)
+    dt = sw.dt[s]
+    for i in range(N):
+        v = sw.vel[s, i] + dt * sw.u[s, i]
+        p = sw.pos[s, i] + dt * v
+        sw.vel[s, i] = v
+        sw.pos[s, i] = p
+        if nonfinite(sw, p[0]) or nonfinite(sw, p[1]) or nonfinite(sw, v[0]) or nonfinite(sw, v[1]):
+            if sw.failed_step[s] < 0:
+                sw.failed_step[s] = k
+
+
+@ti.func
+def push_history(sw: ti.template(), s, k):
+    """Store the state at time k+1 in the slot step k read (it is read again at step k+1+D)."""
+    N = ti.static(sw.N)
+    slot = delay_slot(sw, s, k)
+    for i in range(N):
+        sw.hist[s, slot, i] = sw.pos[s, i]
+
+
+@ti.func
+def sample_metrics(sw: ti.template(), s, k):
+    """Accumulate fatness, tangentness, ring radius and speed of the state at time k+1 (SPEC 3)."""
+    N = ti.static(sw.N)
+    t = k + 1
+    first = sw.win_first[s]
+    if t >= first and (t - first) % sw.sample_every[s] == 0:
+        mu = vec2(0.0, 0.0)
+        for i in range(N):
+            mu += sw.pos[s, i]
+        mu /= N
+        r_min2 = 1e300 if ti.static(sw.is64) else 1e38
+        r_max2 = 0.0
+        tau = 0.0
+        radius_sum = 0.0
+        speed_sum = 0.0
+        for i in range(N):
+            x = sw.pos[s, i] - mu
+            v = sw.vel[s, i]
+            d2 = x.dot(x)
+            s2 = v.dot(v)
+            r_min2 = ti.min(r_min2, d2)
+            r_max2 = ti.max(r_max2, d2)
+            d = ti.sqrt(d2)
+            speed = ti.sqrt(s2)
+            term = 1.0
+            if d > 0 and speed > 0:
+                term = ti.abs(x.dot(v)) / (d * speed)
+            tau += term
+            radius_sum += d
+            speed_sum += speed
+        phi = 1.0
+        if r_max2 > 0:
+            phi = 1.0 - r_min2 / r_max2
+        sw.sum_phi[s] += ti.cast(phi, ti.f64)
+        sw.sum_tau[s] += ti.cast(tau / N, ti.f64)
+        sw.sum_radius[s] += ti.cast(radius_sum / N, ti.f64)
+        sw.sum_speed[s] += ti.cast(speed_sum / N, ti.f64)
+        sw.n_samples[s] += 1
+
+
+def make_run_kernel(algorithm: str, mode: str):
+    """Kernel ``run(sw, n_steps, record_every, record_base)``: advance every unfinished swarm by up
+    to ``n_steps`` steps; with ``record_every > 0`` store the state after every step whose number
+    is a multiple of it in ``rec_*[s, (k+1)//record_every - record_base]``."""
+    from tiring import registry
+
+    module = registry.get(algorithm).module()
+    avoid = module.avoid
+    needs_neighbours = module.NEEDS_NEIGHBOURS
+    build_neighbours = neighbour_func(mode)
+    collide = collision_func(mode)
+
+    @ti.kernel
+    def run(sw: ti.template(), n_steps: ti.i32, record_every: ti.i32, record_base: ti.i32):
+        for s in range(sw.S):
+            for _ in range(n_steps):
+                k = sw.step[s]
+                if k < sw.n_steps[s] and sw.failed_step[s] < 0:
+                    # pass 1: every agent's input from the same, current state
+                    if ti.static(needs_neighbours):
+                        build_neighbours(sw, s)
+                    desired_inputs(sw, s, k)
+                    for i in range(sw.N):
+                        sw.u[s, i] = clip(avoid(sw, s, i, sw.ustar[s, i]), sw.a_max[s])
+                    # pass 2: move, then collisions, delay buffer, metrics
+                    integrate(sw, s, k)
+                    collide(sw, s, k)
+                    push_history(sw, s, k)
+                    sample_metrics(sw, s, k)
+                    if record_every > 0:
+                        if (k + 1) % record_every == 0:
+                            slot = (k + 1) // record_every - record_base
+                            for i in range(sw.N):
+                                sw.rec_pos[s, slot, i] = sw.pos[s, i]
+                                sw.rec_vel[s, slot, i] = sw.vel[s, i]
+                    sw.step[s] = k + 1
+
+    return run
+
+
+def make_control_kernel(algorithm: str, mode: str):
+    """Kernel ``control(sw)``: u = clip(F(u*, state)) for every agent, from ``sw.ustar``."""
+    from tiring import registry
+
+    module = registry.get(algorithm).module()
+    avoid = module.avoid
+    build_neighbours = neighbour_func(mode)
+
+    @ti.kernel
+    def control(sw: ti.template()):
+        for s in range(sw.S):
+            build_neighbours(sw, s)
+            for i in range(sw.N):
+                sw.u[s, i] = clip(avoid(sw, s, i, sw.ustar[s, i]), sw.a_max[s])
+
+    return control

@@ -1,0 +1,157 @@
+"""Simulation parameters (SPEC section 1) and the quantities derived from them.
+
+Units: lengths in the paper's length units, times in seconds, speeds in length/s, accelerations in
+length/s^2. ``Params`` is frozen and validated on construction; an invalid value raises
+``ConfigError`` naming the field, the value and the allowed range.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, fields, asdict, replace
+import math
+
+from .errors import ConfigError
+from . import registry
+
+NEIGHBOUR_MODES = ("auto", "all_pairs", "hash")
+CBC_SOLVERS = ("kernel", "osqp")
+
+
+def _finite(name: str, value, *, minimum=None, maximum=None, integer=False, strict_min=False):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{name}: expected a number, got {value!r}")
+    if integer and (not float(value).is_integer()):
+        raise ConfigError(f"{name}: expected an integer, got {value!r}")
+    if not math.isfinite(value):
+        raise ConfigError(f"{name}: must be finite, got {value!r}")
+    if minimum is not None and (value < minimum or (strict_min and value == minimum)):
+        op = ">" if strict_min else ">="
+        raise ConfigError(f"{name}: must be {op} {minimum}, got {value!r}")
+    if maximum is not None and value > maximum:
+        raise ConfigError(f"{name}: must be <= {maximum}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class Params:
+    """One parameter set of the ring swarm (SPEC section 1).
+
+    Attributes keep the SPEC names. ``t_end=None`` takes the method's default (32000 s for
+    potential and gyro, 12000 s otherwise); ``dt=None`` takes the paper's rule
+    dt = min(r / v_max, 0.015) (0.015 for r = 0).
+
+    Extensions beyond the paper:
+      sample_every: metrics sample every k-th step inside the window (1 = every step).
+      collisions:   False lets agents pass through each other (no respawns), as in Figure 1a.
+      neighbours:   "auto", "all_pairs" or "hash": how neighbour sets and collision pairs are found.
+      cbc_solver:   "kernel" (exact in-kernel QP) or "osqp" (the paper's per-agent OSQP solve).
+    """
+
+    algorithm: str = "none"
+    n_agents: int = 20
+    radius: float = 0.0
+    sensing: float = 1.0
+    cautiousness: float = 1.0
+    alpha: float = 0.001
+    delay: float = 2.5
+    beta: float = 1.0
+    v0: float = 0.12
+    a_max: float = 0.6
+    t_end: float | None = None
+    window: float = 2000.0
+    dt: float | None = None
+    sample_every: int = 1
+    collisions: bool = True
+    neighbours: str = "auto"
+    cbc_solver: str = "kernel"
+
+    def __post_init__(self):
+        method = registry.get(self.algorithm) if isinstance(self.algorithm, str) else None
+        if method is None:
+            raise ConfigError(f"algorithm: expected a string, got {self.algorithm!r}")
+        _finite("n_agents", self.n_agents, minimum=2, integer=True)
+        object.__setattr__(self, "n_agents", int(self.n_agents))
+        _finite("radius", self.radius, minimum=0.0)
+        _finite("sensing", self.sensing, minimum=0.0)
+        _finite("cautiousness", self.cautiousness)
+        if not (method.caut_min <= self.cautiousness <= method.caut_max):
+            raise ConfigError(
+                f"cautiousness: {self.cautiousness!r} is outside {self.algorithm}'s range "
+                f"[{method.caut_min:g}, {method.caut_max:g}]"
+            )
+        _finite("alpha", self.alpha, minimum=0.0)
+        _finite("delay", self.delay, minimum=0.0)
+        _finite("beta", self.beta, minimum=0.0)
+        _finite("v0", self.v0, minimum=0.0, strict_min=True)
+        _finite("a_max", self.a_max, minimum=0.0, strict_min=True)
+        if self.t_end is None:
+            object.__setattr__(self, "t_end", method.t_end)
+        _finite("t_end", self.t_end, minimum=0.0, strict_min=True)
+        _finite("window", self.window, minimum=0.0)
+        if self.window > self.t_end:
+            raise ConfigError(f"window: {self.window!r} is longer than t_end = {self.t_end!r}")
+        if self.dt is not None:
+            _finite("dt", self.dt, minimum=0.0, strict_min=True)
+            if self.dt > self.t_end:
+                raise ConfigError(f"dt: {self.dt!r} is longer than t_end = {self.t_end!r}")
+        _finite("sample_every", self.sample_every, minimum=1, integer=True)
+        object.__setattr__(self, "sample_every", int(self.sample_every))
+        if not isinstance(self.collisions, bool):
+            raise ConfigError(f"collisions: expected true or false, got {self.collisions!r}")
+        if self.neighbours not in NEIGHBOUR_MODES:
+            raise ConfigError(f"neighbours: {self.neighbours!r} is not one of {', '.join(NEIGHBOUR_MODES)}")
+        if self.cbc_solver not in CBC_SOLVERS:
+            raise ConfigError(f"cbc_solver: {self.cbc_solver!r} is not one of {', '.join(CBC_SOLVERS)}")
+
+    # ---- derived quantities (SPEC section 1) ----
+    @property
+    def safety_distance(self) -> float:
+        """D_s = 2.1 r, the distance ORCA and CBC keep between agent centres."""
+        return 2.1 * self.radius
+
+    @property
+    def v_max(self) -> float:
+        return 2.0 * self.v0
+
+    @property
+    def time_step(self) -> float:
+        """The Euler step dt, seconds."""
+        if self.dt is not None:
+            return float(self.dt)
+        if self.radius > 0:
+            return min(self.radius / self.v_max, 0.015)
+        return 0.015
+
+    @property
+    def delay_steps(self) -> int:
+        """D = max(1, round(t_d / dt)): the delay in steps."""
+        return max(1, int(round(self.delay / self.time_step)))
+
+    @property
+    def effective_delay(self) -> float:
+        return self.delay_steps * self.time_step
+
+    @property
+    def n_steps(self) -> int:
+        return max(1, int(round(self.t_end / self.time_step)))
+
+    @property
+    def window_steps(self) -> int:
+        """Metrics sample the states after steps n_steps - window_steps + 1 .. n_steps."""
+        return min(self.n_steps, max(1, int(round(self.window / self.time_step))))
+
+    def replace(self, **changes) -> "Params":
+        return replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def field_names(cls) -> list[str]:
+        return [f.name for f in fields(cls)]
+
+
+def cbc_safety_bound(sensing: float, radius: float, cautiousness: float, a_max: float = 0.6,
+                     v0: float = 0.12) -> bool:
+    """The paper's CBC safety condition l_r >= D_s + (cbrt(4 c_r a_max) + 2 v_max)^2 / (4 a_max)."""
+    d_s = 2.1 * radius
+    v_max = 2.0 * v0
+    return sensing >= d_s + (math.pow(4.0 * cautiousness * a_max, 1.0 / 3.0) + 2.0 * v_max) ** 2 / (4.0 * a_max)

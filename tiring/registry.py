@@ -1,0 +1,55 @@
+"""The one table of collision-avoidance methods.
+
+Each entry names the Taichi module under ``tiring/kernels/avoid/`` that implements the method's
+``avoid`` function, the range of its cautiousness parameter c_r (SPEC section 4), how sweeps space
+c_r over that range, and its default simulated time (SPEC section 1). Importing this module never
+imports Taichi: kernel modules are loaded only when a simulation starts.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import importlib
+
+
+@dataclass(frozen=True)
+class Method:
+    name: str
+    caut_min: float
+    caut_max: float
+    caut_scale: str  # "linear" or "log": how sweeps space c_r
+    t_end: float  # default simulated seconds
+    caut_meaning: str
+
+    def module(self):
+        """The Taichi module that defines ``avoid(sw, s, i, u_star) -> vec2``."""
+        return importlib.import_module(f"tiring.kernels.avoid.{self.name}")
+
+
+METHODS: dict[str, Method] = {
+    "none": Method("none", float("-inf"), float("inf"), "linear", 12000.0, "unused"),
+    "potential": Method("potential", 0.0, 1.0, "linear", 32000.0, "repulsive force multiplier"),
+    "gyro": Method("gyro", 0.0, 1.0, "linear", 32000.0, "steering force multiplier"),
+    "cbc": Method("cbc", 1e-5, 1e5, "log", 12000.0, "factor slowing the approach to the barrier"),
+    "orca": Method("orca", 0.1, 10.0, "log", 12000.0, "time horizon, seconds"),
+}
+
+
+def get(name: str) -> Method:
+    from .errors import ConfigError
+
+    if name not in METHODS:
+        raise ConfigError(f"algorithm: unknown value {name!r}; allowed: {', '.join(METHODS)}")
+    return METHODS[name]
+
+
+def available() -> list[str]:
+    """Methods whose kernel module exists (all registered ones once every issue has landed)."""
+    out = []
+    for name in METHODS:
+        try:
+            importlib.util.find_spec(f"tiring.kernels.avoid.{name}")
+        except ModuleNotFoundError:
+            continue
+        if importlib.util.find_spec(f"tiring.kernels.avoid.{name}") is not None:
+            out.append(name)
+    return out
