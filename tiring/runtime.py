@@ -7,7 +7,9 @@ kernels follows it.
 """
 from __future__ import annotations
 
+import contextlib
 import os
+import sys
 
 from .errors import ConfigError
 
@@ -34,6 +36,7 @@ def ensure(arch: str | None = None, precision: str | None = None):
     """Start (or restart) Taichi for ``arch`` and ``precision``; return the taichi module."""
     global _current, _actual_arch
     arch, precision = check(arch, precision)
+    os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")  # keep stdout for data
     import taichi as ti
 
     if _current == (arch, precision):
@@ -49,18 +52,24 @@ def ensure(arch: str | None = None, precision: str | None = None):
     if threads:
         kwargs["cpu_max_num_threads"] = int(threads)
     if arch == "cpu":
-        ti.init(arch=ti.cpu, **kwargs)
+        _init(ti, ti.cpu, kwargs)
     elif arch == "gpu":
-        ti.init(arch=ti.gpu, **kwargs)
+        _init(ti, ti.gpu, kwargs)
         if ti.lang.impl.current_cfg().arch == ti.cpu:
             ti.reset()
             _current = None
             raise ConfigError("arch: 'gpu' was asked for but Taichi found no CUDA, Vulkan or Metal device")
     else:
-        ti.init(arch=ti.gpu, **kwargs)
+        _init(ti, ti.gpu, kwargs)
     _current = (arch, precision)
     _actual_arch = str(ti.lang.impl.current_cfg().arch).split(".")[-1]
     return ti
+
+
+def _init(ti, arch, kwargs):
+    # ti.init prints "[Taichi] Starting on arch=..." to stdout: send it to stderr
+    with contextlib.redirect_stdout(sys.stderr):
+        ti.init(arch=arch, **kwargs)
 
 
 def current() -> tuple[str, str] | None:

@@ -1,0 +1,262 @@
+"""The ``tiring`` command line: options become ``Params``, then the library does the work.
+
+Exit codes: 0 success; 2 bad input (one line on stderr); 1 failure while running; 130 interrupted.
+Progress goes to stderr, data to stdout or files.
+"""
+from __future__ import annotations
+
+import json
+import sys
+import time
+from typing import Annotated, Optional
+
+import typer
+
+from .errors import ConfigError, SimulationError
+
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="Simulate thousands of ring swarms with collisions and collision avoidance.")
+
+# ---- options shared by `run` and `animate` (SPEC section 1 names, with dashes) ----
+Algorithm = Annotated[str, typer.Option(help="none, potential, gyro, cbc or orca")]
+NAgents = Annotated[int, typer.Option("--n-agents", help="agents per swarm N")]
+Radius = Annotated[float, typer.Option(help="agent radius r")]
+Sensing = Annotated[float, typer.Option(help="sensing radius l_r")]
+Caut = Annotated[float, typer.Option(help="cautiousness c_r (meaning per method)")]
+Alpha = Annotated[float, typer.Option(help="attraction gain alpha")]
+Delay = Annotated[float, typer.Option(help="communication delay t_d, s")]
+Beta = Annotated[float, typer.Option(help="speed-keeping gain beta")]
+V0 = Annotated[float, typer.Option("--v0", help="set-point speed v_0")]
+AMax = Annotated[float, typer.Option("--a-max", help="acceleration bound a_max")]
+TEnd = Annotated[Optional[float], typer.Option("--t-end", help="simulated seconds (default per method)")]
+Window = Annotated[float, typer.Option(help="metric window T, s")]
+Dt = Annotated[Optional[float], typer.Option(help="Euler step (default: the paper's rule)")]
+SampleEvery = Annotated[int, typer.Option("--sample-every", help="sample metrics every k steps")]
+Collisions = Annotated[bool, typer.Option("--collisions/--no-collisions", help="respawn colliding agents")]
+Neighbours = Annotated[str, typer.Option(help="auto, all_pairs or hash")]
+CbcSolver = Annotated[str, typer.Option("--cbc-solver", help="kernel or osqp")]
+Arch = Annotated[Optional[str], typer.Option(help="cpu, gpu or auto (default cpu)")]
+Precision = Annotated[Optional[str], typer.Option(help="f32 or f64 (default f64)")]
+
+
+def _params(**kw):
+    from .params import Params
+
+    return Params(**kw)
+
+
+def parse_seeds(text: str) -> list[int]:
+    """'0:8' (half-open range) or '0,3,5'."""
+    text = text.strip()
+    try:
+        if ":" in text:
+            a, b = text.split(":")
+            lo, hi = int(a), int(b)
+            if lo < 0 or hi <= lo:
+                raise ValueError
+            return list(range(lo, hi))
+        seeds = [int(x) for x in text.split(",")]
+        if any(s < 0 for s in seeds):
+            raise ValueError
+        return seeds
+    except ValueError:
+        raise ConfigError(f"seeds: {text!r} is not a range like 0:8 or a list like 0,3,5 of seeds >= 0") from None
+
+
+class _Progress:
+    """A rich progress bar on stderr; simulated seconds per wall second."""
+
+    def __init__(self, label: str, sim_seconds_total: float):
+        from rich.console import Console
+        from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+        self.total_s = sim_seconds_total
+        self.t0 = time.perf_counter()
+        self.bar = Progress(TextColumn(label), BarColumn(), TextColumn("{task.percentage:>5.1f}%"),
+                            TextColumn("{task.fields[rate]}"), TimeRemainingColumn(),
+                            console=Console(stderr=True), transient=False)
+        self.task = self.bar.add_task(label, total=1.0, rate="")
+
+    def __enter__(self):
+        self.bar.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        self.bar.__exit__(*exc)
+
+    def __call__(self, done: int, total: int):
+        frac = done / max(total, 1)
+        wall = time.perf_counter() - self.t0
+        rate = f"{frac * self.total_s / max(wall, 1e-9):,.0f} sim-s/s"
+        self.bar.update(self.task, completed=frac, rate=rate)
+
+
+def _table(res) -> str:
+    from .result import METRICS
+
+    cols = ["seed", "lam", "fatness", "tangentness", "collisions", "coll_window", "brakes", "lp3",
+            "fallbacks", "min_dist", "radius", "speed"]
+    keys = ["seeds", "lam", "fatness", "tangentness", "collisions", "collisions_window", "brakes",
+            "lp3", "fallbacks", "min_distance", "ring_radius", "speed"]
+    lines = ["  ".join(f"{c:>11}" for c in cols)]
+
+    def fmt(v):
+        if isinstance(v, (int,)) or (hasattr(v, "dtype") and v.dtype.kind in "iu"):
+            return f"{int(v):>11d}"
+        return f"{float(v):>11.4f}"
+
+    for s in range(len(res)):
+        lines.append("  ".join(fmt(getattr(res, k)[s]) for k in keys))
+    means = res.means()
+    lines.append("  ".join([f"{'mean':>11}"] + [f"{means[k]:>11.4f}" for k in keys[1:]]))
+    assert set(keys[1:]) <= set(METRICS)
+    return "\n".join(lines)
+
+
+@app.command()
+def run(
+    algorithm: Algorithm = "none", n_agents: NAgents = 20, radius: Radius = 0.0,
+    sensing: Sensing = 1.0, cautiousness: Caut = 1.0, alpha: Alpha = 0.001, delay: Delay = 2.5,
+    beta: Beta = 1.0, v0: V0 = 0.12, a_max: AMax = 0.6, t_end: TEnd = None, window: Window = 2000.0,
+    dt: Dt = None, sample_every: SampleEvery = 1, collisions: Collisions = True,
+    neighbours: Neighbours = "auto", cbc_solver: CbcSolver = "kernel",
+    seeds: Annotated[str, typer.Option(help="seeds: 0:8 (half-open) or 0,3,5")] = "0:8",
+    arch: Arch = None, precision: Precision = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print the Result summary as JSON")] = False,
+    grid: Annotated[Optional[str], typer.Option(help="run a sweep: a preset name or a TOML file")] = None,
+    out: Annotated[Optional[str], typer.Option(help="sweep store (zarr directory)")] = None,
+    workers: Annotated[Optional[int], typer.Option(help="Dask LocalCluster process workers")] = None,
+    scheduler: Annotated[Optional[str], typer.Option(help="address of a running Dask scheduler")] = None,
+    overwrite: Annotated[bool, typer.Option(help="replace a store made from another grid")] = False,
+):
+    """Run one parameter set over seeds, or with --grid a whole sweep into a zarr store."""
+    if grid is not None:
+        if out is None:
+            raise ConfigError("out: --grid needs --out STORE")
+        from . import sweep
+
+        sweep.run_grid(grid, out, workers=workers, scheduler=scheduler, overwrite=overwrite,
+                       arch=arch, precision=precision, progress=True)
+        return
+    from . import runtime
+
+    runtime.check(arch, precision)
+    params = _params(algorithm=algorithm, n_agents=n_agents, radius=radius, sensing=sensing,
+                     cautiousness=cautiousness, alpha=alpha, delay=delay, beta=beta, v0=v0,
+                     a_max=a_max, t_end=t_end, window=window, dt=dt, sample_every=sample_every,
+                     collisions=collisions, neighbours=neighbours, cbc_solver=cbc_solver)
+    seed_list = parse_seeds(seeds)
+    from .engine import simulate
+
+    label = f"{params.algorithm} N={params.n_agents} x{len(seed_list)} seeds"
+    with _Progress(label, params.t_end) as bar:
+        res = simulate(params, seed_list, arch=arch, precision=precision, progress=bar)
+    if as_json:
+        print(json.dumps(res.to_dict()))
+    else:
+        print(f"# {params.algorithm}: N={params.n_agents} r={params.radius:g} l_r={params.sensing:g} "
+              f"c_r={params.cautiousness:g} t_end={params.t_end:g} s window={params.window:g} s "
+              f"dt={res.dt:.6g} s delay={res.delay_steps} steps ({res.effective_delay:.6g} s) "
+              f"{res.precision} {res.arch} {res.wall_seconds:.1f} s wall")
+        print(_table(res))
+
+
+@app.command()
+def status(store: str):
+    """Completion per algorithm of a sweep store and its measured rate."""
+    from . import sweep
+
+    print(sweep.status_text(store))
+
+
+@app.command()
+def plot(store: str,
+         figure: Annotated[str, typer.Option(help="cloud, best, lines, tuning, scaling or all")] = "all",
+         out: Annotated[str, typer.Option(help="output file (a directory for 'all')")] = "results/figures",
+         radius: Annotated[Optional[float], typer.Option(help="radius for the tuning figure")] = None):
+    """Draw the paper's figures from a sweep (or tune) store. Never starts Taichi."""
+    from . import plots
+
+    written = plots.plot(store, figure, out, radius=radius)
+    for path in (written or []):
+        print(path)
+
+
+@app.command()
+def animate(
+    algorithm: Algorithm = "none", n_agents: NAgents = 20, radius: Radius = 0.0,
+    sensing: Sensing = 1.0, cautiousness: Caut = 1.0, alpha: Alpha = 0.001, delay: Delay = 2.5,
+    beta: Beta = 1.0, v0: V0 = 0.12, a_max: AMax = 0.6, t_end: TEnd = None, window: Window = 2000.0,
+    dt: Dt = None, collisions: Collisions = True, neighbours: Neighbours = "auto",
+    cbc_solver: CbcSolver = "kernel",
+    seed: Annotated[int, typer.Option(help="the seed to animate")] = 0,
+    out: Annotated[str, typer.Option(help="output .gif (or .mp4 when ffmpeg is available)")] = "ring.gif",
+    frames: Annotated[int, typer.Option(help="frames in the animation")] = 200,
+    fps: Annotated[int, typer.Option(help="frames per second")] = 20,
+):
+    """Animate one seed of one parameter set."""
+    params = _params(algorithm=algorithm, n_agents=n_agents, radius=radius, sensing=sensing,
+                     cautiousness=cautiousness, alpha=alpha, delay=delay, beta=beta, v0=v0,
+                     a_max=a_max, t_end=t_end, window=window, dt=dt, collisions=collisions,
+                     neighbours=neighbours, cbc_solver=cbc_solver)
+    if seed < 0:
+        raise ConfigError(f"seed: must be >= 0, got {seed}")
+    from . import animate as anim
+
+    path = anim.animate(params, seed, out, frames=frames, fps=fps)
+    print(path)
+
+
+@app.command()
+def snapshots(out: Annotated[str, typer.Option(help="output directory")] = "results/snapshots"):
+    """Render the six situations of the paper's Figure 1 and a strip of rings with their lambda."""
+    from . import animate as anim
+
+    for path in anim.snapshots(out) or []:
+        print(path)
+
+
+@app.command()
+def bench(
+    arch: Arch = None, precision: Annotated[str, typer.Option(help="f32 or f64")] = "f32",
+    algorithm: Annotated[Optional[str], typer.Option(help="one method (default: all available)")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False,
+    quick: Annotated[bool, typer.Option(help="shorter workloads (less stable figures)")] = False,
+):
+    """Agent-steps per second per method, beside anchors measured in the same run."""
+    from . import bench as b
+
+    report = b.run(arch=arch, precision=precision, algorithm=algorithm, quick=quick)
+    print(json.dumps(report, indent=1) if as_json else b.format_report(report))
+
+
+def main(argv=None):
+    """Entry point: map errors to exit codes (2 bad input, 1 failure, 130 interrupted)."""
+    try:
+        app(args=argv, standalone_mode=False, prog_name="tiring")
+    except ConfigError as e:
+        print(f"tiring: error: {e}", file=sys.stderr)
+        sys.exit(2)
+    except KeyboardInterrupt:
+        print("tiring: interrupted", file=sys.stderr)
+        sys.exit(130)
+    except SimulationError as e:
+        print(f"tiring: failed: {e}", file=sys.stderr)
+        sys.exit(1)
+    except Exception as e:  # typer vendors click: recognise its exceptions by class name
+        names = {cls.__name__ for cls in type(e).__mro__}
+        if "UsageError" in names:
+            message = e.format_message().replace("\n", " ").strip()
+            if message:  # (empty when no arguments were given and the help was shown)
+                print(f"tiring: error: {message}", file=sys.stderr)
+            sys.exit(2)
+        if "Abort" in names:
+            print("tiring: interrupted", file=sys.stderr)
+            sys.exit(130)
+        if "Exit" in names:
+            sys.exit(getattr(e, "exit_code", 0))
+        raise
+
+
+if __name__ == "__main__":
+    main()
