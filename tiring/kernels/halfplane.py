@@ -1,0 +1,221 @@
+"""Incremental half-plane projection in the plane: RVO2's linear programs 1, 2 and 3.
+
+Shared by ORCA (SPEC 4 `orca`) and CBC (SPEC 4 `cbc`). The algorithm is RVO2's (van den Berg et
+al., `Agent.cc`): add the half-planes one by one; when the current optimum violates half-plane i,
+the new optimum lies on line i and is found by a 1-D program on that line (linear program 1).
+
+API (all `@ti.func`, inlined; `lines` and `proj_lines` are `ti.template()` fields):
+
+  Lines:  `lines[s, k]` = vec4(point.x, point.y, direction.x, direction.y), the direction of unit
+          length. The ALLOWED side is to the LEFT of the direction: v is admissible for line k iff
+          det(direction, point - v) <= 0 (RVO2's test; `det(a, b) = a.x b.y - a.y b.x`).
+          The field has shape [S, L]; L is the fixed capacity (`sw.L` = K + 4 for `sw.lines`).
+          Writing line L or beyond is an error: callers prove their count statically with
+          `check_capacity` (and `store_line` asserts in debug mode); nothing is ever dropped.
+
+  make_line(point, direction) -> vec4
+  store_line(lines, s, k, point, direction)            write line k of swarm s
+  box_lines(lines, s, first, half_width) -> i32         the 4 lines |x| <= w, |y| <= w at
+                                                        k = first .. first+3; returns first + 4
+  check_capacity(lines, n_max)                          compile-time: L >= n_max (static_assert)
+
+  linear_program1(lines, s, line_no, radius, opt_velocity, direction_opt, result) -> (ok, result)
+      internal: the best point on line `line_no` subject to lines 0 .. line_no-1 and the disc
+      |v| <= radius. ok (i32) is 0 when infeasible (then `result` is returned unchanged).
+
+  linear_program2(lines, s, n_lines, radius, opt_velocity, direction_opt) -> (result, line_fail)
+      The point of the disc |v| <= radius inside half-planes 0 .. n_lines-1 that is closest to
+      `opt_velocity` (direction_opt = False), or extreme in the unit direction `opt_velocity`
+      (direction_opt = True). result: vec2; line_fail: i32, == n_lines on success, otherwise the
+      index of the first half-plane that could not be satisfied, and `result` is the optimum of
+      lines 0 .. line_fail-1 (what linear_program3 starts from).
+      `direction_opt` is a compile-time Python bool (ti.template()).
+      With direction_opt = False this is the exact Euclidean projection of `opt_velocity` onto
+      the convex polygon (half-planes and disc): for CBC, add `box_lines` and pass a radius
+      larger than the box's half-diagonal (e.g. 2 * half_width), so that the disc never binds.
+
+  linear_program3(lines, proj_lines, s, n_lines, begin_line, radius, result) -> result
+      When linear_program2 fails at `begin_line`: the velocity that minimises the largest
+      violation of half-planes begin_line .. n_lines-1 (RVO2's linear program 3, no obstacle
+      lines). `proj_lines` is a second scratch field of the same capacity as `lines`.
+
+Call these from inside the kernel's (parallel) swarm loop: the programs `break` out of their
+loops, which Taichi forbids in a kernel's outermost loop. One thread owns swarm s's scratch rows.
+
+Units are the caller's (velocities for ORCA, accelerations for CBC). Precision follows the
+kernel's default float; RVO_EPSILON is RVO2's 1e-5 parallelism threshold.
+"""
+
+import taichi as ti
+
+vec2 = ti.math.vec2
+vec4 = ti.math.vec4
+
+RVO_EPSILON = 1e-5
+
+
+@ti.func
+def det(a, b):
+    """The determinant of the 2x2 matrix with columns a, b (cross product's z component)."""
+    return a[0] * b[1] - a[1] * b[0]
+
+
+@ti.func
+def make_line(point, direction):
+    """vec4(point, direction) as stored in a lines field."""
+    return vec4(point[0], point[1], direction[0], direction[1])
+
+
+@ti.func
+def check_capacity(lines: ti.template(), n_max: ti.template()):
+    """Compile-time proof that `lines` holds `n_max` lines per swarm (an error otherwise)."""
+    ti.static_assert(lines.shape[1] >= n_max, "half-plane scratch capacity exceeded")
+
+
+@ti.func
+def store_line(lines: ti.template(), s, k, point, direction):
+    """lines[s, k] = (point, direction); k must be below the capacity (asserted in debug mode)."""
+    assert k < lines.shape[1], "half-plane scratch capacity exceeded"
+    lines[s, k] = make_line(point, direction)
+
+
+@ti.func
+def box_lines(lines: ti.template(), s, first, half_width):
+    """The square |x| <= w, |y| <= w as 4 half-planes at k = first .. first+3; returns first + 4."""
+    w = half_width
+    # right side x <= w: upwards through (w, 0)
+    store_line(lines, s, first, vec2(w, 0.0), vec2(0.0, 1.0))
+    # top side y <= w: leftwards through (0, w)
+    store_line(lines, s, first + 1, vec2(0.0, w), vec2(-1.0, 0.0))
+    # left side x >= -w: downwards through (-w, 0)
+    store_line(lines, s, first + 2, vec2(-w, 0.0), vec2(0.0, -1.0))
+    # bottom side y >= -w: rightwards through (0, -w)
+    store_line(lines, s, first + 3, vec2(0.0, -w), vec2(1.0, 0.0))
+    return first + 4
+
+
+@ti.func
+def linear_program1(lines: ti.template(), s, line_no, radius, opt_velocity,
+                    direction_opt: ti.template(), result):
+    """The optimum on line `line_no` within lines 0 .. line_no-1 and the disc. -> (ok, result)."""
+    line = lines[s, line_no]
+    point = line.xy
+    direction = line.zw
+    ok = 1
+    out = result
+    dot_product = point.dot(direction)
+    discriminant = dot_product * dot_product + radius * radius - point.dot(point)
+    if discriminant < 0.0:
+        # the disc lies entirely outside line line_no
+        ok = 0
+    else:
+        sqrt_discriminant = ti.sqrt(discriminant)
+        t_left = -dot_product - sqrt_discriminant
+        t_right = -dot_product + sqrt_discriminant
+        for i in range(line_no):
+            other = lines[s, i]
+            denominator = det(direction, other.zw)
+            numerator = det(other.zw, point - other.xy)
+            if ti.abs(denominator) <= RVO_EPSILON:
+                # lines line_no and i are (almost) parallel
+                if numerator < 0.0:
+                    ok = 0
+                    break
+            else:
+                t = numerator / denominator
+                if denominator >= 0.0:
+                    # line i bounds line line_no on the right
+                    t_right = ti.min(t_right, t)
+                else:
+                    # line i bounds line line_no on the left
+                    t_left = ti.max(t_left, t)
+                if t_left > t_right:
+                    ok = 0
+                    break
+        if ok != 0:
+            if ti.static(direction_opt):
+                if opt_velocity.dot(direction) > 0.0:
+                    # optimise direction: take the right extreme
+                    out = point + t_right * direction
+                else:
+                    # optimise direction: take the left extreme
+                    out = point + t_left * direction
+            else:
+                t = direction.dot(opt_velocity - point)
+                if t < t_left:
+                    # closest point clamped to the left end
+                    out = point + t_left * direction
+                elif t > t_right:
+                    # closest point clamped to the right end
+                    out = point + t_right * direction
+                else:
+                    # closest point: the foot of the perpendicular
+                    out = point + t * direction
+    return ok, out
+
+
+@ti.func
+def linear_program2(lines: ti.template(), s, n_lines, radius, opt_velocity,
+                    direction_opt: ti.template()):
+    """Optimum inside half-planes 0 .. n_lines-1 and the disc |v| <= radius. -> (result, line_fail)."""
+    result = vec2(0.0, 0.0)
+    if ti.static(direction_opt):
+        # optimise direction: opt_velocity has unit length
+        result = opt_velocity * radius
+    elif opt_velocity.dot(opt_velocity) > radius * radius:
+        # optimise closest point, target outside the disc
+        result = opt_velocity.normalized() * radius
+    else:
+        # optimise closest point, target inside the disc
+        result = opt_velocity
+    line_fail = n_lines
+    for i in range(n_lines):
+        line = lines[s, i]
+        if det(line.zw, line.xy - result) > 0.0:
+            # the result violates line i: the new optimum lies on line i
+            ok, new_result = linear_program1(lines, s, i, radius, opt_velocity, direction_opt,
+                                             result)
+            if ok == 0:
+                line_fail = i
+                break
+            result = new_result
+    return result, line_fail
+
+
+@ti.func
+def linear_program3(lines: ti.template(), proj_lines: ti.template(), s, n_lines, begin_line,
+                    radius, result):
+    """Minimise the largest violation of lines begin_line .. n_lines-1 (RVO2's LP 3). -> result."""
+    out = result
+    distance = 0.0
+    for i in range(begin_line, n_lines):
+        line_i = lines[s, i]
+        if det(line_i.zw, line_i.xy - out) > distance:
+            # the result violates line i by more than the current distance
+            n_proj = 0
+            for j in range(i):
+                line_j = lines[s, j]
+                determinant = det(line_i.zw, line_j.zw)
+                point = vec2(0.0, 0.0)
+                keep = True
+                if ti.abs(determinant) <= RVO_EPSILON:
+                    if line_i.zw.dot(line_j.zw) > 0.0:
+                        # lines i and j are parallel and point the same way: no bisector
+                        keep = False
+                    else:
+                        # lines i and j are parallel and opposite: the midline
+                        point = 0.5 * (line_i.xy + line_j.xy)
+                else:
+                    # lines i and j cross: the bisector passes through the crossing
+                    point = line_i.xy + (det(line_j.zw, line_i.xy - line_j.xy) / determinant) \
+                        * line_i.zw
+                if keep:
+                    proj_lines[s, n_proj] = make_line(point, (line_j.zw - line_i.zw).normalized())
+                    n_proj += 1
+            opt = vec2(-line_i.w, line_i.z)
+            new_result, fail = linear_program2(proj_lines, s, n_proj, radius, opt, True)
+            if fail >= n_proj:
+                # the projected program succeeded (otherwise keep the old result: round-off)
+                out = new_result
+            distance = det(line_i.zw, line_i.xy - out)
+    return out
