@@ -24,7 +24,7 @@ import taichi as ti
 @ti.data_oriented
 class SwarmState:
     def __init__(self, S: int, N: int, H: int, K: int, R: int = 1, is64: bool = True,
-                 L: int | None = None):
+                 L: int | None = None, hash_table_size: int | None = None):
         self.S, self.N, self.H, self.K, self.R = S, N, H, K, R
         self.L = L if L is not None else K + 4
         self.is64 = is64
@@ -49,6 +49,28 @@ class SwarmState:
             setattr(self, name, ti.field(ti.i32, shape=S))
         for name in ("sum_phi", "sum_tau", "sum_radius", "sum_speed"):
             setattr(self, name, ti.field(ti.f64, shape=S))
+        # ORCA scratch (issue 4): LP3's projected lines [S, L] vec4, and the agent's neighbours
+        # sorted by ascending squared distance: indices [S, K] i32, squared distances [S, K] float
+        self.proj_lines = ti.Vector.field(4, float, shape=(S, self.L))
+        self.orca_order = ti.field(ti.i32, shape=(S, max(K, 1)))
+        self.orca_dist2 = ti.field(float, shape=(S, max(K, 1)))
+        # spatial hash (issue 3, tiring/kernels/spatial_hash.py): T buckets per swarm (a power of
+        # two >= 2N); grid_start [S, T+1] bucket b lists grid_sorted[s, grid_start[b]:grid_start[b+1]]
+        # (agent indices, ascending); grid_key/grid_bucket [S, N] each agent's cell cx + cy*gx and
+        # bucket; per swarm the grid's corner, 1/cell, size gx, gy, direct (1: bucket = cell key)
+        # and tag (k+1: the grid is valid for the state at the start of step k; 0: stale)
+        T = hash_table_size if hash_table_size is not None else 1 << max(4, (2 * N - 1).bit_length())
+        if T & (T - 1):
+            raise ValueError(f"hash_table_size: must be a power of two, got {T}")
+        self.T = T
+        self.grid_start = ti.field(ti.i32, shape=(S, T + 1))
+        self.grid_sorted = ti.field(ti.i32, shape=(S, N))
+        self.grid_key = ti.field(ti.i32, shape=(S, N))
+        self.grid_bucket = ti.field(ti.i32, shape=(S, N))
+        self.grid_corner = v2.field(shape=S)
+        self.grid_inv = ti.field(float, shape=S)
+        for name in ("grid_gx", "grid_gy", "grid_direct", "grid_tag"):
+            setattr(self, name, ti.field(ti.i32, shape=S))
 
     PER_SWARM_FLOAT = ("radius", "sensing", "caut", "dt", "alpha", "beta", "v0", "a_max")
     PER_SWARM_INT = ("delay_steps", "n_steps", "win_first", "sample_every", "collide")

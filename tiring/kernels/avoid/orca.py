@@ -1,0 +1,126 @@
+"""ORCA (SPEC 4 `orca`): RVO2's `Agent::computeNewVelocity`, agent neighbours only, in Taichi.
+
+For agent i with neighbours N_i (|p_i - p_j| <= l_r), in RVO2's order (ascending squared
+distance, ties by ascending index), one ORCA half-plane per neighbour:
+  combined_radius = D_s = 2.1 r (each agent's radius D_s / 2), time_horizon = c_r seconds,
+  the simulator's dt as RVO2's time step (used when two agents already overlap).
+Then linear program 2 inside the disc of radius max_speed = v_0, aiming at the preferred
+velocity pref_velocity = v_i + dt u*_i, and linear program 3 when 2 is infeasible
+(`sw.lp3[s] += 1` per such agent-step). The result v_safe gives F = (v_safe - v_i) / dt, and the
+engine clips it to a_max afterwards.
+
+Units: positions length, velocities length/s, F length/s^2. Scratch (one swarm per thread):
+`sw.orca_order[s, :]`, `sw.orca_dist2[s, :]` ([S, K]) hold the sorted neighbours,
+`sw.lines[s, :]` and `sw.proj_lines[s, :]` ([S, L], L = K + 4 >= K) the half-planes.
+
+One deviation: where RVO2 divides by zero (two overlapping agents whose relative velocity equals
+relative_position / dt exactly, which includes coincident agents at equal velocity), unit_w is
+taken pointing from j to i, or along +x for the lower index (-x for the higher) when they coincide,
+as the `potential` method does; RVO2 would return NaN.
+"""
+import taichi as ti
+
+from ..common import vec2
+from ..halfplane import (det, check_capacity, store_line, linear_program2, linear_program3)
+
+NEEDS_NEIGHBOURS = True
+
+
+@ti.func
+def sort_neighbours(sw: ti.template(), s, i, count):
+    """Insertion sort of agent i's neighbours by ascending squared distance (stable, as RVO2's
+    `insertAgentNeighbor`) into `sw.orca_order[s, :count]`, `sw.orca_dist2[s, :count]`."""
+    p = sw.pos[s, i]
+    for k in range(count):
+        j = sw.nbr[s, i, k]
+        dp = p - sw.pos[s, j]
+        dist_sq = dp.dot(dp)
+        m = k
+        while m > 0:
+            if dist_sq < sw.orca_dist2[s, m - 1]:
+                sw.orca_dist2[s, m] = sw.orca_dist2[s, m - 1]
+                sw.orca_order[s, m] = sw.orca_order[s, m - 1]
+                m -= 1
+            else:
+                break
+        sw.orca_dist2[s, m] = dist_sq
+        sw.orca_order[s, m] = j
+
+
+@ti.func
+def orca_line(sw: ti.template(), s, i, j, combined_radius, inv_time_horizon, inv_time_step):
+    """Agent i's ORCA half-plane for neighbour j, as (point, direction) vec2s."""
+    position = sw.pos[s, i]
+    velocity = sw.vel[s, i]
+    relative_position = sw.pos[s, j] - position
+    relative_velocity = velocity - sw.vel[s, j]
+    dist_sq = relative_position.dot(relative_position)
+    combined_radius_sq = combined_radius * combined_radius
+    direction = vec2(0.0, 0.0)
+    u = vec2(0.0, 0.0)
+    if dist_sq > combined_radius_sq:
+        # no collision: w runs from the cut-off circle's centre to the relative velocity
+        w = relative_velocity - inv_time_horizon * relative_position
+        w_length_sq = w.dot(w)
+        dot_product = w.dot(relative_position)
+        if dot_product < 0.0 and dot_product * dot_product > combined_radius_sq * w_length_sq:
+            # project on the cut-off circle
+            w_length = ti.sqrt(w_length_sq)
+            unit_w = w / w_length
+            direction = vec2(unit_w[1], -unit_w[0])
+            u = (combined_radius * inv_time_horizon - w_length) * unit_w
+        else:
+            leg = ti.sqrt(dist_sq - combined_radius_sq)
+            rx, ry = relative_position[0], relative_position[1]
+            if det(relative_position, w) > 0.0:
+                # project on the left leg
+                direction = vec2(rx * leg - ry * combined_radius,
+                                 rx * combined_radius + ry * leg) / dist_sq
+            else:
+                # project on the right leg
+                direction = -vec2(rx * leg + ry * combined_radius,
+                                  -rx * combined_radius + ry * leg) / dist_sq
+            u = relative_velocity.dot(direction) * direction - relative_velocity
+    else:
+        # collision: project on the cut-off circle of time dt
+        w = relative_velocity - inv_time_step * relative_position
+        w_length = ti.sqrt(w.dot(w))
+        unit_w = vec2(0.0, 0.0)
+        if w_length > 0.0:
+            unit_w = w / w_length
+        elif dist_sq > 0.0:
+            # degenerate w = 0 (RVO2 divides by zero): push i away from j
+            unit_w = -relative_position / ti.sqrt(dist_sq)
+        else:
+            # degenerate, coincident agents: +x for the lower index, -x for the higher
+            unit_w = vec2(1.0 if i < j else -1.0, 0.0)
+        direction = vec2(unit_w[1], -unit_w[0])
+        u = (combined_radius * inv_time_step - w_length) * unit_w
+    return velocity + 0.5 * u, direction
+
+
+@ti.func
+def avoid(sw: ti.template(), s, i, u_star):
+    """F = (v_safe - v_i) / dt with v_safe from ORCA's linear programs (length/s^2)."""
+    check_capacity(sw.lines, sw.K)
+    check_capacity(sw.proj_lines, sw.K)
+    count = sw.nbr_count[s, i]
+    dt = sw.dt[s]
+    velocity = sw.vel[s, i]
+    pref_velocity = velocity + dt * u_star
+    max_speed = sw.v0[s]
+    combined_radius = 2.1 * sw.radius[s]
+    inv_time_horizon = 1.0 / sw.caut[s]
+    inv_time_step = 1.0 / dt
+    sort_neighbours(sw, s, i, count)
+    for k in range(count):
+        point, direction = orca_line(sw, s, i, sw.orca_order[s, k], combined_radius,
+                                     inv_time_horizon, inv_time_step)
+        store_line(sw.lines, s, k, point, direction)
+    new_velocity, line_fail = linear_program2(sw.lines, s, count, max_speed, pref_velocity, False)
+    if line_fail < count:
+        # linear program 2 is infeasible: minimise the largest violation
+        new_velocity = linear_program3(sw.lines, sw.proj_lines, s, count, line_fail, max_speed,
+                                       new_velocity)
+        sw.lp3[s] += 1
+    return (new_velocity - velocity) * inv_time_step
