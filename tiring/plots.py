@@ -1,0 +1,562 @@
+"""The paper's result figures (3 to 7) drawn from a sweep store or a tune store.
+
+Plotting reads the store only: it never imports Taichi or ``tiring.engine``, and it draws on
+matplotlib ``Figure`` objects with the Agg canvas (no pyplot, no interactive backend).
+
+Figures (``FIGURES``):
+
+- ``cloud``   Figure 3: mean lambda over (r, c_r, l_r) as a 3-D point cloud per algorithm; points with
+              lambda < 0.25 are left out (``threshold=``).
+- ``best``    Figure 4: for every (r, l_r) cell the best mean lambda over c_r (top row) and the c_r
+              that gives it (bottom row, ``argmax=False`` drops it).
+- ``lines``   Figure 5: the Figure 4 values averaged over l_r, against r, one line per algorithm; the
+              band is +- the seed standard deviation at the best c_r, averaged over l_r.
+- ``tuning``  Figure 6: mean lambda against c_r and l_r at one radius (the grid radius nearest 0.08
+              unless ``radius=`` says otherwise).
+- ``scaling`` Figure 7: mean lambda against N and c_r at one (r, l_r) (nearest 0.15 and 1.0 unless
+              ``radius=`` / ``sensing=`` say otherwise).
+
+``best`` and ``lines`` also accept a tune store (variables ``best_lam``, ``best_lam_std``,
+``best_cautiousness``); the store kind is detected from its variables. Lambda uses one colour scale
+(viridis over [0, 1]) in every figure. Cells whose ``done`` flag is not set, or whose values are NaN,
+are drawn as missing (grey) and left out of averages.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+import warnings
+
+import numpy as np
+
+from .errors import ConfigError
+
+LAM_CMAP = "viridis"
+LAM_NORM = (0.0, 1.0)
+MISSING = "0.82"  # colour of cells not yet computed
+ORDER = ("cbc", "orca", "potential", "gyro", "none")  # the paper's panel order
+NAMES = {"cbc": "CBC", "orca": "ORCA", "potential": "Potential", "gyro": "Gyro", "none": "None"}
+CAUT_MEANING = {"cbc": "barrier factor", "orca": "time horizon, s", "potential": "force multiplier",
+                "gyro": "force multiplier", "none": "unused"}
+LOG_CAUT = {"cbc", "orca"}
+LAM_LABEL = r"ring quality $\lambda$"
+
+
+# ----------------------------------------------------------------------------------------------
+# reading the store
+
+def open_store(store):
+    """An ``xarray.Dataset`` from a store path (or the Dataset itself); lazy, no dask needed."""
+    import xarray as xr
+
+    if isinstance(store, xr.Dataset):
+        return store
+    path = Path(store)
+    if not path.exists():
+        raise ConfigError(f"store: {store} does not exist")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return xr.open_zarr(path, chunks=None, consolidated=None)
+    except Exception as e:  # noqa: BLE001 - any failure to read means it is not a usable store
+        raise ConfigError(f"store: {store} cannot be read as a zarr store ({type(e).__name__}: {e})") from None
+
+
+def store_kind(ds) -> str:
+    """'sweep' (per-seed metrics with caut_index and seed) or 'tune' (best c_r per cell)."""
+    if "lam" in ds.data_vars:
+        return "sweep"
+    if "best_lam" in ds.data_vars:
+        return "tune"
+    raise ConfigError("store: neither a sweep store (variable 'lam') nor a tune store (variable "
+                      f"'best_lam'); variables are {sorted(ds.data_vars)}")
+
+
+def _algorithms(ds) -> list[str]:
+    names = [str(a) for a in ds["algorithm"].values]
+    return sorted(names, key=lambda a: (ORDER.index(a) if a in ORDER else len(ORDER), a))
+
+
+def _done(ds, **sel) -> np.ndarray | None:
+    """The ``done`` flags as bool (after ``sel``), or None when the store has none."""
+    if "done" not in ds.variables:
+        return None
+    d = ds["done"]
+    if sel:
+        d = d.sel(**sel)
+    return np.asarray(d.values).astype(bool)
+
+
+def _nearest(values, target: float) -> int:
+    values = np.asarray(values, dtype=float)
+    return int(np.argmin(np.abs(values - target)))
+
+
+def _pick_n(ds, n_agents) -> int:
+    ns = [int(n) for n in ds["n_agents"].values]
+    if n_agents is None:
+        return 20 if 20 in ns else ns[0]
+    if int(n_agents) not in ns:
+        raise ConfigError(f"n_agents: {n_agents} is not in the store (it has {ns})")
+    return int(n_agents)
+
+
+def _caut(ds, alg: str) -> np.ndarray:
+    c = ds["cautiousness"]
+    if "algorithm" in c.dims:
+        c = c.sel(algorithm=alg)
+    return np.asarray(c.values, dtype=float)
+
+
+def _method_range(alg: str):
+    """(min, max) of c_r for a method from the registry, or None."""
+    try:
+        from .registry import METHODS
+    except Exception:  # noqa: BLE001
+        return None
+    m = METHODS.get(alg)
+    if m is None or not np.isfinite(m.caut_min) or not np.isfinite(m.caut_max):
+        return None
+    return m.caut_min, m.caut_max
+
+
+def _is_log(alg: str) -> bool:
+    if alg in LOG_CAUT:
+        return True
+    try:
+        from .registry import METHODS
+
+        if alg in METHODS:
+            return METHODS[alg].caut_scale == "log"
+    except Exception:  # noqa: BLE001
+        pass
+    return False
+
+
+def _quiet():
+    """Silence numpy's all-NaN warnings (missing cells are expected in partial stores)."""
+    ctx = warnings.catch_warnings()
+    ctx.__enter__()
+    warnings.simplefilter("ignore", category=RuntimeWarning)
+    return ctx
+
+
+def _lam_sweep(ds, alg: str, n: int) -> np.ndarray:
+    """Per-seed lambda [R, L, C, Z] for one algorithm and N, NaN where the cell is not done."""
+    lam = ds["lam"].sel(algorithm=alg, n_agents=n).transpose("radius", "sensing", "caut_index", "seed")
+    a = np.array(lam.values, dtype=float)
+    done = _done(ds, algorithm=alg, n_agents=n)
+    if done is not None:
+        d = ds["done"].sel(algorithm=alg, n_agents=n).transpose("radius", "sensing")
+        a[~np.asarray(d.values).astype(bool)] = np.nan
+    return a
+
+
+def seed_mean(ds, alg: str, n: int) -> np.ndarray:
+    """Mean lambda over seeds [R, L, C] (NaN where missing)."""
+    ctx = _quiet()
+    try:
+        return np.nanmean(_lam_sweep(ds, alg, n), axis=-1)
+    finally:
+        ctx.__exit__(None, None, None)
+
+
+def best_over_cautiousness(store, *, n_agents=None):
+    """The Figure 4 quantities for every algorithm: an ``xarray.Dataset`` over
+    [algorithm, radius, sensing] with ``best_lam`` (max over c_r of the seed-mean lambda),
+    ``best_cautiousness`` (the c_r that gives it) and ``best_lam_std`` (seed standard deviation of
+    lambda at that c_r). From a tune store these are its own variables. NaN where missing.
+    """
+    import xarray as xr
+
+    ds = open_store(store)
+    kind = store_kind(ds)
+    n = _pick_n(ds, n_agents)
+    algs = _algorithms(ds)
+    radius = np.asarray(ds["radius"].values, dtype=float)
+    sensing = np.asarray(ds["sensing"].values, dtype=float)
+    R, L = len(radius), len(sensing)
+    best = np.full((len(algs), R, L), np.nan)
+    arg = np.full_like(best, np.nan)
+    std = np.full_like(best, np.nan)
+    ctx = _quiet()
+    try:
+        for k, alg in enumerate(algs):
+            if kind == "tune":
+                sel = dict(algorithm=alg, n_agents=n)
+                for name, dst in (("best_lam", best), ("best_cautiousness", arg), ("best_lam_std", std)):
+                    if name in ds.data_vars:
+                        dst[k] = np.asarray(ds[name].sel(**sel).transpose("radius", "sensing").values, float)
+                done = _done(ds, **sel)
+                if done is not None:
+                    d = np.asarray(ds["done"].sel(**sel).transpose("radius", "sensing").values).astype(bool)
+                    for dst in (best, arg, std):
+                        dst[k][~d] = np.nan
+                continue
+            per_seed = _lam_sweep(ds, alg, n)  # [R, L, C, Z]
+            mean = np.nanmean(per_seed, axis=-1)  # [R, L, C]
+            have = np.isfinite(mean).any(axis=-1)
+            idx = np.argmax(np.where(np.isfinite(mean), mean, -np.inf), axis=-1)  # [R, L]
+            caut = _caut(ds, alg)
+            b = np.take_along_axis(mean, idx[..., None], axis=-1)[..., 0]
+            s = np.nanstd(np.take_along_axis(per_seed, idx[..., None, None], axis=2)[:, :, 0, :], axis=-1)
+            best[k] = np.where(have, b, np.nan)
+            arg[k] = np.where(have, caut[idx], np.nan)
+            std[k] = np.where(have, s, np.nan)
+    finally:
+        ctx.__exit__(None, None, None)
+    coords = {"algorithm": algs, "radius": radius, "sensing": sensing}
+    dims = ("algorithm", "radius", "sensing")
+    return xr.Dataset({"best_lam": (dims, best), "best_cautiousness": (dims, arg),
+                       "best_lam_std": (dims, std)}, coords=coords, attrs={"n_agents": n})
+
+
+# ----------------------------------------------------------------------------------------------
+# drawing helpers
+
+def _figure(width, height):
+    from matplotlib.figure import Figure
+
+    return Figure(figsize=(width, height), layout="constrained")
+
+
+def _length_units(ds, name) -> str:
+    u = str(ds[name].attrs.get("units", "length")) if name in ds.variables else "length"
+    return "length units" if u == "length" else u
+
+
+def _r_label(ds):
+    return rf"agent radius $r$ [{_length_units(ds, 'radius')}]"
+
+
+def _l_label(ds):
+    return rf"sensing radius $\ell_r$ [{_length_units(ds, 'sensing')}]"
+
+
+def _c_label(alg):
+    return rf"cautiousness $c_r$ [{CAUT_MEANING.get(alg, '')}]"
+
+
+def _edges(values, log=False) -> np.ndarray:
+    """Cell edges around sorted centres (geometric midpoints when ``log``)."""
+    v = np.asarray(values, dtype=float)
+    if log:
+        v = np.log10(v)
+    if len(v) == 1:
+        half = 0.5 * (abs(v[0]) if v[0] != 0 else 1.0) * (0.2 if log else 0.1) or 0.05
+        e = np.array([v[0] - half, v[0] + half])
+    else:
+        mid = 0.5 * (v[1:] + v[:-1])
+        e = np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
+    return 10.0 ** e if log else e
+
+
+def _lam_norm():
+    from matplotlib.colors import Normalize
+
+    return Normalize(*LAM_NORM)
+
+
+def _heat(ax, x, y, z, *, xlog=False, ylog=False, cmap=LAM_CMAP, norm=None):
+    """pcolormesh of z [len(y), len(x)] with NaN cells drawn grey."""
+    z = np.ma.masked_invalid(np.asarray(z, dtype=float))
+    ax.set_facecolor(MISSING)
+    m = ax.pcolormesh(_edges(x, xlog), _edges(y, ylog), z, cmap=cmap, norm=norm or _lam_norm(),
+                      shading="flat")
+    if xlog:
+        ax.set_xscale("log")
+    if ylog:
+        ax.set_yscale("log")
+    return m
+
+
+def _missing_note(n_missing, n_total) -> str:
+    """A suptitle suffix for partial stores."""
+    return f"\ngrey: not computed yet ({n_missing} of {n_total} cells)" if n_missing else ""
+
+
+def _save(fig, out: Path) -> str:
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=fig.dpi)
+    return str(out)
+
+
+# ----------------------------------------------------------------------------------------------
+# the figures
+
+def fig_cloud(ds, *, n_agents=None, threshold=0.25, **_):
+    """Figure 3: lambda over r x c_r x l_r, one 3-D point cloud per algorithm."""
+    import mpl_toolkits.mplot3d  # noqa: F401  (registers the 3-D projection)
+
+    _need(ds, "cloud")
+    n = _pick_n(ds, n_agents)
+    algs = _algorithms(ds)
+    radius = np.asarray(ds["radius"].values, float)
+    sensing = np.asarray(ds["sensing"].values, float)
+    cols = 2 if len(algs) in (3, 4) else len(algs)
+    rows = -(-len(algs) // cols)
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(5.0 * cols + 1.2, 4.6 * rows + 0.5))
+    fig.dpi = 110
+    fig.subplots_adjust(left=0.0, right=0.88, bottom=0.02, top=0.9, wspace=0.05, hspace=0.12)
+    norm = _lam_norm()
+    mappable = None
+    for k, alg in enumerate(algs):
+        ax = fig.add_subplot(rows, cols, k + 1, projection="3d")
+        ax.set_box_aspect(None, zoom=0.85)
+        mean = seed_mean(ds, alg, n)  # [R, L, C]
+        caut = _caut(ds, alg)
+        log = _is_log(alg)
+        cvals = np.log10(caut) if log else caut
+        rr, ll, cc = np.meshgrid(radius, sensing, cvals, indexing="ij")
+        keep = np.isfinite(mean) & (mean >= threshold)
+        done = int(np.isfinite(mean).any(axis=-1).sum())
+        mappable = ax.scatter(rr[keep], cc[keep], ll[keep], c=mean[keep], cmap=LAM_CMAP, norm=norm,
+                              s=4 if keep.sum() > 5000 else 12, depthshade=False, linewidths=0)
+        ax.set_xlim(radius.min(), radius.max() if radius.max() > radius.min() else radius.min() + 1e-3)
+        ax.set_ylim(cvals.min(), cvals.max() if cvals.max() > cvals.min() else cvals.min() + 1e-3)
+        ax.set_zlim(sensing.min(), sensing.max() if sensing.max() > sensing.min() else sensing.min() + 1e-3)
+        ax.set_xlabel(r"$r$", labelpad=2)
+        ax.set_ylabel(r"$\log_{10} c_r$" if log else r"$c_r$", labelpad=2)
+        ax.set_zlabel(r"$\ell_r$", labelpad=2)
+        ax.tick_params(labelsize=7, pad=0)
+        title = f"{NAMES.get(alg, alg)}"
+        cells = len(radius) * len(sensing)
+        if done < cells:
+            title += f"  ({done}/{cells} cells done)"
+        ax.set_title(title, fontsize=10)
+    fig.suptitle(rf"Ring quality $\lambda$ over $r$, $c_r$, $\ell_r$ (N = {n}; points with "
+                 rf"$\lambda < {threshold:g}$ omitted)" "\n"
+                 r"$r$, $\ell_r$ in length units; $c_r$: CBC barrier factor, ORCA time horizon in s, "
+                 "Potential/Gyro force multiplier", fontsize=10)
+    cax = fig.add_axes((0.9, 0.25, 0.018, 0.5))
+    fig.colorbar(mappable, cax=cax, label=LAM_LABEL)
+    return fig
+
+
+def fig_best(ds, *, n_agents=None, argmax=True, **_):
+    """Figure 4: best lambda over c_r as r x l_r heat maps (+ the argmax c_r row)."""
+    from matplotlib.colors import LogNorm, Normalize
+
+    _need(ds, "best")
+    b = best_over_cautiousness(ds, n_agents=n_agents)
+    algs = [str(a) for a in b["algorithm"].values]
+    radius, sensing = b["radius"].values, b["sensing"].values
+    rows = 2 if argmax else 1
+    fig = _figure(3.3 * len(algs) + 0.8, 3.0 * rows + 0.4)
+    fig.dpi = 110
+    axes = fig.subplots(rows, len(algs), squeeze=False, sharex=True, sharey=True)
+    m = None
+    missing = total = 0
+    for k, alg in enumerate(algs):
+        z = b["best_lam"].sel(algorithm=alg).values  # [R, L]
+        missing += int((~np.isfinite(z)).sum())
+        total += z.size
+        ax = axes[0, k]
+        m = _heat(ax, radius, sensing, z.T)
+        ax.set_title(f"{NAMES.get(alg, alg)}: best " + r"$\lambda$ over $c_r$", fontsize=9)
+        if k == 0:
+            ax.set_ylabel(_l_label(ds))
+        if argmax:
+            c = b["best_cautiousness"].sel(algorithm=alg).values
+            fin = c[np.isfinite(c)]
+            if store_kind(ds) == "sweep":
+                caut_all = _caut(ds, alg)
+                lo, hi = float(np.nanmin(caut_all)), float(np.nanmax(caut_all))
+            elif _method_range(alg) is not None:
+                lo, hi = _method_range(alg)
+            else:
+                lo, hi = (float(fin.min()), float(fin.max())) if fin.size else (0.1, 1.0)
+            log = _is_log(alg) and lo > 0
+            norm = LogNorm(lo, hi) if log else Normalize(lo, hi if hi > lo else lo + 1)
+            ax2 = axes[1, k]
+            mc = _heat(ax2, radius, sensing, c.T, cmap="plasma", norm=norm)
+            ax2.set_title(f"{NAMES.get(alg, alg)}: best " + r"$c_r$", fontsize=9)
+            fig.colorbar(mc, ax=ax2, label=_c_label(alg), shrink=0.9)
+            ax2.set_xlabel(_r_label(ds))
+            if k == 0:
+                ax2.set_ylabel(_l_label(ds))
+        else:
+            ax.set_xlabel(_r_label(ds))
+    fig.colorbar(m, ax=axes[0, :].tolist(), label=LAM_LABEL, shrink=0.9)
+    src = "tune store" if store_kind(ds) == "tune" else "sweep store, mean over seeds"
+    fig.suptitle(rf"Best ring quality over cautiousness $c_r$ (N = {int(b.attrs['n_agents'])}, {src})"
+                 + _missing_note(missing, total), fontsize=10)
+    return fig
+
+
+def fig_lines(ds, *, n_agents=None, **_):
+    """Figure 5: best-over-c_r lambda averaged over l_r, against r, one line per algorithm."""
+    _need(ds, "lines")
+    b = best_over_cautiousness(ds, n_agents=n_agents)
+    radius = b["radius"].values
+    fig = _figure(6.0, 4.2)
+    fig.dpi = 110
+    ax = fig.add_subplot()
+    colours = {"cbc": "C0", "orca": "C1", "potential": "C2", "gyro": "C3", "none": "C7"}
+    ctx = _quiet()
+    try:
+        for alg in [str(a) for a in b["algorithm"].values]:
+            z = b["best_lam"].sel(algorithm=alg).values  # [R, L]
+            s = b["best_lam_std"].sel(algorithm=alg).values
+            mean = np.nanmean(z, axis=1)
+            spread = np.nanmean(s, axis=1)
+            if not np.isfinite(mean).any():
+                continue
+            col = colours.get(alg)
+            ax.plot(radius, mean, "-o", ms=3, color=col, label=NAMES.get(alg, alg))
+            if np.isfinite(spread).any():
+                ax.fill_between(radius, mean - spread, mean + spread, color=col, alpha=0.2, lw=0)
+    finally:
+        ctx.__exit__(None, None, None)
+    ax.set_xlabel(_r_label(ds))
+    ax.set_ylabel(r"best $\lambda$ over $c_r$, mean over $\ell_r$")
+    ax.set_ylim(0, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(frameon=False)
+    ax.set_title(rf"Ring quality against agent size (N = {int(b.attrs['n_agents'])}; band: $\pm$ seed "
+                 r"std at the best $c_r$)", fontsize=9)
+    return fig
+
+
+def fig_tuning(ds, *, radius=None, n_agents=None, **_):
+    """Figure 6: lambda against c_r and l_r at the grid radius nearest ``radius`` (default 0.08)."""
+    _need(ds, "tuning")
+    n = _pick_n(ds, n_agents)
+    radii = np.asarray(ds["radius"].values, float)
+    target = 0.08 if radius is None else float(radius)
+    ri = _nearest(radii, target)
+    sensing = np.asarray(ds["sensing"].values, float)
+    algs = _algorithms(ds)
+    fig = _figure(3.4 * len(algs) + 0.8, 3.4)
+    fig.dpi = 110
+    axes = fig.subplots(1, len(algs), squeeze=False, sharey=True)[0]
+    m = None
+    missing = total = 0
+    for k, alg in enumerate(algs):
+        mean = seed_mean(ds, alg, n)[ri]  # [L, C]
+        missing += int((~np.isfinite(mean).any(axis=1)).sum())
+        total += mean.shape[0]
+        caut = _caut(ds, alg)
+        log = _is_log(alg) and caut.min() > 0
+        m = _heat(axes[k], caut, sensing, mean, xlog=log)
+        axes[k].set_xlabel(_c_label(alg))
+        axes[k].set_title(NAMES.get(alg, alg), fontsize=10)
+    axes[0].set_ylabel(_l_label(ds))
+    fig.colorbar(m, ax=axes.tolist(), label=LAM_LABEL, shrink=0.9)
+    fig.suptitle(rf"How $c_r$ and $\ell_r$ affect $\lambda$ at $r = {radii[ri]:.4g}$ "
+                 rf"(grid radius nearest {target:g}; N = {n}; mean over seeds)"
+                 + _missing_note(missing, total), fontsize=10)
+    return fig
+
+
+def fig_scaling(ds, *, radius=None, sensing=None, **_):
+    """Figure 7: lambda against N and c_r at (r, l_r) nearest (0.15, 1.0)."""
+    _need(ds, "scaling")
+    radii = np.asarray(ds["radius"].values, float)
+    sens = np.asarray(ds["sensing"].values, float)
+    ri = _nearest(radii, 0.15 if radius is None else float(radius))
+    li = _nearest(sens, 1.0 if sensing is None else float(sensing))
+    ns = np.asarray(ds["n_agents"].values, int)
+    algs = []
+    for alg in _algorithms(ds):
+        lam = ds["lam"].sel(algorithm=alg).isel(radius=ri, sensing=li)
+        if np.isfinite(np.asarray(lam.values, float)).any() or alg in ("cbc", "orca"):
+            algs.append(alg)
+    algs = algs or _algorithms(ds)
+    fig = _figure(3.8 * len(algs) + 0.8, 3.6)
+    fig.dpi = 110
+    axes = fig.subplots(1, len(algs), squeeze=False, sharey=True)[0]
+    m = None
+    missing = total = 0
+    ctx = _quiet()
+    try:
+        for k, alg in enumerate(algs):
+            lam = ds["lam"].sel(algorithm=alg).isel(radius=ri, sensing=li)
+            a = np.array(lam.transpose("n_agents", "caut_index", "seed").values, dtype=float)
+            if "done" in ds.variables:
+                d = np.asarray(ds["done"].sel(algorithm=alg).isel(radius=ri, sensing=li)
+                               .transpose("n_agents").values).astype(bool)
+                a[~d] = np.nan
+            mean = np.nanmean(a, axis=-1)  # [M, C]
+            missing += int((~np.isfinite(mean).any(axis=1)).sum())
+            total += mean.shape[0]
+            caut = _caut(ds, alg)
+            log = _is_log(alg) and caut.min() > 0
+            m = _heat(axes[k], caut, ns, mean, xlog=log)
+            axes[k].set_xlabel(_c_label(alg))
+            axes[k].set_title(NAMES.get(alg, alg), fontsize=10)
+    finally:
+        ctx.__exit__(None, None, None)
+    axes[0].set_ylabel(r"number of agents $N$")
+    fig.colorbar(m, ax=axes.tolist(), label=LAM_LABEL, shrink=0.9)
+    fig.suptitle(rf"Effect of $N$ and $c_r$ on $\lambda$ at $r = {radii[ri]:.4g}$, "
+                 rf"$\ell_r = {sens[li]:.4g}$ (mean over seeds)"
+                 + _missing_note(missing, total), fontsize=10)
+    return fig
+
+
+FIGURES = {
+    "cloud": fig_cloud,
+    "best": fig_best,
+    "lines": fig_lines,
+    "tuning": fig_tuning,
+    "scaling": fig_scaling,
+}
+
+
+def supports(store, name: str) -> tuple[bool, str]:
+    """Whether figure ``name`` can be drawn from this store, and if not, why."""
+    ds = open_store(store)
+    kind = store_kind(ds)
+    size = {d: ds.sizes.get(d, 1) for d in ("radius", "sensing", "caut_index", "n_agents")}
+    need = {
+        "cloud": ("sweep", ("radius", "sensing", "caut_index")),
+        "best": (None, ("radius", "sensing")),
+        "lines": (None, ("radius",)),
+        "tuning": ("sweep", ("sensing", "caut_index")),
+        "scaling": ("sweep", ("n_agents", "caut_index")),
+    }
+    if name not in need:
+        raise ConfigError(f"figure: unknown value {name!r}; allowed: {', '.join(FIGURES)}, all")
+    want_kind, dims = need[name]
+    if want_kind is not None and kind != want_kind:
+        return False, f"the {name} figure needs a sweep store (this is a {kind} store)"
+    if name == "best":
+        if size["radius"] < 2 and size["sensing"] < 2:
+            return False, "the best figure needs several radius or sensing values"
+        return True, ""
+    short = [d for d in dims if size[d] < 2]
+    if short:
+        return False, f"the {name} figure needs at least 2 values of {', '.join(short)}"
+    return True, ""
+
+
+def _need(ds, name):
+    ok, why = supports(ds, name)
+    if not ok:
+        raise ConfigError(f"figure: {why}")
+
+
+def plot(store_path, figure: str, out, **opts) -> list[str]:
+    """Draw ``figure`` (a ``FIGURES`` name or ``all``) from the store into ``out``.
+
+    ``out`` is a file (its suffix picks the format: .png, .pdf, .svg) or, for ``all`` or an ``out``
+    with no suffix, a directory that receives ``<name>.png``. ``all`` writes every figure the store
+    supports. Options: ``radius`` (tuning, scaling), ``sensing`` (scaling), ``n_agents``,
+    ``threshold`` (cloud), ``argmax`` (best). None values are ignored. Returns the paths written.
+    """
+    opts = {k: v for k, v in opts.items() if v is not None}
+    ds = open_store(store_path)
+    store_kind(ds)
+    out = Path(out)
+    if figure == "all":
+        names = [n for n in FIGURES if supports(ds, n)[0]]
+        if not names:
+            raise ConfigError(f"store: {store_path} supports none of the figures")
+        return [_save(FIGURES[n](ds, **opts), out / f"{n}.png") for n in names]
+    if figure not in FIGURES:
+        raise ConfigError(f"figure: unknown value {figure!r}; allowed: {', '.join(FIGURES)}, all")
+    if out.suffix == "" or out.is_dir():
+        out = out / f"{figure}.png"
+    return [_save(FIGURES[figure](ds, **opts), out)]
