@@ -1,0 +1,100 @@
+"""Every bad input gets a ConfigError in Python and exit code 2 with one line on the command line."""
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import tiring
+from tiring import ConfigError, Params
+
+BAD_PARAMS = [
+    (dict(radius=-0.1), "radius"),
+    (dict(sensing=-1.0), "sensing"),
+    (dict(window=-5.0), "window"),
+    (dict(window=20000.0, t_end=1000.0), "window"),
+    (dict(n_agents=1), "n_agents"),
+    (dict(n_agents=2.5), "n_agents"),
+    (dict(algorithm="teleport"), "algorithm"),
+    (dict(algorithm="potential", cautiousness=1.5), "cautiousness"),
+    (dict(algorithm="orca", cautiousness=0.01), "cautiousness"),
+    (dict(algorithm="cbc", cautiousness=1e6), "cautiousness"),
+    (dict(radius=math.nan), "radius"),
+    (dict(alpha=math.inf), "alpha"),
+    (dict(t_end=-1.0), "t_end"),
+    (dict(dt=0.0), "dt"),
+    (dict(v0=0.0), "v0"),
+    (dict(neighbours="kdtree"), "neighbours"),
+]
+
+
+@pytest.mark.parametrize("kwargs,field", BAD_PARAMS)
+def test_params_reject(kwargs, field):
+    with pytest.raises(ConfigError, match=field):
+        Params(**kwargs)
+    assert issubclass(ConfigError, ValueError)
+
+
+def test_bad_initial_arrays_and_seeds():
+    p = Params(t_end=1.0, window=0.5)
+    with pytest.raises(ConfigError, match="initial_positions"):
+        tiring.simulate(p, [0, 1], initial_positions=np.zeros((2, 19, 2)))
+    bad = np.zeros((1, 20, 2))
+    bad[0, 3, 1] = np.nan
+    with pytest.raises(ConfigError, match="initial_velocities"):
+        tiring.simulate(p, [0], initial_velocities=bad)
+    with pytest.raises(ConfigError, match="seeds"):
+        tiring.simulate(p, [])
+    with pytest.raises(ConfigError, match="seeds"):
+        tiring.simulate(p, ["a"])
+    with pytest.raises(ConfigError, match="arch"):
+        tiring.simulate(p, [0], arch="tpu")
+    with pytest.raises(ConfigError, match="precision"):
+        tiring.simulate(p, [0], precision="f16")
+    with pytest.raises(ConfigError, match="record_every"):
+        tiring.simulate(p, [0], record_every=0)
+
+
+CLI_BAD = [
+    (["run", "--radius", "-1"], "radius"),
+    (["run", "--sensing", "-0.5"], "sensing"),
+    (["run", "--window", "-1"], "window"),
+    (["run", "--t-end", "100", "--window", "200"], "window"),
+    (["run", "--n-agents", "1"], "n_agents"),
+    (["run", "--algorithm", "teleport"], "algorithm"),
+    (["run", "--algorithm", "gyro", "--cautiousness", "2"], "cautiousness"),
+    (["run", "--radius", "nan"], "radius"),
+    (["run", "--radius", "abc"], "radius"),
+    (["run", "--seeds", "8:2"], "seeds"),
+    (["run", "--seeds", "1,x"], "seeds"),
+    (["run", "--arch", "tpu"], "arch"),
+    (["run", "--no-such-option"], "no-such-option"),
+]
+
+
+def _cli(args):
+    return subprocess.run([sys.executable, "-m", "tiring.cli", *args], capture_output=True, text=True,
+                          timeout=120)
+
+
+@pytest.mark.parametrize("args,field", CLI_BAD)
+def test_cli_bad_input_exit_2_one_line(args, field):
+    proc = _cli(args)
+    assert proc.returncode == 2, proc.stderr
+    lines = [l for l in proc.stderr.splitlines() if l.strip()]
+    assert len(lines) == 1, proc.stderr
+    assert field in lines[0]
+    assert "Traceback" not in proc.stderr
+    assert proc.stdout == ""
+
+
+def test_cli_run_json():
+    import json
+
+    proc = _cli(["run", "--t-end", "20", "--window", "5", "--seeds", "0,2", "--json"])
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads(proc.stdout)
+    assert data["seeds"] == [0, 2]
+    assert len(data["lam"]) == 2 and all(0 <= x <= 1 for x in data["lam"])
+    assert data["delay_steps"] == 167

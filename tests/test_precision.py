@@ -1,0 +1,27 @@
+"""f32 against f64: mean lambda over 16 seeds at a collision-prone setting (README "Precision")."""
+import numpy as np
+import pytest
+
+import tiring
+from tiring import Params, registry
+
+SETTINGS = {
+    "none": dict(radius=0.05),
+    "potential": dict(radius=0.1, sensing=0.5, cautiousness=0.2),
+    "gyro": dict(radius=0.1, sensing=0.5, cautiousness=0.3),
+    "orca": dict(radius=0.1, sensing=0.5, cautiousness=2.0),
+    "cbc": dict(radius=0.1, sensing=1.0, cautiousness=1.0),
+}
+
+
+@pytest.mark.parametrize("algorithm", list(SETTINGS))
+def test_f32_close_to_f64(algorithm):
+    if algorithm not in registry.available():
+        pytest.skip(f"{algorithm} kernel not built")
+    p = Params(algorithm=algorithm, t_end=1000.0, window=400.0, **SETTINGS[algorithm])
+    lam = {}
+    for precision in ("f64", "f32"):
+        res = tiring.simulate(p, range(16), precision=precision)
+        assert np.all(np.isfinite(res.lam))
+        lam[precision] = res.lam.mean()
+    assert abs(lam["f64"] - lam["f32"]) < 0.02, lam
