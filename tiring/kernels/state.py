@@ -71,6 +71,13 @@ class SwarmState:
         self.grid_inv = ti.field(float, shape=S)
         for name in ("grid_gx", "grid_gy", "grid_direct", "grid_tag"):
             setattr(self, name, ti.field(ti.i32, shape=S))
+        # CBC (issue 5, tiring/kernels/avoid/cbc.py, tiring/cbc_osqp.py): cbc_flag [S, N] i32 each
+        # agent's outcome in the last step (0 QP solved in kernel, 1 left to the OSQP stage, 2 brake),
+        # cbc_hold [S] i32 (1: the swarm stopped before moving, waiting for the OSQP stage),
+        # cbc_tol [S] float the check tolerance relative to a_max (< 0 sends every QP to OSQP)
+        self.cbc_flag = ti.field(ti.i32, shape=(S, N))
+        self.cbc_hold = ti.field(ti.i32, shape=S)
+        self.cbc_tol = ti.field(float, shape=S)
 
     PER_SWARM_FLOAT = ("radius", "sensing", "caut", "dt", "alpha", "beta", "v0", "a_max")
     PER_SWARM_INT = ("delay_steps", "n_steps", "win_first", "sample_every", "collide")
