@@ -112,6 +112,8 @@ def _load_swarm_data(sw, plist: Sequence[Params], fdt):
         getattr(sw, name).from_numpy(np.zeros(S))
     big = np.finfo(fdt).max
     sw.min_d2.from_numpy(np.full(S, big, dtype=fdt))
+    sw.scan_d.from_numpy(np.zeros(S, dtype=fdt))  # 0: scan at the first step
+    sw.travel.from_numpy(np.zeros(S, dtype=fdt))
 
 
 def validate_batch(plist: Sequence[Params]):
@@ -234,7 +236,9 @@ def _run(plist, seeds, pos0, vel0, mode, K, precision, record_every, progress):
     fat = sw.sum_phi.to_numpy() / n_samples
     tan = sw.sum_tau.to_numpy() / n_samples
     radii = np.array([p.radius for p in plist])
-    min_d = np.sqrt(sw.min_d2.to_numpy().astype(np.float64))
+    min_d2 = sw.min_d2.to_numpy()
+    min_d = np.sqrt(min_d2.astype(np.float64))
+    min_d[min_d2 >= np.finfo(fdt).max] = np.inf  # hash: no pair closer than max(l_r, 2r) seen
     min_d[radii == 0] = np.nan
     out = {
         "lam": 1.0 - np.maximum(fat, tan),

@@ -15,6 +15,7 @@ Every array has the swarm dimension first. Shapes and units:
   counters:        step, collisions, collisions_window, brakes, lp3, fallbacks, failed_step ([S] i32)
   accumulators:    sum_phi, sum_tau, sum_radius, sum_speed ([S] f64), n_samples ([S] i32),
                    min_d2 ([S] float, squared length units)
+  collision scan:  scan_d (closest pair at the last scan), travel (farthest move since) ([S] float)
   rec_pos, rec_vel: [S, R, N] vec2, recorded states of the current chunk (R = 1 when unused)
 """
 
@@ -41,7 +42,8 @@ class SwarmState:
         self.respawned = ti.field(ti.i32, shape=(S, N))
         self.rec_pos = v2.field(shape=(S, R, N))
         self.rec_vel = v2.field(shape=(S, R, N))
-        for name in ("radius", "sensing", "caut", "dt", "alpha", "beta", "v0", "a_max", "min_d2"):
+        for name in ("radius", "sensing", "caut", "dt", "alpha", "beta", "v0", "a_max", "min_d2",
+                     "scan_d", "travel"):
             setattr(self, name, ti.field(float, shape=S))
         for name in ("delay_steps", "n_steps", "win_first", "sample_every", "collide", "step",
                      "collisions", "collisions_window", "brakes", "lp3", "fallbacks", "failed_step",

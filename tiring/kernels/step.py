@@ -55,29 +55,58 @@ def lower_left(sw: ti.template(), s):
 
 
 @ti.func
-def collisions_all_pairs(sw: ti.template(), s, k):
-    """SPEC 2.5 over all pairs (i, j), i < j ascending; also tracks the smallest pair distance."""
+def closest_pair_d2(sw: ti.template(), s):
+    """The smallest squared distance over all pairs of swarm s (before any respawn of the step)."""
+    N = ti.static(sw.N)
+    best = sw.min_d2[s] * 0.0 + (1e300 if ti.static(sw.is64) else 1e38)
+    for i in range(N):
+        p = sw.pos[s, i]
+        for j in range(i + 1, N):
+            dp = p - sw.pos[s, j]
+            best = ti.min(best, dp.dot(dp))
+    return best
+
+
+@ti.func
+def respawn_ordered(sw: ti.template(), s, k):
+    """SPEC 2.5: pairs closer than 2r in (i, j) order, i < j ascending, skipping a pair when either
+    agent already respawned in this step; r_safe covers every agent as it is now."""
     N = ti.static(sw.N)
     r = sw.radius[s]
-    if r > 0:
-        limit2 = 4.0 * r * r
-        min_d2 = sw.min_d2[s]
-        r_safe = vec2(0.0, 0.0)
-        have_corner = False
-        for i in range(N):
-            sw.respawned[s, i] = 0
-        for i in range(N):
-            for j in range(i + 1, N):
+    limit2 = 4.0 * r * r
+    r_safe = lower_left(sw, s)
+    for i in range(N):
+        sw.respawned[s, i] = 0
+    for i in range(N):
+        for j in range(i + 1, N):
+            if sw.respawned[s, i] == 0 and sw.respawned[s, j] == 0:
                 dp = sw.pos[s, i] - sw.pos[s, j]
-                d2 = dp.dot(dp)
-                if sw.respawned[s, i] == 0 and sw.respawned[s, j] == 0:
-                    min_d2 = ti.min(min_d2, d2)
-                    if d2 < limit2 and sw.collide[s] != 0:
-                        if not have_corner:
-                            r_safe = lower_left(sw, s)
-                            have_corner = True
-                        r_safe = respawn_pair(sw, s, i, j, k, r_safe)
-        sw.min_d2[s] = min_d2
+                if dp.dot(dp) < limit2:
+                    r_safe = respawn_pair(sw, s, i, j, k, r_safe)
+
+
+@ti.func
+def collisions_all_pairs(sw: ti.template(), s, k):
+    """Collision pass over all pairs: a closest-pair scan (which also tracks the smallest distance
+    seen), and the exact ordered respawn pass only when some pair is closer than 2r.
+
+    The scan is skipped while it provably cannot change anything: no pair was closer than
+    ``scan_d`` at the last scan and, since then, agents moved at most ``travel`` each, so every pair
+    is at least scan_d - 2 travel apart; while that bound stays above both 2r and the smallest
+    distance seen, there is no collision and min_distance is unchanged (exact, not an estimate).
+    """
+    r = sw.radius[s]
+    if r > 0:
+        bound = sw.scan_d[s] - 2.0 * sw.travel[s]
+        seen = ti.sqrt(sw.min_d2[s])
+        if bound <= ti.max(2.0 * r, seen) * (1.0 + 1e-6) + 1e-12:
+            closest = closest_pair_d2(sw, s)
+            sw.min_d2[s] = ti.min(sw.min_d2[s], closest)
+            sw.scan_d[s] = ti.sqrt(closest)
+            sw.travel[s] = 0.0
+            if closest < 4.0 * r * r and sw.collide[s] != 0:
+                respawn_ordered(sw, s, k)
+                sw.scan_d[s] = 0.0  # agents jumped: scan again next step
 
 
 @ti.func
@@ -85,14 +114,17 @@ def integrate(sw: ti.template(), s, k):
     """Semi-implicit Euler: v <- v + dt u, then p <- p + dt v (SPEC 2.4)."""
     N = ti.static(sw.N)
     dt = sw.dt[s]
+    fastest2 = 0.0
     for i in range(N):
         v = sw.vel[s, i] + dt * sw.u[s, i]
         p = sw.pos[s, i] + dt * v
         sw.vel[s, i] = v
         sw.pos[s, i] = p
+        fastest2 = ti.max(fastest2, v.dot(v))
         if nonfinite(sw, p[0]) or nonfinite(sw, p[1]) or nonfinite(sw, v[0]) or nonfinite(sw, v[1]):
             if sw.failed_step[s] < 0:
                 sw.failed_step[s] = k
+    sw.travel[s] += dt * ti.sqrt(fastest2)  # the farthest any agent moved since the last scan
 
 
 @ti.func
