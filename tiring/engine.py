@@ -156,7 +156,7 @@ def run_batch(plist: Sequence[Params], seeds: Sequence[int], *, arch=None, preci
             raise ConfigError("record_every: every swarm of the batch must share dt and t_end")
         record_every = int(record_every)
     p0 = plist[0]
-    if p0.algorithm == "cbc" and p0.cbc_solver == "osqp":
+    if p0.algorithm == "cbc":  # both solvers: the in-kernel one needs the OSQP fallback stage
         from . import cbc_osqp
 
         return cbc_osqp.run_batch(plist, seeds, arch=arch, precision=precision,
@@ -308,10 +308,10 @@ def control(params: Params, positions, velocities, u_desired, *, dt=None, arch=N
     ustar = _check_initial("u_desired", u_desired, B, N)
     if dt is not None:
         params = params.replace(dt=float(dt))
-    if params.algorithm == "cbc" and params.cbc_solver == "osqp":
+    if params.algorithm == "cbc":  # both solvers: the in-kernel one needs the OSQP fallback stage
         from . import cbc_osqp
 
-        return cbc_osqp.control(params, pos, vel, ustar)
+        return cbc_osqp.control(params, pos, vel, ustar, arch=arch, precision=precision)
     arch, precision = runtime.check(arch, precision)
     runtime.ensure(arch, precision)
     is64 = precision == "f64"

@@ -1,0 +1,200 @@
+"""Control barrier certificates (SPEC 4 `cbc`): the 2-variable QP solved exactly in the kernel.
+
+For agent i and each neighbour j (dp = p_i - p_j, dv = v_i - v_j, d = |dp|, D_s = 2.1 r):
+  h = dp.dv/d + sqrt(4 a_max (d - D_s)),  and the constraint hdot >= -h^3/c_r is linear in u:
+  -dp . u <= b,  b = d h^3/c_r + |dv|^2 - (dp.dv)^2/d^2 + 2 a_max (dp.dv)/sqrt(4 a_max (d - D_s)).
+The kernel keeps it normalised, n.u <= bn with n = -dp/d and
+  bn = b/d = h^3/c_r + w^2/d + 2 a_max (dp.dv/d)/sqrt(4 a_max (d - D_s)),  w = cross(dp, dv)/d
+(|dv|^2 - (dp.dv)^2/d^2 = w^2 exactly; the cross product avoids the cancellation). h is clamped to
++-1e10 before it is cubed, so that f32 never overflows for c_r = 1e-5 (any |h| that large makes
+|bn| astronomically larger than a_max either way: the constraint is inactive or infeasible).
+
+F = argmin |u - u*|^2 subject to every n.u <= bn and |u_x|, |u_y| <= a_max; the engine applies the
+usual 2-norm clip to a_max afterwards. This is the Euclidean projection of u* onto a convex
+polygon, which RVO2's incremental linear program 2 (tiring.kernels.halfplane, direction_opt =
+False) computes exactly: the box is 4 half-planes (lines 0-3), each neighbour's constraint one
+more, and the disc |u| <= 2 a_max never binds (the box lies inside it). Two exact shortcuts:
+a constraint with bn >= sqrt(2) a_max holds on the whole box and is left out; one with
+bn < -2 a_max excludes the whole box, so the QP is infeasible.
+
+Brake (SPEC): F = -v_i when any neighbour has d <= D_s (or d - D_s underflows) or the constraints
+cannot all hold; `sw.brakes[s] += 1` per braking agent-step.
+
+Self-check and fallback. Every in-kernel answer is checked against its own lines with the
+tolerance tol = sw.cbc_tol[s] * a_max (cbc_osqp sets 1e-9 in f64, 1e-4 in f32):
+  - a solution must be feasible (every n.u - bn <= tol, box included) and satisfy KKT:
+    u* - u = sum of lambda_k n_k over the active lines (|n_k.u - bn_k| <= tol), lambda_k >= -tol,
+    residual <= tol; tried with no line, each of the first 3 active lines, and their pairs;
+  - an infeasibility must be certified with margin: the optimum u' of the lines before the one
+    that failed (f) satisfies them within tol and violates f by more than tol, and line f moved out
+    by tol has no point satisfying the earlier lines loosened by tol. Then every u violates some
+    constraint by more than tol.
+An answer that fails its check sets `sw.cbc_flag[s, i] = 1`: tiring.cbc_osqp then holds the swarm
+before it moves and finishes that agent with OSQP (counted in `sw.fallbacks[s]`). The flag is 0
+for a checked solution and 2 for a brake. With `sw.cbc_tol[s] < 0` every QP is left to OSQP.
+"""
+import taichi as ti
+
+from ..common import vec2, cross
+from ..halfplane import box_lines, check_capacity, linear_program2
+
+NEEDS_NEIGHBOURS = True
+
+FLAG_SOLVED, FLAG_OSQP, FLAG_BRAKE = 0, 1, 2
+H_CLAMP = 1e10  # |h| above this is clamped before cubing (f32 overflow guard, see above)
+
+
+@ti.func
+def normal_bound(line):
+    """(n, bn) of a stored line: the admissible side is n.u <= bn (left of the direction)."""
+    n = vec2(line[3], -line[2])
+    return n, n.dot(line.xy)
+
+
+@ti.func
+def check_solution(sw: ti.template(), s, n_lines, u, u_star, tol):
+    """True when u is feasible for lines 0 .. n_lines-1 and satisfies the KKT conditions of
+    min |u - u*|^2 within tol (absolute, acceleration units)."""
+    ok = True
+    n_active = 0
+    a0, a1, a2 = 0, 0, 0
+    for k in range(n_lines):
+        n, bn = normal_bound(sw.lines[s, k])
+        r = n.dot(u) - bn
+        if r > tol:
+            ok = False
+        if r >= -tol:
+            if n_active == 0:
+                a0 = k
+            elif n_active == 1:
+                a1 = k
+            elif n_active == 2:
+                a2 = k
+            n_active += 1
+    if ok:
+        g = u_star - u
+        stationary = g.dot(g) <= tol * tol
+        # one active line: g = lambda n, lambda >= 0
+        for m in range(ti.min(n_active, 3)):
+            if not stationary:
+                k = a0 if m == 0 else (a1 if m == 1 else a2)
+                n, bn = normal_bound(sw.lines[s, k])
+                lam = n.dot(g)
+                res = g - lam * n
+                if lam >= -tol and res.dot(res) <= tol * tol:
+                    stationary = True
+        # two active lines (a vertex): g = lambda_j n_j + lambda_k n_k, both >= 0
+        for m in range(ti.min(n_active, 3)):
+            if not stationary and n_active >= 2:
+                j = a0 if m < 2 else a1
+                k = a1 if m == 0 else a2
+                if m == 0 or n_active >= 3:
+                    nj, bj = normal_bound(sw.lines[s, j])
+                    nk, bk = normal_bound(sw.lines[s, k])
+                    dt = cross(nj, nk)
+                    if dt != 0.0:
+                        lj = cross(g, nk) / dt
+                        lk = cross(nj, g) / dt
+                        res = g - lj * nj - lk * nk
+                        if lj >= -tol and lk >= -tol and res.dot(res) <= tol * tol:
+                            stationary = True
+        ok = stationary
+    return ok
+
+
+@ti.func
+def certify_infeasible(sw: ti.template(), s, fail, u_prev, tol):
+    """True when lines 0 .. fail cannot hold together even loosened by tol (see module doc).
+
+    u_prev is linear_program2's optimum of lines 0 .. fail-1."""
+    ok = True
+    for j in range(fail):
+        n, bn = normal_bound(sw.lines[s, j])
+        if n.dot(u_prev) - bn > tol:
+            ok = False
+    line_f = sw.lines[s, fail]
+    nf, bf = normal_bound(line_f)
+    if nf.dot(u_prev) - bf <= tol:
+        ok = False
+    if ok:
+        # the loosened line f: n_f.u = bf + tol, points pf + t dir_f
+        direction = line_f.zw
+        pf = (bf + tol) * nf
+        t_lo = -1e30
+        t_hi = 1e30
+        empty = False
+        for j in range(fail):
+            n, bn = normal_bound(sw.lines[s, j])
+            c = n.dot(direction)
+            r = bn + tol - n.dot(pf)
+            if ti.abs(c) <= 1e-20:
+                if r < 0.0:
+                    empty = True
+            elif c > 0.0:
+                t_hi = ti.min(t_hi, r / c)
+            else:
+                t_lo = ti.max(t_lo, r / c)
+        ok = empty or t_lo > t_hi
+    return ok
+
+
+@ti.func
+def avoid(sw: ti.template(), s, i, u_star):
+    K = ti.static(sw.K)
+    check_capacity(sw.lines, K + 4)
+    a = sw.a_max[s]
+    tol = sw.cbc_tol[s] * a
+    d_s = 2.1 * sw.radius[s]
+    inv_c = 1.0 / sw.caut[s]
+    skip = 1.4142135623730951 * a  # bn >= skip: the half-plane contains the whole box
+    p = sw.pos[s, i]
+    v = sw.vel[s, i]
+    n_lines = box_lines(sw.lines, s, 0, a)
+    brake = False
+    count = sw.nbr_count[s, i]
+    for k in range(count):
+        j = sw.nbr[s, i, k]
+        dp = p - sw.pos[s, j]
+        dv = v - sw.vel[s, j]
+        d = ti.sqrt(dp.dot(dp))
+        g = 4.0 * a * (d - d_s)
+        if d <= d_s or g <= 0.0:
+            brake = True
+            break
+        sq = ti.sqrt(g)
+        inv_d = 1.0 / d
+        radial = dp.dot(dv) * inv_d
+        w = cross(dp, dv) * inv_d
+        h = ti.min(ti.max(radial + sq, -H_CLAMP), H_CLAMP)
+        bn = h * h * h * inv_c + w * w * inv_d + 2.0 * a * radial / sq
+        if bn < -2.0 * a:
+            brake = True  # no point of the box satisfies this constraint
+            break
+        if bn < skip:
+            n = -dp * inv_d
+            sw.lines[s, n_lines] = ti.math.vec4(bn * n[0], bn * n[1], -n[1], n[0])
+            n_lines += 1
+    out = u_star
+    flag = FLAG_SOLVED
+    if brake:
+        flag = FLAG_BRAKE
+    elif tol < 0.0:
+        flag = FLAG_OSQP
+    elif n_lines == 4:
+        # only the box: the projection is the componentwise clamp (exact, nothing to check)
+        out = ti.min(ti.max(u_star, -a), a)
+    else:
+        u, fail = linear_program2(sw.lines, s, n_lines, 2.0 * a, u_star, False)
+        out = u
+        if fail >= n_lines:
+            if not check_solution(sw, s, n_lines, u, u_star, tol):
+                flag = FLAG_OSQP
+        elif certify_infeasible(sw, s, fail, u, tol):
+            flag = FLAG_BRAKE
+        else:
+            flag = FLAG_OSQP
+    if flag == FLAG_BRAKE:
+        out = -v
+        sw.brakes[s] += 1
+    sw.cbc_flag[s, i] = flag
+    return out
