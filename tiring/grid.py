@@ -1,0 +1,518 @@
+"""Sweep grids: a TOML file (or a built-in preset) -> a validated ``Grid``.
+
+The schema is documented in docs/GRID.md. Everything is checked here, before any store exists:
+unknown keys, malformed axes, empty or non-increasing axes, values outside SPEC ranges and fixed
+parameters that ``Params`` rejects all raise ``ConfigError`` with one line naming the problem.
+
+A grid is the Cartesian product algorithm x n_agents x radius x sensing x cautiousness x seed,
+optionally restricted by ``[[select]]`` blocks to a union of sub-products of its
+(algorithm, n_agents, radius, sensing) cells. A *cell* (one algorithm, N, r and l_r with all its
+cautiousness values and seeds) is the unit of storage (one zarr chunk per metric) and of
+completion (one entry of the store's ``done`` mask). A *task* is a run of consecutive cells of one
+algorithm and N that the engine simulates in one batch.
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib.util  # noqa: F401  (registry.available uses importlib.util)
+import json
+import math
+import os
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+
+import numpy as np
+
+from . import registry
+from .errors import ConfigError
+
+GRID_FORMAT = 1  # bump when the meaning of a grid changes (it is part of the fingerprint)
+DEFAULT_TASK_SWARMS = 1024
+AXES = ("algorithms", "n_agents", "radius", "sensing", "seeds")
+TOP_KEYS = ("name", "description", "algorithms", "n_agents", "radius", "sensing", "seeds",
+            "cautiousness", "params", "select", "task_swarms")
+SELECT_KEYS = ("algorithms", "n_agents", "radius", "sensing")
+# Params fields a grid may fix ([params] and [params.<algorithm>]); the others are axes
+FIXED_PARAMS = ("alpha", "delay", "beta", "v0", "a_max", "t_end", "window", "dt", "sample_every",
+                "collisions", "neighbours", "cbc_solver")
+AXIS_PARAMS = ("algorithm", "n_agents", "radius", "sensing", "cautiousness")
+
+
+def presets() -> list[str]:
+    """Names of the built-in grids (tiring/presets/*.toml)."""
+    folder = resources.files("tiring").joinpath("presets")
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def preset_text(name: str) -> str:
+    path = resources.files("tiring").joinpath("presets", f"{name}.toml")
+    if not path.is_file():
+        raise ConfigError(f"grid: unknown preset {name!r}; presets: {', '.join(presets())}")
+    return path.read_text(encoding="utf-8")
+
+
+# ---------------------------------------------------------------- axis parsing
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _check_unknown(where: str, table: dict, allowed) -> None:
+    for key in table:
+        if key not in allowed:
+            raise ConfigError(f"{where}: unknown key {key!r} (allowed: {', '.join(allowed)})")
+
+
+def _float_axis(name: str, spec) -> np.ndarray:
+    """A list of numbers, {linspace = [start, stop, num]} or {logspace = [start, stop, num]}."""
+    if isinstance(spec, dict):
+        if len(spec) != 1 or next(iter(spec)) not in ("linspace", "logspace"):
+            raise ConfigError(f"{name}: expected a list, {{linspace = [start, stop, num]}} or "
+                              f"{{logspace = [start, stop, num]}}, got {spec!r}")
+        kind, args = next(iter(spec.items()))
+        if (not isinstance(args, list) or len(args) != 3 or not all(_is_number(a) for a in args)):
+            raise ConfigError(f"{name}: {kind} takes [start, stop, num], got {args!r}")
+        start, stop, num = args
+        if not (isinstance(num, int) and num >= 1):
+            raise ConfigError(f"{name}: {kind} needs an integer num >= 1, got {num!r}")
+        if not (math.isfinite(start) and math.isfinite(stop)):
+            raise ConfigError(f"{name}: {kind} bounds must be finite, got {args!r}")
+        if kind == "linspace":
+            values = np.linspace(float(start), float(stop), num)
+        else:
+            if start <= 0 or stop <= 0:
+                raise ConfigError(f"{name}: logspace takes positive start and stop values "
+                                  f"(not exponents), got {args!r}")
+            values = np.geomspace(float(start), float(stop), num)
+            values[0], values[-1] = float(start), float(stop)
+    elif isinstance(spec, list):
+        if not all(_is_number(v) for v in spec):
+            raise ConfigError(f"{name}: expected numbers, got {spec!r}")
+        values = np.asarray(spec, dtype=np.float64)
+    else:
+        raise ConfigError(f"{name}: expected a list, {{linspace = [...]}} or {{logspace = [...]}}, "
+                          f"got {spec!r}")
+    _check_increasing(name, values)
+    return values.astype(np.float64)
+
+
+def _int_axis(name: str, spec) -> np.ndarray:
+    """A list of integers or {range = [start, stop]} / {range = [start, stop, step]} (half-open)."""
+    if isinstance(spec, dict):
+        if list(spec) != ["range"]:
+            raise ConfigError(f"{name}: expected a list of integers or {{range = [start, stop]}}, "
+                              f"got {spec!r}")
+        args = spec["range"]
+        if (not isinstance(args, list) or len(args) not in (2, 3)
+                or not all(isinstance(a, int) and not isinstance(a, bool) for a in args)):
+            raise ConfigError(f"{name}: range takes integers [start, stop] or [start, stop, step], "
+                              f"got {args!r}")
+        if len(args) == 3 and args[2] <= 0:
+            raise ConfigError(f"{name}: range step must be > 0, got {args[2]!r}")
+        values = np.arange(*args, dtype=np.int64)
+    elif isinstance(spec, list):
+        if not all(isinstance(v, int) and not isinstance(v, bool) for v in spec):
+            raise ConfigError(f"{name}: expected integers, got {spec!r}")
+        values = np.asarray(spec, dtype=np.int64)
+    else:
+        raise ConfigError(f"{name}: expected a list of integers or {{range = [start, stop]}}, "
+                          f"got {spec!r}")
+    _check_increasing(name, values)
+    return values
+
+
+def _check_increasing(name: str, values: np.ndarray) -> None:
+    if values.size == 0:
+        raise ConfigError(f"{name}: the axis is empty")
+    if not np.all(np.isfinite(values)):
+        raise ConfigError(f"{name}: values must be finite, got {values.tolist()!r}")
+    if values.size > 1 and not np.all(np.diff(values) > 0):
+        bad = int(np.argmin(np.diff(values) > 0))
+        raise ConfigError(f"{name}: values must be strictly increasing, got {values[bad]!r} "
+                          f"then {values[bad + 1]!r}")
+
+
+def _default_cautiousness(alg: str, count: int) -> np.ndarray:
+    m = registry.get(alg)
+    if m.caut_scale == "log":
+        v = np.geomspace(m.caut_min, m.caut_max, count)
+    else:
+        v = np.linspace(m.caut_min, m.caut_max, count)
+    if count >= 1:
+        v[0] = m.caut_min
+    if count >= 2:
+        v[-1] = m.caut_max
+    return v
+
+
+def _on_axis(name: str, values, axis: np.ndarray, is_int: bool) -> list[int]:
+    """Indices into ``axis`` of the listed values (floats matched to 1e-9 of the axis span)."""
+    if not isinstance(values, list) or not values:
+        raise ConfigError(f"{name}: expected a non-empty list of values on the grid's axis")
+    span = float(axis[-1] - axis[0]) if axis.size > 1 else 1.0
+    tol = 1e-9 * max(span, abs(float(axis[-1])), 1e-12)
+    out = []
+    for v in values:
+        ok = (isinstance(v, int) and not isinstance(v, bool)) if is_int else _is_number(v)
+        if not ok:
+            raise ConfigError(f"{name}: {v!r} is not a {'integer' if is_int else 'number'}")
+        hits = np.flatnonzero(np.abs(axis - v) <= tol)
+        if hits.size == 0:
+            raise ConfigError(f"{name}: {v!r} is not on the axis {axis.tolist()!r}")
+        out.append(int(hits[0]))
+    return sorted(set(out))
+
+
+# ---------------------------------------------------------------- the grid
+
+@dataclass
+class Task:
+    """Consecutive cells of one algorithm and N, simulated in one engine batch."""
+
+    index: int
+    algorithm: str
+    a: int  # algorithm index
+    m: int  # n_agents index
+    cells: list  # [(r_index, l_index), ...] in store order
+    simulations: int
+
+
+@dataclass
+class Grid:
+    name: str
+    description: str
+    algorithms: tuple
+    n_agents: np.ndarray
+    radius: np.ndarray
+    sensing: np.ndarray
+    seeds: np.ndarray
+    cautiousness: np.ndarray  # [A, C], NaN for algorithm "none"
+    params: dict  # algorithm -> {fixed Params field: value} as given (merged with [params])
+    selected: np.ndarray  # [A, M, R, L] bool
+    task_swarms: int = DEFAULT_TASK_SWARMS
+    source: str = ""
+    _spec: dict = field(default_factory=dict, repr=False)
+
+    # ---- shape
+    @property
+    def shape(self) -> tuple:
+        return (len(self.algorithms), len(self.n_agents), len(self.radius), len(self.sensing),
+                self.cautiousness.shape[1], len(self.seeds))
+
+    @property
+    def n_caut(self) -> int:
+        return self.cautiousness.shape[1]
+
+    def cell_simulations(self, a: int) -> int:
+        """Simulations run for one cell of algorithm index ``a`` ('none' ignores c_r: seeds only)."""
+        z = len(self.seeds)
+        return z if self.algorithms[a] == "none" else z * self.n_caut
+
+    def cells(self) -> list[tuple]:
+        """Selected cells (a, m, r, l) in store order."""
+        return [tuple(int(i) for i in idx) for idx in np.argwhere(self.selected)]
+
+    @property
+    def total_simulations(self) -> int:
+        counts = self.selected.sum(axis=(1, 2, 3))
+        return int(sum(int(counts[a]) * self.cell_simulations(a) for a in range(len(self.algorithms))))
+
+    def tasks(self) -> list[Task]:
+        """The partition of the selected cells into tasks: a pure function of the grid."""
+        out: list[Task] = []
+        cur = None
+        for a, m, r, l in self.cells():
+            per = self.cell_simulations(a)
+            if cur is None or (cur.a, cur.m) != (a, m) or cur.simulations >= self.task_swarms:
+                cur = Task(len(out), self.algorithms[a], a, m, [], 0)
+                out.append(cur)
+            cur.cells.append((r, l))
+            cur.simulations += per
+        return out
+
+    # ---- parameters
+    def base_params(self, algorithm: str, n_agents: int, radius: float, sensing: float,
+                    cautiousness: float | None = None):
+        from .params import Params
+
+        kw = dict(self.params[algorithm])
+        if algorithm != "none" and cautiousness is not None:
+            kw["cautiousness"] = float(cautiousness)
+        return Params(algorithm=algorithm, n_agents=int(n_agents), radius=float(radius),
+                      sensing=float(sensing), **kw)
+
+    def resolved_params(self, algorithm: str) -> dict:
+        """Every fixed Params field for ``algorithm`` (defaults filled in), JSON-able."""
+        p = self.base_params(algorithm, int(self.n_agents[0]), float(self.radius[0]),
+                             float(self.sensing[0]))
+        return {k: v for k, v in p.to_dict().items() if k not in AXIS_PARAMS}
+
+    def time_steps(self) -> dict:
+        """Per algorithm, per radius: dt, delay_steps, effective_delay, and t_end, window."""
+        out = {}
+        for alg in self.algorithms:
+            ps = [self.base_params(alg, int(self.n_agents[0]), float(r), float(self.sensing[0]))
+                  for r in self.radius]
+            out[alg] = {
+                "dt": [p.time_step for p in ps],
+                "delay_steps": [p.delay_steps for p in ps],
+                "effective_delay": [p.effective_delay for p in ps],
+                "t_end": ps[0].t_end,
+                "window": ps[0].window,
+            }
+        return out
+
+    # ---- identity
+    def spec(self) -> dict:
+        """The grid as a JSON-able dict in the TOML schema, every axis an explicit list."""
+        return json.loads(json.dumps(self._spec))
+
+    def fingerprint(self) -> str:
+        """sha256 of what determines the values: axes, selection and resolved parameters."""
+        caut = {alg: [None if not math.isfinite(v) else float(v) for v in self.cautiousness[a]]
+                for a, alg in enumerate(self.algorithms)}
+        material = {
+            "format": GRID_FORMAT,
+            "algorithms": list(self.algorithms),
+            "n_agents": self.n_agents.tolist(),
+            "radius": self.radius.tolist(),
+            "sensing": self.sensing.tolist(),
+            "seeds": self.seeds.tolist(),
+            "cautiousness": caut,
+            "params": {alg: self.resolved_params(alg) for alg in self.algorithms},
+            "selected": np.flatnonzero(self.selected.ravel()).tolist(),
+        }
+        text = json.dumps(material, sort_keys=True, separators=(",", ":"), allow_nan=False)
+        return hashlib.sha256(text.encode()).hexdigest()
+
+
+def parse(spec: dict, *, source: str = "", default_name: str = "grid", check_kernels: bool = True) -> Grid:
+    """Validate a grid given as a dict (a parsed TOML file) and build the ``Grid``.
+
+    ``check_kernels=False`` skips the check that every algorithm has a kernel in this build.
+    """
+    if not isinstance(spec, dict):
+        raise ConfigError(f"grid: expected a table, got {type(spec).__name__}")
+    _check_unknown("grid", spec, TOP_KEYS)
+    for key in ("algorithms", "radius", "sensing", "seeds"):
+        if key not in spec:
+            raise ConfigError(f"grid: missing required key {key!r}")
+    name = spec.get("name", default_name)
+    description = spec.get("description", "")
+    if not isinstance(name, str) or not isinstance(description, str):
+        raise ConfigError("grid: name and description must be strings")
+
+    # algorithms
+    algs = spec["algorithms"]
+    if not isinstance(algs, list) or not algs:
+        raise ConfigError(f"algorithms: expected a non-empty list of names, got {algs!r}")
+    for a in algs:
+        if not isinstance(a, str):
+            raise ConfigError(f"algorithms: expected names, got {a!r}")
+        registry.get(a)  # raises ConfigError for unknown names
+    if len(set(algs)) != len(algs):
+        raise ConfigError(f"algorithms: listed twice in {algs!r}")
+    available = registry.available() if check_kernels else list(registry.METHODS)
+    for a in algs:
+        if a not in available:
+            raise ConfigError(f"algorithms: {a!r} has no kernel in this build of tiring "
+                              f"(available: {', '.join(available)})")
+
+    n_agents = _int_axis("n_agents", spec.get("n_agents", [20]))
+    if n_agents[0] < 2:
+        raise ConfigError(f"n_agents: must be >= 2, got {int(n_agents[0])}")
+    radius = _float_axis("radius", spec["radius"])
+    if radius[0] < 0:
+        raise ConfigError(f"radius: must be >= 0, got {float(radius[0])!r}")
+    sensing = _float_axis("sensing", spec["sensing"])
+    if sensing[0] < 0:
+        raise ConfigError(f"sensing: must be >= 0, got {float(sensing[0])!r}")
+    seeds = _int_axis("seeds", spec["seeds"])
+    if seeds[0] < 0:
+        raise ConfigError(f"seeds: must be >= 0, got {int(seeds[0])}")
+    if seeds[-1] >= 2 ** 63:
+        raise ConfigError(f"seeds: must be < 2**63, got {int(seeds[-1])}")
+
+    # cautiousness
+    ctab = spec.get("cautiousness", {})
+    if not isinstance(ctab, dict):
+        raise ConfigError(f"cautiousness: expected a table, got {ctab!r}")
+    _check_unknown("cautiousness", ctab, ("count",) + tuple(registry.METHODS))
+    count = ctab.get("count")
+    if count is not None and (not isinstance(count, int) or isinstance(count, bool) or count < 1):
+        raise ConfigError(f"cautiousness.count: expected an integer >= 1, got {count!r}")
+    explicit = {}
+    for alg, axis in ctab.items():
+        if alg == "count":
+            continue
+        if alg not in algs:
+            raise ConfigError(f"cautiousness.{alg}: {alg!r} is not in algorithms")
+        if alg == "none":
+            raise ConfigError("cautiousness.none: algorithm 'none' ignores cautiousness")
+        explicit[alg] = _float_axis(f"cautiousness.{alg}", axis)
+    lengths = {len(v) for v in explicit.values()}
+    if count is None:
+        if len(lengths) == 1:
+            count = lengths.pop()
+        elif not lengths and all(a == "none" for a in algs):
+            count = 1
+        elif not lengths:
+            raise ConfigError("cautiousness.count: required (how many c_r values per algorithm)")
+        else:
+            raise ConfigError(f"cautiousness: every algorithm needs the same number of values, "
+                              f"got {sorted(lengths)}")
+    caut = np.full((len(algs), count), np.nan)
+    for i, alg in enumerate(algs):
+        if alg == "none":
+            continue
+        v = explicit.get(alg)
+        if v is None:
+            v = _default_cautiousness(alg, count)
+        elif len(v) != count:
+            raise ConfigError(f"cautiousness.{alg}: {len(v)} values, but count is {count}")
+        m = registry.get(alg)
+        if v[0] < m.caut_min or v[-1] > m.caut_max:
+            bad = v[0] if v[0] < m.caut_min else v[-1]
+            raise ConfigError(f"cautiousness.{alg}: {float(bad)!r} is outside {alg}'s range "
+                              f"[{m.caut_min:g}, {m.caut_max:g}]")
+        caut[i] = v
+
+    # fixed parameters
+    ptab = spec.get("params", {})
+    if not isinstance(ptab, dict):
+        raise ConfigError(f"params: expected a table, got {ptab!r}")
+    base = {}
+    overrides = {}
+    for key, value in ptab.items():
+        if key in registry.METHODS:
+            if key not in algs:
+                raise ConfigError(f"params.{key}: {key!r} is not in algorithms")
+            if not isinstance(value, dict):
+                raise ConfigError(f"params.{key}: expected a table of parameters, got {value!r}")
+            for k in value:
+                if k in AXIS_PARAMS:
+                    raise ConfigError(f"params.{key}.{k}: {k!r} is an axis of the grid, not a fixed parameter")
+            _check_unknown(f"params.{key}", value, FIXED_PARAMS)
+            overrides[key] = dict(value)
+        elif key in AXIS_PARAMS:
+            raise ConfigError(f"params.{key}: {key!r} is an axis of the grid, not a fixed parameter")
+        elif key in FIXED_PARAMS:
+            base[key] = value
+        else:
+            raise ConfigError(f"params: unknown key {key!r} (allowed: {', '.join(FIXED_PARAMS)} "
+                              f"or a table per algorithm)")
+    params = {alg: {**base, **overrides.get(alg, {})} for alg in algs}
+
+    # selection
+    A, M, R, L = len(algs), len(n_agents), len(radius), len(sensing)
+    blocks = spec.get("select")
+    if blocks is None:
+        selected = np.ones((A, M, R, L), dtype=bool)
+    else:
+        if not isinstance(blocks, list) or not blocks or not all(isinstance(b, dict) for b in blocks):
+            raise ConfigError("select: expected one or more [[select]] tables")
+        selected = np.zeros((A, M, R, L), dtype=bool)
+        for k, b in enumerate(blocks):
+            where = f"select[{k}]"
+            _check_unknown(where, b, SELECT_KEYS)
+            ia = list(range(A))
+            if "algorithms" in b:
+                if not isinstance(b["algorithms"], list) or not b["algorithms"]:
+                    raise ConfigError(f"{where}.algorithms: expected a non-empty list")
+                for x in b["algorithms"]:
+                    if x not in algs:
+                        raise ConfigError(f"{where}.algorithms: {x!r} is not in algorithms")
+                ia = sorted({algs.index(x) for x in b["algorithms"]})
+            im = _on_axis(f"{where}.n_agents", b["n_agents"], n_agents, True) if "n_agents" in b else range(M)
+            ir = _on_axis(f"{where}.radius", b["radius"], radius, False) if "radius" in b else range(R)
+            il = _on_axis(f"{where}.sensing", b["sensing"], sensing, False) if "sensing" in b else range(L)
+            selected[np.ix_(list(ia), list(im), list(ir), list(il))] = True
+
+    task_swarms = spec.get("task_swarms", DEFAULT_TASK_SWARMS)
+    if not isinstance(task_swarms, int) or isinstance(task_swarms, bool) or task_swarms < 1:
+        raise ConfigError(f"task_swarms: expected an integer >= 1, got {task_swarms!r}")
+
+    resolved = {
+        "name": name,
+        "description": description,
+        "algorithms": list(algs),
+        "n_agents": n_agents.tolist(),
+        "radius": radius.tolist(),
+        "sensing": sensing.tolist(),
+        "seeds": seeds.tolist(),
+        "cautiousness": {"count": int(count),
+                         **{alg: caut[i].tolist() for i, alg in enumerate(algs) if alg != "none"}},
+        "params": {**base, **{alg: o for alg, o in overrides.items()}},
+        "task_swarms": task_swarms,
+    }
+    if blocks is not None:
+        resolved["select"] = [
+            {k: (list(v) if isinstance(v, list) else v) for k, v in b.items()} for b in blocks]
+    grid = Grid(name=name, description=description, algorithms=tuple(algs), n_agents=n_agents,
+                radius=radius, sensing=sensing, seeds=seeds, cautiousness=caut, params=params,
+                selected=selected, task_swarms=task_swarms, source=source, _spec=resolved)
+    if not selected.any():
+        raise ConfigError("select: selects no cells")
+    _check_params(grid)
+    return grid
+
+
+def _check_params(grid: Grid) -> None:
+    """Let ``Params`` judge the fixed parameters at every axis value (one axis at a time)."""
+    for a, alg in enumerate(grid.algorithms):
+        n0, r0, l0 = grid.n_agents[0], grid.radius[0], grid.sensing[0]
+        c = grid.cautiousness[a]
+        c0 = None if alg == "none" else c[0]
+        try:
+            for n in grid.n_agents:
+                grid.base_params(alg, n, r0, l0, c0)
+            for r in grid.radius:
+                p = grid.base_params(alg, n0, r, l0, c0)
+                if p.time_step > p.t_end:
+                    raise ConfigError(f"dt: {p.time_step!r} is longer than t_end = {p.t_end!r}")
+            for l in grid.sensing:
+                grid.base_params(alg, n0, r0, l, c0)
+            if alg != "none":
+                for cv in c:
+                    grid.base_params(alg, n0, r0, l0, cv)
+        except ConfigError as e:
+            raise ConfigError(f"params ({alg}): {e}") from None
+        except TypeError as e:
+            raise ConfigError(f"params ({alg}): {e}") from None
+
+
+def loads(text: str, *, default_name: str = "grid", check_kernels: bool = True) -> Grid:
+    try:
+        spec = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ConfigError(f"grid: malformed TOML: {e}") from None
+    return parse(spec, source=text, default_name=default_name, check_kernels=check_kernels)
+
+
+def load(grid, *, check_kernels: bool = True) -> Grid:
+    """A ``Grid``, a dict, a preset name (``demo``, ``quick``, ``fig3``, ``fig7``) or a TOML path."""
+    if isinstance(grid, Grid):
+        return grid
+    if isinstance(grid, dict):
+        return parse(grid, check_kernels=check_kernels)
+    if not isinstance(grid, (str, os.PathLike)):
+        raise ConfigError(f"grid: expected a preset name or a TOML file, got {grid!r}")
+    text_path = os.fspath(grid)
+    if os.path.isfile(text_path):
+        try:
+            with open(text_path, "rb") as f:
+                raw = f.read()
+        except OSError as e:
+            raise ConfigError(f"grid: cannot read {text_path!r}: {e.strerror}") from None
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError:
+            raise ConfigError(f"grid: {text_path!r} is not UTF-8 text") from None
+        stem = os.path.splitext(os.path.basename(text_path))[0]
+        return loads(text, default_name=stem, check_kernels=check_kernels)
+    if os.path.exists(text_path):
+        raise ConfigError(f"grid: {text_path!r} is not a file")
+    if text_path in presets():
+        return loads(preset_text(text_path), default_name=text_path, check_kernels=check_kernels)
+    raise ConfigError(f"grid: {text_path!r} is neither a preset ({', '.join(presets())}) nor a TOML file")

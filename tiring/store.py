@@ -1,0 +1,372 @@
+"""The sweep store: a zarr v3 group laid out as docs/STORE_LAYOUT.md describes.
+
+Only the driver (``tiring.sweep``) writes a store. It writes a task's metric chunks first and marks
+its cells in ``done`` afterwards, so a store interrupted at any moment holds finished cells
+(``done`` true, values final) and unfinished ones (``done`` false, values NaN or stale and about to
+be rewritten). Every chunk write of zarr's LocalStore is atomic (a temporary file, then a rename),
+and a new store is built in a temporary sibling folder and renamed into place, so no reader ever
+sees a half-made store.
+
+Nothing here imports Taichi.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import shutil
+import uuid
+
+import numpy as np
+
+from .errors import ConfigError
+from .result import METRICS, METRIC_INFO
+
+STORE_FORMAT = 1
+KIND = "sweep"
+DIMS = ("algorithm", "n_agents", "radius", "sensing", "caut_index", "seed")
+CELL_DIMS = DIMS[:4]
+COORDS_OF_METRICS = "cautiousness dt delay_steps effective_delay t_end window"
+
+
+# ---------------------------------------------------------------- checks before touching anything
+
+def _is_zarr_dir(path: str) -> bool:
+    return os.path.isfile(os.path.join(path, "zarr.json")) or os.path.isfile(os.path.join(path, ".zgroup"))
+
+
+def read_attrs(path: str) -> dict | None:
+    """The group attributes of a zarr v3 group at ``path``, or None when it is not one."""
+    meta = os.path.join(path, "zarr.json")
+    try:
+        with open(meta, encoding="utf-8") as f:
+            doc = json.load(f)
+    except (OSError, ValueError):
+        return None
+    if not isinstance(doc, dict) or doc.get("node_type") != "group":
+        return None
+    attrs = doc.get("attributes", {})
+    return attrs if isinstance(attrs, dict) else {}
+
+
+def describe(path: str) -> str:
+    """'missing', 'empty' (an empty folder), 'sweep' (a tiring sweep store), 'tiring-other'
+    (another kind of tiring store), 'zarr' (a foreign zarr store) or 'foreign'."""
+    if not os.path.lexists(path):
+        return "missing"
+    if not os.path.isdir(path):
+        return "foreign"
+    if not os.listdir(path):
+        return "empty"
+    attrs = read_attrs(path)
+    if attrs is None:
+        return "zarr" if _is_zarr_dir(path) else "foreign"
+    if "tiring_store" not in attrs:
+        return "zarr"
+    return "sweep" if attrs.get("tiring_kind", KIND) == KIND else "tiring-other"
+
+
+def _writable_parent(path: str) -> None:
+    """Raise ConfigError unless ``path`` can be created (its nearest existing ancestor is a
+    writable folder)."""
+    parent = os.path.dirname(os.path.abspath(path))
+    probe = parent
+    while not os.path.lexists(probe):
+        nxt = os.path.dirname(probe)
+        if nxt == probe:
+            break
+        probe = nxt
+    if not os.path.isdir(probe):
+        raise ConfigError(f"out: cannot create {path!r}: {probe!r} is not a folder")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise ConfigError(f"out: cannot create {path!r}: {probe!r} is not writable")
+
+
+def plan(path, grid, *, overwrite: bool = False, arch: str | None = None,
+         precision: str | None = None) -> dict:
+    """Decide what to do with ``path`` for ``grid`` without touching it.
+
+    Returns {"action": "create" | "resume" | "replace", "arch", "precision"}. Raises ConfigError
+    for a foreign path, another grid's store (unless ``overwrite``), an unwritable location, or an
+    arch or precision other than the store's when resuming.
+    """
+    from . import runtime
+
+    path = os.fspath(path)
+    if not path:
+        raise ConfigError("out: empty path")
+    kind = describe(path)
+    if kind in ("foreign", "zarr", "tiring-other"):
+        what = {"foreign": "is not a tiring sweep store (a file or a non-empty folder)",
+                "zarr": "is a zarr store that tiring did not make",
+                "tiring-other": "is another kind of tiring store"}[kind]
+        raise ConfigError(f"out: {path!r} {what}; refusing to touch it")
+    if kind in ("missing", "empty"):
+        _writable_parent(path) if kind == "missing" else _check_writable_dir(path)
+        a, p = runtime.check(arch, precision)
+        return {"action": "create", "arch": a, "precision": p}
+    attrs = read_attrs(path)
+    _check_writable_dir(path)
+    if overwrite:
+        _check_writable_dir(os.path.dirname(os.path.abspath(path)))
+        a, p = runtime.check(arch, precision)
+        return {"action": "replace", "arch": a, "precision": p}
+    fp = grid.fingerprint()
+    if attrs.get("fingerprint") != fp:
+        other = str(attrs.get("grid_name", "?"))
+        raise ConfigError(
+            f"out: {path!r} holds another grid ({other!r}, fingerprint "
+            f"{str(attrs.get('fingerprint'))[:12]}, this grid {fp[:12]}); use --overwrite to "
+            f"replace it or choose another --out")
+    if attrs.get("tiring_store") != STORE_FORMAT:
+        raise ConfigError(f"out: {path!r} has store format {attrs.get('tiring_store')!r}; "
+                          f"this tiring writes format {STORE_FORMAT}")
+    s_arch, s_prec = attrs.get("arch"), attrs.get("precision")
+    if precision is not None and precision != s_prec:
+        runtime.check(arch, precision)
+        raise ConfigError(f"precision: the store was computed in {s_prec}; resuming in {precision} "
+                          f"would mix precisions (use --precision {s_prec} or --overwrite)")
+    if arch is not None and arch != s_arch:
+        runtime.check(arch, precision)
+        raise ConfigError(f"arch: the store was computed with --arch {s_arch}; resuming with "
+                          f"{arch} could change values (use --arch {s_arch} or --overwrite)")
+    a, p = runtime.check(s_arch, s_prec)
+    _check_arrays(path, grid)
+    return {"action": "resume", "arch": a, "precision": p}
+
+
+def _check_writable_dir(path: str) -> None:
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise ConfigError(f"out: {path!r} is not writable")
+
+
+def _check_arrays(path: str, grid) -> None:
+    """A store with the right fingerprint must also have every array in the right shape."""
+    import zarr
+
+    try:
+        g = zarr.open_group(path, mode="r")
+        shape = grid.shape
+        for name in METRICS:
+            if tuple(g[name].shape) != shape:
+                raise ConfigError(f"out: {path!r}: array {name!r} has shape {g[name].shape}, "
+                                  f"expected {shape}")
+        if tuple(g["done"].shape) != shape[:4]:
+            raise ConfigError(f"out: {path!r}: array 'done' has the wrong shape")
+    except KeyError as e:
+        raise ConfigError(f"out: {path!r} is a damaged tiring store (missing {e}); use --overwrite") from None
+
+
+# ---------------------------------------------------------------- creation
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+def create(path, grid, *, arch: str, precision: str, replace: bool = False) -> None:
+    """Make the store for ``grid`` at ``path``: built beside it, then renamed into place."""
+    import zarr
+    from . import __version__
+    from . import registry
+
+    path = os.path.abspath(os.fspath(path))
+    parent = os.path.dirname(path)
+    os.makedirs(parent, exist_ok=True)
+    tmp = os.path.join(parent, f".{os.path.basename(path)}.creating-{uuid.uuid4().hex[:8]}")
+    try:
+        A, M, R, L, C, Z = grid.shape
+        steps = grid.time_steps()
+        attrs = {
+            "tiring_store": STORE_FORMAT,
+            "tiring_kind": KIND,
+            "grid": grid.spec(),
+            "grid_name": grid.name,
+            "grid_source": grid.source,
+            "fingerprint": grid.fingerprint(),
+            "tiring_version": __version__,
+            "precision": precision,
+            "arch": arch,
+            "backend": None,
+            "dt": {a: steps[a]["dt"] for a in grid.algorithms},
+            "delay_steps": {a: steps[a]["delay_steps"] for a in grid.algorithms},
+            "effective_delay": {a: steps[a]["effective_delay"] for a in grid.algorithms},
+            "params": {a: grid.resolved_params(a) for a in grid.algorithms},
+            "cautiousness_scale": {a: registry.get(a).caut_scale for a in grid.algorithms},
+            "cautiousness_meaning": {a: registry.get(a).caut_meaning for a in grid.algorithms},
+            "simulations": grid.total_simulations,
+            "created": _now(),
+            "sessions": [],
+        }
+        g = zarr.open_group(tmp, mode="w-", zarr_format=3, attributes=attrs)
+
+        def arr(name, data, dims, attrs, fill=None):
+            data = np.asarray(data)
+            a = g.create_array(name, shape=data.shape, dtype=data.dtype if data.dtype.kind != "U" else str,
+                               dimension_names=list(dims), attributes=attrs,
+                               fill_value=fill)
+            a[...] = data
+            return a
+
+        arr("algorithm", np.array(grid.algorithms, dtype=str), ["algorithm"],
+            {"long_name": "collision-avoidance method F"})
+        arr("n_agents", grid.n_agents.astype(np.int64), ["n_agents"],
+            {"long_name": "agents per swarm N", "units": "1"})
+        arr("radius", grid.radius, ["radius"], {"long_name": "agent radius r", "units": "length"})
+        arr("sensing", grid.sensing, ["sensing"],
+            {"long_name": "sensing (neighbour) radius l_r", "units": "length"})
+        arr("caut_index", np.arange(C, dtype=np.int64), ["caut_index"],
+            {"long_name": "index of the cautiousness value within its algorithm's range", "units": "1"})
+        arr("seed", grid.seeds.astype(np.int64), ["seed"],
+            {"long_name": "random seed of the initial headings", "units": "1"})
+        arr("cautiousness", grid.cautiousness, ["algorithm", "caut_index"],
+            {"long_name": "cautiousness c_r (meaning and units per algorithm; NaN for none)",
+             "units": "per algorithm (orca: s; others: 1)"}, fill=np.nan)
+        dt = np.array([steps[a]["dt"] for a in grid.algorithms])
+        arr("dt", dt, ["algorithm", "radius"], {"long_name": "Euler step dt", "units": "s"}, fill=np.nan)
+        arr("delay_steps", np.array([steps[a]["delay_steps"] for a in grid.algorithms], dtype=np.int64),
+            ["algorithm", "radius"], {"long_name": "communication delay in steps D", "units": "1"})
+        arr("effective_delay", np.array([steps[a]["effective_delay"] for a in grid.algorithms]),
+            ["algorithm", "radius"], {"long_name": "effective delay D*dt", "units": "s"}, fill=np.nan)
+        arr("t_end", np.array([steps[a]["t_end"] for a in grid.algorithms], dtype=np.float64),
+            ["algorithm"], {"long_name": "simulated time t_end", "units": "s"}, fill=np.nan)
+        arr("window", np.array([steps[a]["window"] for a in grid.algorithms], dtype=np.float64),
+            ["algorithm"], {"long_name": "metric window T", "units": "s"}, fill=np.nan)
+
+        for name in METRICS:
+            units, long_name = METRIC_INFO[name]
+            g.create_array(name, shape=(A, M, R, L, C, Z), chunks=(1, 1, 1, 1, C, Z),
+                           dtype="float64", fill_value=np.nan, dimension_names=list(DIMS),
+                           attributes={"units": units, "long_name": long_name,
+                                       "coordinates": COORDS_OF_METRICS})
+        cell_chunks = (1, M, R, L)
+        g.create_array("selected", shape=(A, M, R, L), chunks=cell_chunks, dtype="bool",
+                       fill_value=False, dimension_names=list(CELL_DIMS),
+                       attributes={"long_name": "cell is part of the grid ([[select]])"})[...] = grid.selected
+        g.create_array("done", shape=(A, M, R, L), chunks=cell_chunks, dtype="bool",
+                       fill_value=False, dimension_names=list(CELL_DIMS),
+                       attributes={"long_name": "cell finished (all its cautiousness values and seeds)"})
+        g.create_array("task_seconds", shape=(A, M, R, L), chunks=cell_chunks, dtype="float64",
+                       fill_value=np.nan, dimension_names=list(CELL_DIMS),
+                       attributes={"long_name": "engine wall time spent on the cell (its share of its task)",
+                                   "units": "s"})
+        g.create_array("finished_at", shape=(A, M, R, L), chunks=cell_chunks, dtype="float64",
+                       fill_value=np.nan, dimension_names=list(CELL_DIMS),
+                       attributes={"long_name": "when the cell was marked done (Unix time)",
+                                   "units": "seconds since 1970-01-01 00:00:00 UTC"})
+        import warnings
+
+        with warnings.catch_warnings():  # "not part of the v3 specification": we know
+            warnings.simplefilter("ignore")
+            zarr.consolidate_metadata(tmp)  # array metadata never changes after this
+        if replace and os.path.lexists(path):
+            trash = os.path.join(parent, f".{os.path.basename(path)}.old-{uuid.uuid4().hex[:8]}")
+            os.rename(path, trash)
+            os.rename(tmp, path)
+            shutil.rmtree(trash, ignore_errors=True)
+        else:
+            os.replace(tmp, path)  # onto a missing path or an empty folder
+    finally:
+        if os.path.lexists(tmp):
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+# ---------------------------------------------------------------- the driver's writes
+
+class Store:
+    """An open sweep store for the driver: reads ``done``, writes results and marks cells done."""
+
+    def __init__(self, path):
+        import zarr
+
+        self.path = os.fspath(path)
+        self.group = zarr.open_group(self.path, mode="r+")
+        self._arrays = {name: self.group[name] for name in METRICS}
+
+    @property
+    def attrs(self) -> dict:
+        return dict(self.group.attrs)
+
+    def done(self) -> np.ndarray:
+        return np.asarray(self.group["done"][...], dtype=bool)
+
+    def write_results(self, a: int, m: int, cells, values: dict) -> None:
+        """values[name]: [len(cells), C, Z] for each metric; cells [(r, l), ...] of one task."""
+        runs = []  # runs of cells with the same r and consecutive l: one zarr call each
+        for k, (r, l) in enumerate(cells):
+            if runs and runs[-1][0] == r and runs[-1][2] == l and runs[-1][4] == k:
+                runs[-1][2] = l + 1
+                runs[-1][4] = k + 1
+            else:
+                runs.append([r, l, l + 1, k, k + 1])
+        for name in METRICS:
+            arr = self._arrays[name]
+            v = np.asarray(values[name], dtype=np.float64)
+            for r, l0, l1, k0, k1 in runs:
+                arr[a, m, r, l0:l1] = v[k0:k1]
+
+    def mark_done(self, a: int, m: int, cells, seconds, finished_at: float) -> None:
+        """Mark cells done (after their results are written), with their share of wall time."""
+        done = self.group["done"]
+        secs = self.group["task_seconds"]
+        fin = self.group["finished_at"]
+        rs = np.array([c[0] for c in cells])
+        ls = np.array([c[1] for c in cells])
+        # timings first: a cell is done only once everything about it is in the store
+        blk = np.asarray(secs[a, m])
+        blk[rs, ls] = seconds
+        secs[a, m] = blk
+        blk = np.asarray(fin[a, m])
+        blk[rs, ls] = finished_at
+        fin[a, m] = blk
+        blk = np.asarray(done[a, m], dtype=bool)
+        blk[rs, ls] = True
+        done[a, m] = blk
+
+    def update_attrs(self, **kw) -> None:
+        self.group.attrs.update(kw)
+
+    def add_session(self, info: dict) -> None:
+        sessions = list(self.group.attrs.get("sessions", []))
+        sessions.append(info)
+        self.group.attrs["sessions"] = sessions
+
+    def update_session(self, **kw) -> None:
+        sessions = list(self.group.attrs.get("sessions", []))
+        if sessions:
+            sessions[-1] = {**sessions[-1], **kw}
+            self.group.attrs["sessions"] = sessions
+
+
+# ---------------------------------------------------------------- readers
+
+def check_store(path) -> dict:
+    """The attributes of the tiring store at ``path``; ConfigError when it is not one."""
+    path = os.fspath(path)
+    kind = describe(path)
+    if kind == "missing":
+        raise ConfigError(f"store: {path!r} does not exist")
+    if kind not in ("sweep", "tiring-other"):
+        raise ConfigError(f"store: {path!r} is not a tiring store")
+    return read_attrs(path)
+
+
+def open_results(path):
+    """Open a sweep store as an ``xarray.Dataset`` (lazy; see docs/STORE_LAYOUT.md).
+
+    Dimensions algorithm, n_agents, radius, sensing, caut_index, seed; the 2-D coordinate
+    ``cautiousness`` [algorithm, caut_index]; every metric NaN where not yet computed; ``done``
+    [algorithm, n_agents, radius, sensing] marks finished cells.
+    """
+    import warnings
+
+    import xarray as xr
+
+    check_store(path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", category=RuntimeWarning)
+        ds = xr.open_zarr(os.fspath(path), chunks=None)
+    if "algorithm" in ds.coords:
+        names = [str(a) for a in ds["algorithm"].values]
+        ds = ds.assign_coords(algorithm=np.array(names, dtype=f"<U{max(map(len, names))}"))
+        ds["algorithm"].attrs["long_name"] = "collision-avoidance method F"
+    return ds

@@ -1,0 +1,423 @@
+"""Sweeps: run a grid into a resumable zarr store, in-process or on a Dask cluster.
+
+``run_grid`` validates everything (the grid, the options, the target path) before it creates or
+touches anything, then runs every task whose cells are not yet ``done``. A task is whole cells of
+one algorithm and N (``tiring.grid.Grid.tasks``: a pure function of the grid), simulated in one
+engine batch. Executors:
+
+- in-process (default): Taichi in this process uses every core;
+- ``workers=K``: a Dask ``LocalCluster`` of K single-threaded, spawned process workers, each with
+  ``TIRING_CPU_THREADS = cores // K`` (read by ``tiring.runtime``); each worker starts Taichi once,
+  lazily, at its first task;
+- ``scheduler=ADDRESS``: an existing Dask scheduler (e.g. dask-jobqueue's ``SLURMCluster``).
+
+Workers only compute: they return a task's metrics to the driver, which writes the task's chunks
+and then marks its cells done, so no two writers ever share a chunk and a worker lost mid-task
+costs only that task (Dask reruns it elsewhere). Rerunning the same command resumes; a cell that
+is done is never recomputed, and since a task's values do not depend on which other tasks ran
+before it, a resumed store equals an uninterrupted one exactly.
+
+Test hook (not for users): ``TIRING_SWEEP_CRASH=written:K`` or ``done:K`` makes the driver kill
+itself with SIGKILL right after writing the results of (or marking done) its K-th task.
+"""
+from __future__ import annotations
+
+import math
+import os
+import signal
+import socket
+import sys
+import time
+
+import numpy as np
+
+from . import grid as grid_mod
+from . import store as store_mod
+from .errors import ConfigError, SimulationError
+from .result import METRICS
+
+
+# ---------------------------------------------------------------- one task (runs in a worker)
+
+def task_payload(g, task, arch: str, precision: str) -> dict:
+    """Everything a worker needs for one task, as plain data."""
+    alg = task.algorithm
+    return {
+        "index": task.index,
+        "algorithm": alg,
+        "n_agents": int(g.n_agents[task.m]),
+        "cells": [(float(g.radius[r]), float(g.sensing[l])) for r, l in task.cells],
+        "cautiousness": None if alg == "none" else g.cautiousness[task.a].tolist(),
+        "seeds": g.seeds.tolist(),
+        "params": dict(g.params[alg]),
+        "arch": arch,
+        "precision": precision,
+    }
+
+
+def run_task(payload: dict, progress=None) -> dict:
+    """Simulate one task; returns metrics [cells, C, Z] (C = 1 for 'none', broadcast later)."""
+    from . import runtime
+    from .engine import run_batch
+    from .params import Params
+
+    alg = payload["algorithm"]
+    seeds = payload["seeds"]
+    cauts = payload["cautiousness"] or [None]
+    plist, slist = [], []
+    for radius, sensing in payload["cells"]:
+        for c in cauts:
+            kw = dict(payload["params"])
+            if c is not None:
+                kw["cautiousness"] = c
+            p = Params(algorithm=alg, n_agents=payload["n_agents"], radius=radius, sensing=sensing, **kw)
+            plist.extend([p] * len(seeds))
+            slist.extend(seeds)
+    t0 = time.perf_counter()
+    out = run_batch(plist, slist, arch=payload["arch"], precision=payload["precision"], progress=progress)
+    wall = time.perf_counter() - t0
+    shape = (len(payload["cells"]), len(cauts), len(seeds))
+    return {
+        "index": payload["index"],
+        "values": {m: np.asarray(out[m], dtype=np.float64).reshape(shape) for m in METRICS},
+        "seconds": wall,
+        "backend": runtime.actual_arch(),
+        "host": socket.gethostname(),
+        "pid": os.getpid(),
+    }
+
+
+# ---------------------------------------------------------------- progress bar
+
+class _Bar:
+    """rich progress on stderr: simulations done/total, simulations per second, ETA."""
+
+    def __init__(self, total: int, done: int, label: str, enabled: bool):
+        self.enabled = enabled
+        self.total = total
+        self.base = done
+        self.finished = done
+        if not enabled:
+            return
+        from rich.console import Console
+        from rich.progress import (BarColumn, Progress, ProgressColumn, TextColumn,
+                                   TimeRemainingColumn)
+        from rich.text import Text
+
+        class Rate(ProgressColumn):
+            def render(self, task):
+                s = task.speed
+                return Text("-- sims/s" if s is None else f"{s:,.1f} sims/s")
+
+        self.progress = Progress(
+            TextColumn("[bold]{task.description}"), BarColumn(),
+            TextColumn("{task.completed:,.0f}/{task.total:,.0f} sims"), Rate(),
+            TextColumn("ETA"), TimeRemainingColumn(),
+            console=Console(stderr=True), speed_estimate_period=120.0, transient=False)
+        self.task = self.progress.add_task(label, total=total, completed=done)
+
+    def __enter__(self):
+        if self.enabled:
+            self.progress.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        if self.enabled:
+            self.progress.__exit__(*exc)
+
+    def set(self, completed: float, description: str | None = None):
+        if self.enabled:
+            kw = {"description": description} if description else {}
+            self.progress.update(self.task, completed=min(completed, self.total), **kw)
+
+    def finish_task(self, sims: int, description: str | None = None):
+        self.finished += sims
+        self.set(self.finished, description)
+
+    def partial(self, sims: int, frac: float):
+        self.set(self.finished + sims * frac)
+
+
+# ---------------------------------------------------------------- driver
+
+def _crash_hook():
+    spec = os.environ.get("TIRING_SWEEP_CRASH", "")
+    if not spec:
+        return None
+    where, _, k = spec.partition(":")
+    return where, int(k or 1)
+
+
+def _check_options(workers, scheduler):
+    if workers is not None and scheduler is not None:
+        raise ConfigError("workers: give --workers or --scheduler, not both")
+    if workers is not None:
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+            raise ConfigError(f"workers: expected an integer >= 1, got {workers!r}")
+    if scheduler is not None and (not isinstance(scheduler, str) or not scheduler.strip()):
+        raise ConfigError(f"scheduler: expected an address like tcp://host:8786, got {scheduler!r}")
+    if workers is not None or scheduler is not None:
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            raise ConfigError("workers: Dask is not installed (pip install 'tiring[cluster]')") from None
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
+
+
+def _connect(workers, scheduler):
+    """(client, cluster) for the Dask executors; (None, None) in-process."""
+    if workers is None and scheduler is None:
+        return None, None
+    import logging
+
+    import dask
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        try:
+            client = Client(scheduler, timeout="30s")
+        except (OSError, TimeoutError) as e:
+            raise ConfigError(f"scheduler: cannot connect to {scheduler!r}: {e}") from None
+        return client, None
+    threads = max(1, _cores() // workers)
+    with dask.config.set({"distributed.worker.multiprocessing-method": "spawn",
+                          "distributed.scheduler.allowed-failures": 3}):
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               host="127.0.0.1", dashboard_address=None,
+                               silence_logs=logging.ERROR,
+                               env={"TIRING_CPU_THREADS": str(threads),
+                                    "ENABLE_TAICHI_HEADER_PRINT": "0"})
+        client = Client(cluster)
+    return client, cluster
+
+
+def run_grid(grid_or_path, out, *, workers: int | None = None, scheduler: str | None = None,
+             overwrite: bool = False, arch: str | None = None, precision: str | None = None,
+             progress: bool = True) -> dict:
+    """Run (or resume) the sweep ``grid_or_path`` into the zarr store ``out``.
+
+    grid_or_path: a preset name, a TOML path, a dict in the grid schema or a ``tiring.grid.Grid``.
+    Returns a summary dict (store, grid, fingerprint, tasks_run, simulations_run, seconds, complete).
+    Raises ConfigError (nothing created or changed) for bad input, SimulationError when tasks
+    failed (the store keeps every finished task; rerun to retry the rest).
+    """
+    g = grid_mod.load(grid_or_path)
+    _check_options(workers, scheduler)
+    out = os.fspath(out)
+    plan = store_mod.plan(out, g, overwrite=overwrite, arch=arch, precision=precision)
+    arch, precision = plan["arch"], plan["precision"]
+    client, cluster = _connect(workers, scheduler)
+    try:
+        if plan["action"] in ("create", "replace"):
+            store_mod.create(out, g, arch=arch, precision=precision,
+                             replace=plan["action"] == "replace")
+        st = store_mod.Store(out)
+        return _drive(g, st, client, arch, precision, progress,
+                      executor=("in-process" if client is None else
+                                f"dask LocalCluster x{workers}" if cluster is not None else
+                                f"dask {scheduler}"))
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def _pending(g, st):
+    done = st.done()
+    pending = []
+    for task in g.tasks():
+        cells = [(r, l) for r, l in task.cells if not done[task.a, task.m, r, l]]
+        if cells:
+            per = g.cell_simulations(task.a)
+            pending.append(grid_mod.Task(task.index, task.algorithm, task.a, task.m, cells, per * len(cells)))
+    return pending
+
+
+def _drive(g, st, client, arch, precision, progress, executor):
+    tasks = _pending(g, st)
+    total = g.total_simulations
+    remaining = sum(t.simulations for t in tasks)
+    started = time.time()
+    st.add_session({"started": started, "executor": executor, "host": socket.gethostname(),
+                    "pid": os.getpid(), "tasks": len(tasks), "simulations": remaining})
+    crash = _crash_hook()
+    written = 0
+    failures = []
+    summary = {"store": st.path, "grid": g.name, "fingerprint": g.fingerprint(),
+               "tasks_run": 0, "simulations_run": 0, "tasks_failed": 0}
+    backend_known = st.attrs.get("backend") is not None
+
+    def label(t):
+        return f"{g.name}: {t.algorithm} N={int(g.n_agents[t.m])}"
+
+    def finish(t, res):
+        nonlocal written, backend_known
+        vals = res["values"]
+        if t.algorithm == "none":  # 'none' ignores c_r: the same values at every index
+            vals = {k: np.broadcast_to(v, (v.shape[0], g.n_caut, v.shape[2])) for k, v in vals.items()}
+        st.write_results(t.a, t.m, t.cells, vals)
+        written += 1
+        if crash and crash[0] == "written" and written >= crash[1]:
+            os.kill(os.getpid(), signal.SIGKILL)
+        share = res["seconds"] / len(t.cells)
+        st.mark_done(t.a, t.m, t.cells, share, time.time())
+        if crash and crash[0] == "done" and written >= crash[1]:
+            os.kill(os.getpid(), signal.SIGKILL)
+        if not backend_known and res.get("backend"):
+            st.update_attrs(backend=res["backend"])
+            backend_known = True
+        summary["tasks_run"] += 1
+        summary["simulations_run"] += t.simulations
+
+    with _Bar(total, total - remaining, g.name, progress and bool(tasks)) as bar:
+        if client is None:
+            for t in tasks:
+                bar.set(bar.finished, label(t))
+                res = run_task(task_payload(g, t, arch, precision),
+                               progress=lambda d, n, t=t: bar.partial(t.simulations, d / max(n, 1)))
+                finish(t, res)
+                bar.finish_task(t.simulations)
+        else:
+            from distributed import as_completed
+
+            fp = g.fingerprint()[:12]
+            futures = {}
+            for t in tasks:
+                fut = client.submit(run_task, task_payload(g, t, arch, precision),
+                                    key=f"tiring-{fp}-{t.index}",
+                                    pure=False, priority=-t.index)
+                futures[fut.key] = (fut, t)
+            by_key = {k: t for k, (f, t) in futures.items()}
+            for fut in as_completed([f for f, _ in futures.values()]):
+                t = by_key[fut.key]
+                try:
+                    res = fut.result()
+                except Exception as e:  # a task that failed (or whose workers kept dying)
+                    failures.append((t, e))
+                    continue
+                finally:
+                    fut.release()
+                finish(t, res)
+                bar.finish_task(t.simulations, label(t))
+    elapsed = time.time() - started
+    st.update_session(finished=time.time(), tasks_run=summary["tasks_run"],
+                      simulations_run=summary["simulations_run"], failed=len(failures))
+    done = st.done()
+    summary.update(seconds=elapsed, complete=bool(np.all(done[g.selected])),
+                   tasks_failed=len(failures))
+    if failures:
+        t, e = failures[0]
+        raise SimulationError(
+            f"{len(failures)} of {len(tasks)} tasks failed (first: {t.algorithm} "
+            f"N={int(g.n_agents[t.m])} r={g.radius[t.cells[0][0]]:g}: {type(e).__name__}: {e}); "
+            f"the store keeps every finished task: rerun to retry the rest")
+    return summary
+
+
+# ---------------------------------------------------------------- status
+
+def status(store) -> dict:
+    """Completion per algorithm and the measured rates of a sweep store (never starts Taichi)."""
+    import zarr
+
+    attrs = store_mod.check_store(store)
+    if attrs.get("tiring_kind", store_mod.KIND) != store_mod.KIND:
+        raise ConfigError(f"store: {os.fspath(store)!r} is a tiring {attrs.get('tiring_kind')} store, "
+                          f"not a sweep")
+    zg = zarr.open_group(os.fspath(store), mode="r")
+    algs = [str(a) for a in np.asarray(zg["algorithm"][...])]
+    C = int(zg["caut_index"].shape[0])
+    Z = int(zg["seed"].shape[0])
+    sel = np.asarray(zg["selected"][...], dtype=bool)
+    done = np.asarray(zg["done"][...], dtype=bool) & sel
+    secs = np.asarray(zg["task_seconds"][...], dtype=np.float64)
+    fin = np.asarray(zg["finished_at"][...], dtype=np.float64)
+    per_alg = {}
+    sims_cell = np.zeros(sel.shape)
+    for a, alg in enumerate(algs):
+        per = Z if alg == "none" else C * Z
+        sims_cell[a] = per
+        n_sel, n_done = int(sel[a].sum()), int(done[a].sum())
+        per_alg[alg] = {"cells": n_sel, "cells_done": n_done, "simulations": n_sel * per,
+                        "simulations_done": n_done * per,
+                        "seconds": float(np.nansum(np.where(done[a], secs[a], np.nan))) if n_done else 0.0}
+    total = sum(v["simulations"] for v in per_alg.values())
+    sims_done = sum(v["simulations_done"] for v in per_alg.values())
+    compute = float(np.nansum(np.where(done, secs, 0.0)))
+    rate_compute = sims_done / compute if compute > 0 else None
+    # wall-clock rate of the most recent session that finished cells
+    rate_wall, session = None, None
+    for s in reversed(attrs.get("sessions", [])):
+        in_s = done & (fin >= float(s.get("started", 0)))
+        if in_s.any():
+            span = float(np.nanmax(np.where(in_s, fin, np.nan))) - float(s["started"])
+            n = float((sims_cell * in_s).sum())
+            rate_wall = n / span if span > 0 else None
+            session = s
+            break
+    rate = rate_wall or rate_compute
+    remaining = total - sims_done
+    return {
+        "store": os.fspath(store),
+        "grid": attrs.get("grid_name"),
+        "fingerprint": attrs.get("fingerprint"),
+        "tiring_version": attrs.get("tiring_version"),
+        "precision": attrs.get("precision"),
+        "arch": attrs.get("arch"),
+        "backend": attrs.get("backend"),
+        "algorithms": per_alg,
+        "cells": int(sel.sum()),
+        "cells_done": int(done.sum()),
+        "simulations": total,
+        "simulations_done": sims_done,
+        "complete": remaining == 0,
+        "compute_seconds": compute,
+        "rate_per_compute_second": rate_compute,
+        "rate_wall": rate_wall,
+        "last_session": session,
+        "eta_seconds": (remaining / rate) if (rate and remaining) else (0.0 if remaining == 0 else None),
+    }
+
+
+def _hms(seconds) -> str:
+    if seconds is None or not math.isfinite(seconds):
+        return "unknown"
+    s = int(round(seconds))
+    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"
+
+
+def status_text(store) -> str:
+    """``tiring status STORE``: completion per algorithm and the measured rate, as text."""
+    s = status(store)
+    lines = [f"{s['store']}: grid {s['grid']!r} (fingerprint {str(s['fingerprint'])[:12]}), "
+             f"{s['precision']}, arch {s['arch']}"
+             + (f" ({s['backend']})" if s.get("backend") else "") + f", tiring {s['tiring_version']}",
+             f"{'algorithm':<12}{'cells':>14}{'simulations':>24}{'done':>9}{'compute':>12}"]
+    for alg, v in s["algorithms"].items():
+        pct = 100.0 * v["simulations_done"] / v["simulations"] if v["simulations"] else 100.0
+        lines.append(f"{alg:<12}{v['cells_done']:>6,}/{v['cells']:<7,}"
+                     f"{v['simulations_done']:>12,}/{v['simulations']:<11,}{pct:>8.1f}%"
+                     f"{_hms(v['seconds']):>12}")
+    pct = 100.0 * s["simulations_done"] / s["simulations"] if s["simulations"] else 100.0
+    lines.append(f"{'total':<12}{s['cells_done']:>6,}/{s['cells']:<7,}"
+                 f"{s['simulations_done']:>12,}/{s['simulations']:<11,}{pct:>8.1f}%"
+                 f"{_hms(s['compute_seconds']):>12}")
+    if s["rate_wall"]:
+        ex = (s["last_session"] or {}).get("executor", "")
+        lines.append(f"rate: {s['rate_wall']:,.1f} simulations/s wall clock (last run, {ex})")
+    if s["rate_per_compute_second"]:
+        lines.append(f"      {s['rate_per_compute_second']:,.1f} simulations per engine second "
+                     f"(one executor)")
+    if s["complete"]:
+        lines.append("complete")
+    else:
+        lines.append(f"remaining: {s['simulations'] - s['simulations_done']:,} simulations, "
+                     f"ETA {_hms(s['eta_seconds'])} at the measured rate")
+    return "\n".join(lines)
