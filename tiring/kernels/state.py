@@ -80,6 +80,9 @@ class SwarmState:
         self.cbc_flag = ti.field(ti.i32, shape=(S, N))
         self.cbc_hold = ti.field(ti.i32, shape=S)
         self.cbc_tol = ti.field(float, shape=S)
+        # spatial hash (issue 3): positions in bucket order, grid_pos[s, a] = pos[s, grid_sorted[s, a]]
+        # as binned (after the move, before any respawn of the step)
+        self.grid_pos = v2.field(shape=(S, N))
 
     PER_SWARM_FLOAT = ("radius", "sensing", "caut", "dt", "alpha", "beta", "v0", "a_max")
     PER_SWARM_INT = ("delay_steps", "n_steps", "win_first", "sample_every", "collide")
