@@ -51,11 +51,16 @@ class SwarmState:
             setattr(self, name, ti.field(ti.i32, shape=S))
         for name in ("sum_phi", "sum_tau", "sum_radius", "sum_speed"):
             setattr(self, name, ti.field(ti.f64, shape=S))
-        # ORCA scratch (issue 4): LP3's projected lines [S, L] vec4, and the agent's neighbours
-        # sorted by ascending squared distance: indices [S, K] i32, squared distances [S, K] float
+        # ORCA (issue 4): LP3's projected lines [S, L] vec4 (scratch); each agent's neighbours in
+        # RVO2's order, ascending (squared distance, index): orca_order [S, N, K] i32 and
+        # orca_count [S, N] i32 persist between steps (the last order seeds the next sort; any
+        # start gives the same order); orca_dist2 [S, K] float and orca_mark [S, N] i32 (all 0
+        # between agents) are scratch
         self.proj_lines = ti.Vector.field(4, float, shape=(S, self.L))
-        self.orca_order = ti.field(ti.i32, shape=(S, max(K, 1)))
+        self.orca_order = ti.field(ti.i32, shape=(S, N, max(K, 1)))
+        self.orca_count = ti.field(ti.i32, shape=(S, N))
         self.orca_dist2 = ti.field(float, shape=(S, max(K, 1)))
+        self.orca_mark = ti.field(ti.i32, shape=(S, N))
         # spatial hash (issue 3, tiring/kernels/spatial_hash.py): T buckets per swarm (a power of
         # two >= 2N); grid_start [S, T+1] bucket b lists grid_sorted[s, grid_start[b]:grid_start[b+1]]
         # (agent indices, ascending); grid_key/grid_bucket [S, N] each agent's cell cx + cy*gx and

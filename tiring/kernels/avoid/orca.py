@@ -9,9 +9,11 @@ velocity pref_velocity = v_i + dt u*_i, and linear program 3 when 2 is infeasibl
 (`sw.lp3[s] += 1` per such agent-step). The result v_safe gives F = (v_safe - v_i) / dt, and the
 engine clips it to a_max afterwards.
 
-Units: positions length, velocities length/s, F length/s^2. Scratch (one swarm per thread):
-`sw.orca_order[s, :]`, `sw.orca_dist2[s, :]` ([S, K]) hold the sorted neighbours,
-`sw.lines[s, :]` and `sw.proj_lines[s, :]` ([S, L], L = K + 4 >= K) the half-planes.
+Units: positions length, velocities length/s, F length/s^2. Fields (one swarm per thread):
+`sw.orca_order[s, i, :]` ([S, N, K]) and `sw.orca_count[s, i]` the sorted neighbours (kept
+between steps to seed the next sort), scratch `sw.orca_dist2[s, :]` ([S, K]),
+`sw.orca_mark[s, :]` ([S, N]), and the half-planes `sw.lines[s, :]`, `sw.proj_lines[s, :]`
+([S, L], L = K + 4 >= K).
 
 One deviation: where RVO2 divides by zero (two overlapping agents whose relative velocity equals
 relative_position / dt exactly, which includes coincident agents at equal velocity), unit_w is
@@ -28,23 +30,49 @@ NEEDS_NEIGHBOURS = True
 
 @ti.func
 def sort_neighbours(sw: ti.template(), s, i, count):
-    """Insertion sort of agent i's neighbours by ascending squared distance (stable, as RVO2's
-    `insertAgentNeighbor`) into `sw.orca_order[s, :count]`, `sw.orca_dist2[s, :count]`."""
+    """Agent i's neighbours in RVO2's order into `sw.orca_order[s, i, :count]`: ascending squared
+    distance (RVO2's `insertAgentNeighbor`), ties by ascending index.
+
+    The order is unique, so any starting permutation gives it: the sort starts from the agent's
+    order of the previous step (kept members first, then new neighbours), which is nearly sorted,
+    and an insertion sort finishes it in about `count` comparisons.
+    """
     p = sw.pos[s, i]
     for k in range(count):
+        sw.orca_mark[s, sw.nbr[s, i, k]] = 1
+    # last step's order, without agents that left the neighbour set
+    m = 0
+    for k in range(sw.orca_count[s, i]):
+        j = sw.orca_order[s, i, k]
+        if sw.orca_mark[s, j] != 0:
+            sw.orca_mark[s, j] = 0
+            sw.orca_order[s, i, m] = j
+            m += 1
+    # then the new neighbours; every mark is 0 again afterwards
+    for k in range(count):
         j = sw.nbr[s, i, k]
+        if sw.orca_mark[s, j] != 0:
+            sw.orca_mark[s, j] = 0
+            sw.orca_order[s, i, m] = j
+            m += 1
+    sw.orca_count[s, i] = count
+    # insertion sort by (squared distance, index)
+    for k in range(count):
+        j = sw.orca_order[s, i, k]
         dp = p - sw.pos[s, j]
         dist_sq = dp.dot(dp)
         m = k
         while m > 0:
-            if dist_sq < sw.orca_dist2[s, m - 1]:
-                sw.orca_dist2[s, m] = sw.orca_dist2[s, m - 1]
-                sw.orca_order[s, m] = sw.orca_order[s, m - 1]
+            d_prev = sw.orca_dist2[s, m - 1]
+            j_prev = sw.orca_order[s, i, m - 1]
+            if dist_sq < d_prev or (dist_sq == d_prev and j < j_prev):
+                sw.orca_dist2[s, m] = d_prev
+                sw.orca_order[s, i, m] = j_prev
                 m -= 1
             else:
                 break
         sw.orca_dist2[s, m] = dist_sq
-        sw.orca_order[s, m] = j
+        sw.orca_order[s, i, m] = j
 
 
 @ti.func
@@ -114,7 +142,7 @@ def avoid(sw: ti.template(), s, i, u_star):
     inv_time_step = 1.0 / dt
     sort_neighbours(sw, s, i, count)
     for k in range(count):
-        point, direction = orca_line(sw, s, i, sw.orca_order[s, k], combined_radius,
+        point, direction = orca_line(sw, s, i, sw.orca_order[s, i, k], combined_radius,
                                      inv_time_horizon, inv_time_step)
         store_line(sw.lines, s, k, point, direction)
     new_velocity, line_fail = linear_program2(sw.lines, s, count, max_speed, pref_velocity, False)
