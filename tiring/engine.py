@@ -80,7 +80,8 @@ def _kernel(kind: str, algorithm: str, mode: str):
     return cache.kernel((kind, algorithm, mode), lambda: build(algorithm, mode))
 
 
-def _load_swarm_data(sw, plist: Sequence[Params], fdt):
+def _load_swarm_data(sw, plist: Sequence[Params], fdt, active: int | None = None):
+    """Per-swarm data and zeroed counters; swarms from index ``active`` on are padding (no steps)."""
     S = len(plist)
     floats = {
         "radius": [p.radius for p in plist],
@@ -101,6 +102,8 @@ def _load_swarm_data(sw, plist: Sequence[Params], fdt):
         "sample_every": [p.sample_every for p in plist],
         "collide": [int(p.collisions) for p in plist],
     }
+    if active is not None:
+        ints["n_steps"][active:] = [0] * (S - active)
     for name, vals in ints.items():
         getattr(sw, name).from_numpy(np.asarray(vals, dtype=np.int32))
     zeros_i = np.zeros(S, dtype=np.int32)
@@ -182,8 +185,31 @@ def run_batch(plist: Sequence[Params], seeds: Sequence[int], *, arch=None, preci
         K = min(N - 1, 2 * K)  # a neighbour list overflowed: grow and redo the batch
 
 
+def padded_size(S: int) -> int:
+    """Swarm slots allocated for S swarms: S rounded up to one of 8 sizes per octave.
+
+    A state's shape is part of its compiled kernel (about 3-10 s to build), so batches of nearby
+    sizes share one; the extra slots never step.
+    """
+    if S <= 16:
+        return 16
+    step = 1 << max(0, S.bit_length() - 4)
+    return -(-S // step) * step
+
+
+def _pad(plist, arrays, S):
+    """Extend the batch to S slots with copies of swarm 0 (they are loaded with n_steps = 0)."""
+    extra = S - len(plist)
+    if extra <= 0:
+        return list(plist), arrays
+    return (list(plist) + [plist[0]] * extra,
+            [np.concatenate([a, np.repeat(a[:1], extra, axis=0)]) for a in arrays])
+
+
 def _run(plist, seeds, pos0, vel0, mode, K, precision, record_every, progress):
-    S, N = pos0.shape[0], pos0.shape[1]
+    S_real, N = pos0.shape[0], pos0.shape[1]
+    S = padded_size(S_real)
+    plist, (pos0, vel0) = _pad(plist, [pos0, vel0], S)
     is64 = precision == "f64"
     fdt = np.float64 if is64 else np.float32
     D = max(p.delay_steps for p in plist)
@@ -192,7 +218,7 @@ def _run(plist, seeds, pos0, vel0, mode, K, precision, record_every, progress):
     sw = _state(S, N, H, K, R, is64)
     run = _kernel("run", plist[0].algorithm, mode)
 
-    _load_swarm_data(sw, plist, fdt)
+    _load_swarm_data(sw, plist, fdt, active=S_real)
     sw.pos.from_numpy(pos0.astype(fdt))
     sw.vel.from_numpy(vel0.astype(fdt))
     sw.hist.from_numpy(np.broadcast_to(pos0[:, None], (S, H, N, 2)).astype(fdt))
@@ -258,9 +284,12 @@ def _run(plist, seeds, pos0, vel0, mode, K, precision, record_every, progress):
         "neighbour_mode": mode,
         "neighbour_capacity": K,
     }
+    for key, value in list(out.items()):  # drop the padding slots
+        if isinstance(value, np.ndarray):
+            out[key] = value[:S_real]
     if record_every:
-        out["positions"] = np.concatenate(records_p, axis=1)
-        out["velocities"] = np.concatenate(records_v, axis=1)
+        out["positions"] = np.concatenate(records_p, axis=1)[:S_real]
+        out["velocities"] = np.concatenate(records_v, axis=1)[:S_real]
         out["times"] = np.arange(out["positions"].shape[1]) * record_every * plist[0].time_step
     return out
 
@@ -318,10 +347,12 @@ def control(params: Params, positions, velocities, u_desired, *, dt=None, arch=N
     fdt = np.float64 if is64 else np.float32
     mode = neighbour_mode(params)
     K = N - 1
-    sw = _state(B, N, 1, K, 1, is64)
-    _load_swarm_data(sw, [params] * B, fdt)
+    S = padded_size(B)
+    plist, (pos, vel, ustar) = _pad([params] * B, [pos, vel, ustar], S)
+    sw = _state(S, N, 1, K, 1, is64)
+    _load_swarm_data(sw, plist, fdt)
     sw.pos.from_numpy(pos.astype(fdt))
     sw.vel.from_numpy(vel.astype(fdt))
     sw.ustar.from_numpy(ustar.astype(fdt))
     _kernel("control", params.algorithm, mode)(sw)
-    return sw.u.to_numpy().astype(np.float64)
+    return sw.u.to_numpy().astype(np.float64)[:B]
