@@ -1,9 +1,10 @@
-"""Test helpers: run one neighbour search or one collision pass of the engine on given positions.
+"""Test helpers: run one neighbour search and one collision pass of the engine on given positions.
 
-``neighbour_lists`` and ``collision_pass`` run the very Taichi functions a simulation uses
-(``tiring.kernels.neighbours.all_pairs`` / ``tiring.kernels.spatial_hash``), for B swarms that share
-``params``, and return numpy arrays. ``brute_neighbours`` and ``brute_collisions`` are the numpy
-references (SPEC 2.1 and 2.5 written out directly).
+``check`` (and its parts ``neighbour_lists``, ``collision_pass``) runs the very Taichi functions a
+simulation uses (``tiring.kernels.neighbours.all_pairs`` and ``step.collisions_all_pairs``, or
+``tiring.kernels.spatial_hash``) on B swarms that share ``params`` and returns numpy arrays.
+``brute_force`` (and its parts ``brute_neighbours``, ``brute_collisions``) is the numpy reference
+(SPEC 2.1 and 2.5 written out directly over every pair).
 
 No ``from __future__ import annotations`` here: it breaks Taichi kernel annotations.
 """
@@ -31,54 +32,41 @@ def _prepare(params: Params, positions, K, precision, velocities=None):
     return sw
 
 
-def _kernel(kind: str, mode: str):
+def _kernel(mode: str):
     import taichi as ti
     from .kernels import cache, step
 
     def build():
-        if kind == "neighbours":
-            func = step.neighbour_func(mode)
+        neighbours = step.neighbour_func(mode)
+        collisions = step.collision_func(mode)
 
-            @ti.kernel
-            def run(sw: ti.template()):
-                for s in range(sw.S):
-                    func(sw, s)
-        else:
-            func = step.collision_func(mode)
+        @ti.kernel
+        def run(sw: ti.template()):
+            for s in range(sw.S):
+                neighbours(sw, s)
+                collisions(sw, s, 0)
 
-            @ti.kernel
-            def run(sw: ti.template()):
-                for s in range(sw.S):
-                    func(sw, s, 0)
         return run
 
-    return cache.kernel(("neighbour_check", kind, mode), build)
+    return cache.kernel(("neighbour_check", mode), build)
 
 
-def neighbour_lists(params: Params, positions, mode: str, *, K: int | None = None,
-                    precision: str = "f64"):
-    """Neighbour lists of positions [B, N, 2] built with ``mode`` ('all_pairs' or 'hash').
+def check(params: Params, positions, mode: str, *, K: int | None = None, precision: str = "f64",
+          velocities=None) -> dict:
+    """Neighbour lists, then one SPEC 2.5 collision pass (as step 0), for B swarms [B, N, 2].
 
-    Returns (nbr [B, N, K] int, count [B, N] int, need [B] int): agent i's neighbours are
-    ``nbr[b, i, :count[b, i]]``; ``need`` is the largest count before the capacity K (default
-    N - 1) cut it.
-    """
-    sw = _prepare(params, positions, K, precision)
-    _kernel("neighbours", mode)(sw)
-    return sw.nbr.to_numpy(), sw.nbr_count.to_numpy(), sw.nbr_need.to_numpy()
-
-
-def collision_pass(params: Params, positions, mode: str, *, precision: str = "f64",
-                   velocities=None) -> dict:
-    """One SPEC 2.5 collision pass (as step 0) on positions [B, N, 2] with ``mode``.
-
-    Returns positions and velocities after the respawns, ``respawned [B, N]`` (0/1),
+    Returns numpy arrays: ``nbr [B, N, K]`` and ``count [B, N]`` (agent i's neighbours are
+    ``nbr[b, i, :count[b, i]]``), ``need [B]`` (the largest count before capacity K, default N - 1,
+    cut it), then after the collision pass ``positions``, ``velocities``, ``respawned [B, N]`` (0/1),
     ``collisions [B]`` and ``min_d2 [B]`` (squared length; the float type's max when no pair
     counted).
     """
-    sw = _prepare(params, positions, None, precision, velocities)
-    _kernel("collisions", mode)(sw)
+    sw = _prepare(params, positions, K, precision, velocities)
+    _kernel(mode)(sw)
     return {
+        "nbr": sw.nbr.to_numpy(),
+        "count": sw.nbr_count.to_numpy(),
+        "need": sw.nbr_need.to_numpy(),
         "positions": sw.pos.to_numpy().astype(np.float64),
         "velocities": sw.vel.to_numpy().astype(np.float64),
         "respawned": sw.respawned.to_numpy(),
@@ -87,52 +75,70 @@ def collision_pass(params: Params, positions, mode: str, *, precision: str = "f6
     }
 
 
-def brute_neighbours(positions, sensing: float) -> list[list[np.ndarray]]:
-    """[b][i] -> ascending array of j != i with |p_i - p_j|^2 <= l_r^2 (numpy, float64)."""
-    pos = np.asarray(positions, dtype=np.float64)
-    out = []
-    for p in pos:
-        rows = []
-        if sensing <= 0:
-            rows = [np.zeros(0, dtype=np.int64) for _ in range(len(p))]
-        else:
-            for i in range(len(p)):
-                dp = p[i] - p
-                d2 = dp[:, 0] * dp[:, 0] + dp[:, 1] * dp[:, 1]
-                ok = d2 <= sensing * sensing
-                ok[i] = False
-                rows.append(np.flatnonzero(ok))
-        out.append(rows)
-    return out
+def neighbour_lists(params: Params, positions, mode: str, *, K: int | None = None,
+                    precision: str = "f64"):
+    """(nbr [B, N, K], count [B, N], need [B]) from ``check``."""
+    out = check(params, positions, mode, K=K, precision=precision)
+    return out["nbr"], out["count"], out["need"]
 
 
-def brute_collisions(positions, radius: float, *, cutoff: float | None = None,
-                     collide: bool = True) -> dict:
-    """SPEC 2.5 on one swarm's positions [N, 2] (numpy): the pairs handled in (i, j) order.
+def collision_pass(params: Params, positions, mode: str, *, precision: str = "f64",
+                   velocities=None) -> dict:
+    """The collision-pass part of ``check``."""
+    out = check(params, positions, mode, precision=precision, velocities=velocities)
+    return {k: out[k] for k in ("positions", "velocities", "respawned", "collisions", "min_d2")}
 
-    Returns ``pairs`` (the respawned (i, j) in order), ``positions`` after the respawns and
-    ``min_d2``: the smallest squared distance over the pairs examined while neither agent had
-    respawned, restricted to d^2 < cutoff^2 when ``cutoff`` is given (None: all pairs; inf when
-    no pair counts).
+
+def _blocks(p: np.ndarray, block: int = 1024):
+    """(rows i0:i1, squared distances [i1 - i0, N]) of one swarm, computed as dx*dx + dy*dy."""
+    for i0 in range(0, len(p), block):
+        dx = p[i0:i0 + block, None, 0] - p[None, :, 0]
+        dy = p[i0:i0 + block, None, 1] - p[None, :, 1]
+        dx *= dx
+        dy *= dy
+        dx += dy
+        yield i0, dx
+
+
+def brute_force(positions, sensing: float, radius: float, *, cutoff: float | None = None,
+                collide: bool = True) -> dict:
+    """SPEC 2.1 and 2.5 on one swarm's positions [N, 2] (numpy, float64, every pair).
+
+    Returns ``neighbours`` ([i] -> ascending array of j != i with |p_i - p_j|^2 <= l_r^2),
+    ``pairs`` (the respawned (i, j) in the order handled), ``positions`` after the respawns,
+    ``respawned [N]`` and ``min_d2``: the smallest squared distance over all pairs before any
+    respawn, restricted to d^2 < cutoff^2 when ``cutoff`` is given (inf when no pair counts).
     """
     p = np.array(positions, dtype=np.float64)
     N = len(p)
     r = radius
     limit2 = 4 * r * r
+    min_d2 = np.inf
+    rows = [np.zeros(0, dtype=np.int64) for _ in range(N)]
+    close = []  # (i, j), i < j, d^2 < 4 r^2, in (i, j) order
+    for i0, d2 in _blocks(p):
+        n = len(d2)
+        own = (np.arange(n), np.arange(i0, i0 + n))
+        if sensing > 0:
+            ok = d2 <= sensing * sensing
+            ok[own] = False
+            ii, jj = np.nonzero(ok)
+            split = np.searchsorted(ii, np.arange(1, n))
+            for k, js in enumerate(np.split(jj, split)):
+                rows[i0 + k] = js
+        upper = np.arange(N)[None, :] > np.arange(i0, i0 + n)[:, None]
+        ok = upper if cutoff is None else upper & (d2 < cutoff * cutoff)
+        if ok.any():
+            min_d2 = min(min_d2, float(d2[ok].min()))
+        ii, jj = np.nonzero(upper & (d2 < limit2))
+        close.extend(zip((ii + i0).tolist(), jj.tolist()))
     respawned = np.zeros(N, dtype=bool)
-    resp_rank = np.full(N, np.iinfo(np.int64).max)  # rank i*N + j of the pair that respawned it
     pairs = []
     r_safe = None
-    orig = p.copy()
-    # colliding candidates by rows (positions of agents that have not respawned do not change)
-    for i in range(N - 1):
-        if respawned[i] or not collide:
-            continue
-        dp = orig[i] - orig[i + 1:]
-        d2 = dp[:, 0] * dp[:, 0] + dp[:, 1] * dp[:, 1]
-        for jj in np.flatnonzero(d2 < limit2):
-            j = i + 1 + jj
-            if respawned[j]:
+    if collide and r > 0:
+        # agents that have not respawned have not moved, so the pairs found above stay valid
+        for i, j in close:
+            if respawned[i] or respawned[j]:
                 continue
             if r_safe is None:
                 r_safe = p.min(axis=0)
@@ -140,17 +146,20 @@ def brute_collisions(positions, radius: float, *, cutoff: float | None = None,
             p[j] = r_safe - 8 * r
             r_safe = r_safe - 8 * r
             respawned[i] = respawned[j] = True
-            resp_rank[i] = resp_rank[j] = i * N + j
             pairs.append((i, j))
-            break
-    min_d2 = np.inf
-    for i in range(N - 1):
-        dp = orig[i] - orig[i + 1:]
-        d2 = dp[:, 0] * dp[:, 0] + dp[:, 1] * dp[:, 1]
-        rank = i * N + np.arange(i + 1, N)
-        ok = (rank <= resp_rank[i]) & (rank <= resp_rank[i + 1:])
-        if cutoff is not None:
-            ok &= d2 < cutoff * cutoff
-        if ok.any():
-            min_d2 = min(min_d2, float(d2[ok].min()))
-    return {"pairs": pairs, "positions": p, "min_d2": min_d2, "respawned": respawned}
+    if r <= 0:
+        min_d2 = np.inf
+    return {"neighbours": rows, "pairs": pairs, "positions": p, "min_d2": min_d2,
+            "respawned": respawned}
+
+
+def brute_neighbours(positions, sensing: float) -> list[list[np.ndarray]]:
+    """[b][i] -> ascending array of j != i with |p_i - p_j|^2 <= l_r^2 (numpy, float64)."""
+    return [brute_force(p, sensing, 0.0)["neighbours"] for p in np.asarray(positions, dtype=float)]
+
+
+def brute_collisions(positions, radius: float, *, cutoff: float | None = None,
+                     collide: bool = True) -> dict:
+    """The SPEC 2.5 part of ``brute_force`` for one swarm's positions [N, 2]."""
+    out = brute_force(positions, 0.0, radius, cutoff=cutoff, collide=collide)
+    return {k: out[k] for k in ("pairs", "positions", "min_d2", "respawned")}

@@ -15,21 +15,24 @@ uniform grid that follows the swarm:
   bucket lists its agents in ascending index. There is no per-cell capacity to overflow: a dense
   clump just makes its buckets long (the search degrades towards all-pairs, results stay exact).
 
-Neighbour sets: agent i scans the 3x3 cells around its own (one contiguous range per grid row
-when buckets are cell keys), keeps j != i with |p_i - p_j|^2 <= l_r^2 (the very test of
-``neighbours.all_pairs``) and insertion-sorts them into ``sw.nbr[s, i, :]`` ascending, so every
-method sees the same list as with all pairs. The count beyond capacity K is recorded in
-``sw.nbr_need[s]``; the engine grows K and redoes the batch.
+Neighbour sets: agents are visited in bucket order; agent i scans the 3x3 cells around its own
+(one contiguous range of the bucket-ordered arrays per grid row when buckets are cell keys), keeps
+j != i with |p_i - p_j|^2 <= l_r^2 (the very test of ``neighbours.all_pairs``, on a copy of the
+same positions) and insertion-sorts them into ``sw.nbr[s, i, :]`` ascending, so every method sees
+the same list as with all pairs. The count beyond capacity K is recorded in ``sw.nbr_need[s]``;
+the engine grows K and redoes the batch.
 
-Collisions: for i ascending (skipping respawned agents), the first j > i in index order that is not
-respawned and has d^2 < 4 r^2 is the pair all-pairs would handle next, and positions of agents that
-have not respawned in this step have not moved, so the cells built after the move stay valid for
-them. Respawns use ``step.respawn_pair`` and ``step.lower_left`` unchanged.
+Collisions: for i ascending, the first j > i in index order with neither agent respawned and
+d^2 < 4 r^2 is the pair all-pairs would handle next (positions of agents that have not respawned
+in this step have not moved, so the cells built after the move stay valid for them). Respawns use
+``step.respawn_pair`` and ``step.lower_left`` unchanged, so r_safe covers all agents.
 
-min_distance: the smallest pair distance is tracked over the pairs the hash examines with
-d < max(l_r, 2 r) (all of which it is guaranteed to see), with the same skip rule as all-pairs.
-It therefore equals the all-pairs value whenever that is below max(l_r, 2 r); when no pair ever came
-that close, the result is ``inf`` ("no pair closer than max(l_r, 2 r) was seen").
+min_distance: all-pairs records, at every step, the closest pair after the move and before any
+respawn. The hash records the same minimum over the pairs it is guaranteed to see, those with
+d < max(l_r, 2 r) (from the binned copy of the positions, so agents respawned earlier in the step
+count at their pre-respawn places, as in all-pairs). The result equals the all-pairs value whenever
+that is below max(l_r, 2 r); when no pair ever came that close it is ``inf`` ("no pair closer than
+max(l_r, 2 r) was seen") where all-pairs reports the larger true value.
 
 Rounding: a pair that passes the computed distance test can have cells that differ by more than one
 only if the computed (x - x_min) / h values err by more than the margin; the cell count per axis is
@@ -110,6 +113,7 @@ def build_grid(sw: ti.template(), s):
         at = sw.grid_start[s, b] - 1
         sw.grid_start[s, b] = at  # ends up at the start of bucket b
         sw.grid_sorted[s, at] = i
+        sw.grid_pos[s, at] = sw.pos[s, i]
 
 
 @ti.func
@@ -141,8 +145,24 @@ def cell_range(sw: ti.template(), s, cx, cy, c, gx, gy, direct):
 
 
 @ti.func
+def insert_sorted(sw: ti.template(), s, i, count, j):
+    """Insert j into the ascending list sw.nbr[s, i, :count] (count < K)."""
+    m = count
+    while m > 0:
+        prev = sw.nbr[s, i, m - 1]
+        if prev < j:
+            break
+        sw.nbr[s, i, m] = prev
+        m -= 1
+    sw.nbr[s, i, m] = j
+
+
+@ti.func
 def neighbours(sw: ti.template(), s):
-    """sw.nbr[s, i, :] = { j != i : |p_i - p_j| <= l_r } ascending, as ``neighbours.all_pairs``."""
+    """sw.nbr[s, i, :] = { j != i : |p_i - p_j| <= l_r } ascending, as ``neighbours.all_pairs``.
+
+    Agents are visited in bucket order (each list is independent of the others) and candidates
+    come from ``grid_pos``, so that memory is read nearly in sequence."""
     N = ti.static(sw.N)
     K = ti.static(sw.K)
     l_r = sw.sensing[s]
@@ -155,8 +175,9 @@ def neighbours(sw: ti.template(), s):
         gx = sw.grid_gx[s]
         gy = sw.grid_gy[s]
         direct = sw.grid_direct[s]
-        for i in range(N):
-            p = sw.pos[s, i]
+        for a in range(N):
+            i = sw.grid_sorted[s, a]
+            p = sw.grid_pos[s, a]
             key = sw.grid_key[s, i]
             cx = key % gx
             cy = key // gx
@@ -164,19 +185,12 @@ def neighbours(sw: ti.template(), s):
             for c in range(9):
                 rng = cell_range(sw, s, cx, cy, c, gx, gy, direct)
                 for idx in range(rng[0], rng[1]):
-                    j = sw.grid_sorted[s, idx]
-                    if j != i and (rng[2] < 0 or sw.grid_key[s, j] == rng[2]):
-                        dp = p - sw.pos[s, j]
-                        if dp.dot(dp) <= l_r2:
+                    dp = p - sw.grid_pos[s, idx]
+                    if dp.dot(dp) <= l_r2:
+                        j = sw.grid_sorted[s, idx]
+                        if j != i and (rng[2] < 0 or sw.grid_key[s, j] == rng[2]):
                             if count < K:
-                                m = count  # insertion into the ascending list
-                                while m > 0:
-                                    prev = sw.nbr[s, i, m - 1]
-                                    if prev < j:
-                                        break
-                                    sw.nbr[s, i, m] = prev
-                                    m -= 1
-                                sw.nbr[s, i, m] = j
+                                insert_sorted(sw, s, i, count, j)
                             count += 1
             need = ti.max(need, count)
             sw.nbr_count[s, i] = ti.min(count, K)
@@ -187,9 +201,21 @@ def neighbours(sw: ti.template(), s):
 
 
 @ti.func
+def binned_position(sw: ti.template(), s, i):
+    """Agent i's position when the grid was built (found in its bucket)."""
+    b = sw.grid_bucket[s, i]
+    p = sw.pos[s, i]
+    for idx in range(sw.grid_start[s, b], sw.grid_start[s, b + 1]):
+        if sw.grid_sorted[s, idx] == i:
+            p = sw.grid_pos[s, idx]
+    return p
+
+
+@ti.func
 def collisions(sw: ti.template(), s, k):
     """SPEC 2.5 through the grid: colliding pairs in ascending (i, j) with the all-pairs skip rule
-    and respawns; the smallest pair distance over the examined pairs closer than max(l_r, 2r)."""
+    and respawns; the smallest distance over the pairs closer than max(l_r, 2r), after the move and
+    before any respawn (as ``step.collisions_all_pairs``, whose scan sees every pair)."""
     N = ti.static(sw.N)
     r = sw.radius[s]
     if r > 0:
@@ -207,43 +233,33 @@ def collisions(sw: ti.template(), s, k):
         for i in range(N):
             sw.respawned[s, i] = 0
         for i in range(N):
-            if sw.respawned[s, i] == 0:
-                p = sw.pos[s, i]
-                key = sw.grid_key[s, i]
-                cx = key % gx
-                cy = key // gx
-                jc = N  # the first colliding partner j > i (N: none)
-                m_all = min_d2
-                for c in range(9):
-                    rng = cell_range(sw, s, cx, cy, c, gx, gy, direct)
-                    for idx in range(rng[0], rng[1]):
+            # grid_pos holds the positions before this step's respawns; agents that have not
+            # respawned are still there
+            p = sw.pos[s, i]
+            alive = sw.respawned[s, i] == 0
+            if not alive:
+                p = binned_position(sw, s, i)
+            key = sw.grid_key[s, i]
+            cx = key % gx
+            cy = key // gx
+            jc = N  # the first partner j > i that all-pairs would respawn i with (N: none)
+            for c in range(9):
+                rng = cell_range(sw, s, cx, cy, c, gx, gy, direct)
+                for idx in range(rng[0], rng[1]):
+                    dp = p - sw.grid_pos[s, idx]
+                    d2 = dp.dot(dp)
+                    if d2 < base2:
                         j = sw.grid_sorted[s, idx]
                         if j > i and (rng[2] < 0 or sw.grid_key[s, j] == rng[2]):
-                            if sw.respawned[s, j] == 0:
-                                dp = p - sw.pos[s, j]
-                                d2 = dp.dot(dp)
-                                if d2 < base2:
-                                    m_all = ti.min(m_all, d2)
-                                if collide and d2 < limit2 and j < jc:
-                                    jc = j
-                if jc == N:
-                    min_d2 = m_all
-                else:
-                    # all-pairs examines (i, j) for j <= jc only: i respawns at (i, jc)
-                    for c in range(9):
-                        rng = cell_range(sw, s, cx, cy, c, gx, gy, direct)
-                        for idx in range(rng[0], rng[1]):
-                            j = sw.grid_sorted[s, idx]
-                            if j > i and j <= jc and (rng[2] < 0 or sw.grid_key[s, j] == rng[2]):
+                            min_d2 = ti.min(min_d2, d2)
+                            if collide and alive and d2 < limit2 and j < jc:
                                 if sw.respawned[s, j] == 0:
-                                    dp = p - sw.pos[s, j]
-                                    d2 = dp.dot(dp)
-                                    if d2 < base2:
-                                        min_d2 = ti.min(min_d2, d2)
-                    if not have_corner:
-                        r_safe = lower_left(sw, s)
-                        have_corner = True
-                    r_safe = respawn_pair(sw, s, i, jc, k, r_safe)
+                                    jc = j
+            if jc < N:
+                if not have_corner:
+                    r_safe = lower_left(sw, s)
+                    have_corner = True
+                r_safe = respawn_pair(sw, s, i, jc, k, r_safe)
         sw.min_d2[s] = min_d2
         # without respawns the grid still bins the state the next step starts from
         sw.grid_tag[s] = 0 if have_corner else k + 2
