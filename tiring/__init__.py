@@ -9,7 +9,7 @@ from .result import Result
 __version__ = "0.1.0"
 
 __all__ = ["Params", "ConfigError", "SimulationError", "Result", "simulate", "control",
-           "open_results", "cbc_safety_bound", "run_batch", "__version__"]
+           "open_results", "cbc_safety_bound", "run_batch", "tune", "__version__"]
 
 
 def simulate(*args, **kwargs):
@@ -34,6 +34,13 @@ def run_batch(*args, **kwargs):
     from .engine import run_batch as _run_batch
 
     return _run_batch(*args, **kwargs)
+
+
+def tune(*args, **kwargs):
+    """Best cautiousness per grid cell with a fraction of the simulations; see ``tiring.tune``."""
+    from .tuner import tune as _tune
+
+    return _tune(*args, **kwargs)
 
 
 def open_results(path):

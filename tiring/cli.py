@@ -217,6 +217,23 @@ def snapshots(out: Annotated[str, typer.Option(help="output directory")] = "resu
 
 
 @app.command()
+def tune(
+    grid: Annotated[str, typer.Option(help="a preset name or a TOML grid file")],
+    out: Annotated[str, typer.Option(help="tune store (zarr directory)")],
+    budget: Annotated[float, typer.Option(help="fraction of the exhaustive simulations per cell")] = 0.1,
+    overwrite: Annotated[bool, typer.Option(help="replace a store made from another grid")] = False,
+    arch: Arch = None, precision: Precision = None,
+):
+    """Find each cell's best cautiousness with a fraction of the simulations (resumable)."""
+    from . import tuner as t
+
+    summary = t.tune(grid, out, budget=budget, overwrite=overwrite, arch=arch, precision=precision,
+                     progress=True)
+    print(f"{summary['store']}: {summary['cells']} cells, {summary['simulations_run']} simulations run "
+          f"this time (exhaustive: {summary['exhaustive_simulations']}), {summary['seconds']:.1f} s")
+
+
+@app.command()
 def bench(
     arch: Arch = None, precision: Annotated[str, typer.Option(help="f32 or f64")] = "f32",
     algorithm: Annotated[Optional[str], typer.Option(help="one method (default: all available)")] = None,

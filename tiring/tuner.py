@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 import os
 import shutil
+import signal
 import time
 import uuid
 from dataclasses import dataclass
@@ -81,12 +82,14 @@ def choose_setting(C: int, Z: int, budget: float) -> Setting:
     for z1 in (6, 4, 3, 2, 1):
         for div in (4, 5, 6, 8, 10, 14):
             for leaders in (3, 2, 1):
-                for pool, survivors in ((6, 2), (4, 2), (4, 1), (3, 1), (2, 1)):
+                for pool, survivors in ((6, 2), (4, 2), (3, 2), (2, 2), (4, 1), (3, 1), (2, 1)):
                     n1 = max(3, int(round(C / div)))
                     options.append(Setting(min(z1, Z), min(n1, C), leaders, pool, survivors))
-    # richness: coarse coverage first, then seeds, then the race
+    # richness: two survivors on all seeds first (the final full-seed comparison is exact), then
+    # coarse coverage, the race, refinement (chosen on synthetic multi-modal landscapes, see
+    # tests/test_tune.py)
     def rich(s):
-        return (min(s.n1, C) * min(s.z1, 4), s.leaders, s.survivors, s.pool, s.z1)
+        return (s.survivors, min(s.n1, C) * min(s.z1, 4), s.pool, s.leaders, s.z1)
 
     fitting = [s for s in options if worst_cost(s, C, Z) <= limit]
     if not fitting:
@@ -258,7 +261,8 @@ def tune(grid_or_path, out, *, budget: float = 0.1, overwrite: bool = False, arc
     spent0 = sum(int(np.sum(~np.isnan(grp["lam_eval"][c]))) for c in g.cells() if done[c])
     spent0 += sum(int(np.sum(~np.isnan(v))) for v in evals.values())
     t0 = time.perf_counter()
-    ran = 0
+    ran = rounds = 0
+    crash_after = int(os.environ.get("TIRING_TUNE_CRASH", "0") or 0)
     bar = _bar(total, spent0, g.name) if progress else None
     try:
         groups = {}
@@ -300,6 +304,9 @@ def tune(grid_or_path, out, *, budget: float = 0.1, overwrite: bool = False, arc
                 for cell in touched:  # one chunk per cell; this process is the only writer
                     grp["lam_eval"][cell] = evals[cell]
                 ran += len(requests)
+                rounds += 1
+                if crash_after and rounds >= crash_after:  # test hook: die like kill -9
+                    os.kill(os.getpid(), signal.SIGKILL)
                 if bar:
                     bar.update(spent0 + ran)
     finally:
