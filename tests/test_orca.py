@@ -401,10 +401,18 @@ def _whole_run(t_end, window):
     return res
 
 
-def test_whole_run_short():
-    _whole_run(1500.0, 500.0)
-
-
-@pytest.mark.slow
-def test_whole_run_full():
+def test_whole_run():
+    """The whole run of the issue: 12000 s (about 15 s here, so not marked slow)."""
     _whole_run(12000.0, 2000.0)
+
+
+def test_repeatable_after_other_runs():
+    """The neighbour order kept between steps only seeds the sort: a run gives the same numbers
+    whatever ran before it in the same state (here: itself, and a run from other seeds)."""
+    p = tiring.Params(algorithm="orca", radius=0.05, sensing=0.5, cautiousness=2.0, t_end=300.0,
+                      window=100.0)
+    first = tiring.simulate(p, range(4), record_every=2000)
+    tiring.simulate(p, range(10, 14), record_every=2000)  # the same cached state
+    again = tiring.simulate(p, range(4), record_every=2000)
+    assert np.array_equal(first.positions, again.positions)
+    assert np.array_equal(first.lp3, again.lp3)

@@ -29,50 +29,52 @@ NEEDS_NEIGHBOURS = True
 
 
 @ti.func
-def sort_neighbours(sw: ti.template(), s, i, count):
-    """Agent i's neighbours in RVO2's order into `sw.orca_order[s, i, :count]`: ascending squared
-    distance (RVO2's `insertAgentNeighbor`), ties by ascending index.
+def insert_neighbour(sw: ti.template(), s, i, m, j, dist_sq):
+    """Insert neighbour j (squared distance dist_sq) into the sorted prefix orca_order[s, i, :m]."""
+    while m > 0:
+        d_prev = sw.orca_dist2[s, m - 1]
+        j_prev = sw.orca_order[s, i, m - 1]
+        if dist_sq < d_prev or (dist_sq == d_prev and j < j_prev):
+            sw.orca_dist2[s, m] = d_prev
+            sw.orca_order[s, i, m] = j_prev
+            m -= 1
+        else:
+            break
+    sw.orca_dist2[s, m] = dist_sq
+    sw.orca_order[s, i, m] = j
 
-    The order is unique, so any starting permutation gives it: the sort starts from the agent's
-    order of the previous step (kept members first, then new neighbours), which is nearly sorted,
-    and an insertion sort finishes it in about `count` comparisons.
+
+@ti.func
+def sort_neighbours(sw: ti.template(), s, i, count):
+    """Agent i's neighbours in RVO2's order into `sw.orca_order[s, i, :count]` and their squared
+    distances into `sw.orca_dist2[s, :count]`: ascending squared distance (RVO2's
+    `insertAgentNeighbor`), ties by ascending index.
+
+    The order is unique, so any starting permutation gives it: the insertion sort takes the
+    agent's order of the previous step first (without agents that left), which is nearly sorted
+    and costs about one comparison each, then the new neighbours.
     """
     p = sw.pos[s, i]
     for k in range(count):
         sw.orca_mark[s, sw.nbr[s, i, k]] = 1
-    # last step's order, without agents that left the neighbour set
     m = 0
+    # last step's order (entries k >= m are read before the sorted prefix can reach them)
     for k in range(sw.orca_count[s, i]):
         j = sw.orca_order[s, i, k]
         if sw.orca_mark[s, j] != 0:
             sw.orca_mark[s, j] = 0
-            sw.orca_order[s, i, m] = j
+            dp = p - sw.pos[s, j]
+            insert_neighbour(sw, s, i, m, j, dp.dot(dp))
             m += 1
     # then the new neighbours; every mark is 0 again afterwards
     for k in range(count):
         j = sw.nbr[s, i, k]
         if sw.orca_mark[s, j] != 0:
             sw.orca_mark[s, j] = 0
-            sw.orca_order[s, i, m] = j
+            dp = p - sw.pos[s, j]
+            insert_neighbour(sw, s, i, m, j, dp.dot(dp))
             m += 1
     sw.orca_count[s, i] = count
-    # insertion sort by (squared distance, index)
-    for k in range(count):
-        j = sw.orca_order[s, i, k]
-        dp = p - sw.pos[s, j]
-        dist_sq = dp.dot(dp)
-        m = k
-        while m > 0:
-            d_prev = sw.orca_dist2[s, m - 1]
-            j_prev = sw.orca_order[s, i, m - 1]
-            if dist_sq < d_prev or (dist_sq == d_prev and j < j_prev):
-                sw.orca_dist2[s, m] = d_prev
-                sw.orca_order[s, i, m] = j_prev
-                m -= 1
-            else:
-                break
-        sw.orca_dist2[s, m] = dist_sq
-        sw.orca_order[s, i, m] = j
 
 
 @ti.func
@@ -94,20 +96,21 @@ def orca_line(sw: ti.template(), s, i, j, combined_radius, inv_time_horizon, inv
         if dot_product < 0.0 and dot_product * dot_product > combined_radius_sq * w_length_sq:
             # project on the cut-off circle
             w_length = ti.sqrt(w_length_sq)
-            unit_w = w / w_length
+            unit_w = w * (1.0 / w_length)
             direction = vec2(unit_w[1], -unit_w[0])
             u = (combined_radius * inv_time_horizon - w_length) * unit_w
         else:
             leg = ti.sqrt(dist_sq - combined_radius_sq)
             rx, ry = relative_position[0], relative_position[1]
+            inv_dist_sq = 1.0 / dist_sq
             if det(relative_position, w) > 0.0:
                 # project on the left leg
                 direction = vec2(rx * leg - ry * combined_radius,
-                                 rx * combined_radius + ry * leg) / dist_sq
+                                 rx * combined_radius + ry * leg) * inv_dist_sq
             else:
                 # project on the right leg
                 direction = -vec2(rx * leg + ry * combined_radius,
-                                  -rx * combined_radius + ry * leg) / dist_sq
+                                  -rx * combined_radius + ry * leg) * inv_dist_sq
             u = relative_velocity.dot(direction) * direction - relative_velocity
     else:
         # collision: project on the cut-off circle of time dt
@@ -115,7 +118,7 @@ def orca_line(sw: ti.template(), s, i, j, combined_radius, inv_time_horizon, inv
         w_length = ti.sqrt(w.dot(w))
         unit_w = vec2(0.0, 0.0)
         if w_length > 0.0:
-            unit_w = w / w_length
+            unit_w = w * (1.0 / w_length)
         elif dist_sq > 0.0:
             # degenerate w = 0 (RVO2 divides by zero): push i away from j
             unit_w = -relative_position / ti.sqrt(dist_sq)
