@@ -42,8 +42,9 @@ CHECK_TOLERANCE = {"f64": 1e-9, "f32": 1e-4}
 check_tolerance = None  # overrides CHECK_TOLERANCE when set (a float)
 
 OSQP_SETTINGS = dict(eps_abs=1e-10, eps_rel=1e-10, eps_prim_inf=1e-9, eps_dual_inf=1e-9,
-                     max_iter=200000, polishing=True, polish_refine_iter=10, verbose=False,
+                     max_iter=20000, polishing=True, polish_refine_iter=10, verbose=False,
                      warm_starting=True)
+OSQP_MAX_ITER_HARD = 1_000_000  # the last retry of a QP that did not converge (see AgentQP)
 OSQP_STEPS_PER_CHUNK = 64  # steps between progress calls in the "osqp" stage
 
 FLAG_SOLVED, FLAG_OSQP, FLAG_BRAKE = 0, 1, 2
@@ -142,8 +143,8 @@ class AgentQP:
 
     min 1/2 |u|^2 - u*.u subject to rows 0 .. N-2: n_j . u <= bn_j (one row per other agent j,
     in ascending j; bound +inf when j is not a neighbour) and rows N-1, N: -a_max <= u_x, u_y <=
-    a_max. The sparsity is dense and fixed, so every step is an update (q, A values, bounds) and a
-    warm-started solve.
+    a_max, posed in units of a_max. The sparsity is dense and fixed, so every step is an update (q, A values, bounds) and a
+    warm-started solve (OSQP's default: it starts from the previous solution).
     """
 
     def __init__(self, N: int):
@@ -154,23 +155,23 @@ class AgentQP:
         m = N + 1
         self.m = m
         P = sparse.csc_matrix(np.eye(2))
-        # dense pattern, column-major: Ax[:m] is column 0, Ax[m:] column 1 (set to ones for the
-        # setup so that no entry is dropped as a structural zero)
+        # dense pattern, column-major: Ax[:m] is column 0, Ax[m:] column 1 (ones for the setup so
+        # that no entry is dropped as a structural zero)
         A = sparse.csc_matrix((np.ones(2 * m), np.tile(np.arange(m), 2), np.array([0, m, 2 * m])),
                               shape=(m, 2))
         self.Ax = np.zeros(2 * m)
         self.Ax[N - 1] = 1.0  # box rows: A[N-1, 0] = 1, A[N, 1] = 1
         self.Ax[m + N] = 1.0
-        self.lower = np.full(m, -np.inf)
-        self.upper = np.full(m, np.inf)
-        self.prob = osqp.OSQP()
+        self.infty = float(osqp.constant("OSQP_INFTY"))
+        self.lower = np.full(m, -self.infty)
+        self.upper = np.full(m, self.infty)
+        # algebra named: the default probes (imports) the CUDA and MKL backends on every construction
+        self.prob = osqp.OSQP(algebra="builtin")
         with _quiet():
             self.prob.setup(P, np.zeros(2), A, self.lower, self.upper, **OSQP_SETTINGS)
-        self._statuses()
-
-    def _statuses(self):
-        import osqp
-
+        # the compiled solver's own update/solve (osqp >= 1.0): the Python wrapper's bookkeeping
+        # costs more than the solve of a problem this small
+        self._solver = getattr(self.prob, "_solver", None)
         st = osqp.SolverStatus
         self.solved = {int(st.OSQP_SOLVED), int(st.OSQP_SOLVED_INACCURATE),
                        int(st.OSQP_MAX_ITER_REACHED)}
@@ -178,30 +179,46 @@ class AgentQP:
         self.accurate = int(st.OSQP_SOLVED)
 
     def solve(self, ustar, n_rows, bn_rows, a_max):
-        """n_rows [N-1, 2], bn_rows [N-1] (inf: no constraint). -> (u [2] or None if infeasible,
-        accurate: bool)."""
+        """n_rows [N-1, 2], bn_rows [N-1] (inf: no constraint). -> (u [2], or None when OSQP
+        finds the QP primal infeasible; accurate: OSQP's status is "solved")."""
         N, m = self.N, self.m
         self.Ax[: N - 1] = n_rows[:, 0]
         self.Ax[m: m + N - 1] = n_rows[:, 1]
+        # solved in units of a_max (u = a_max x, box |x| <= 1): OSQP's tolerances then mean
+        # "relative to a_max", and ADMM converges for any a_max (unscaled, a_max = 1e3 stalled)
         up = self.upper
-        up[: N - 1] = np.where(bn_rows >= BIG, np.inf, np.maximum(bn_rows, -BIG))
-        up[N - 1:] = a_max
-        self.lower[N - 1:] = -a_max
-        self.prob.update(q=-np.asarray(ustar, np.float64), Ax=self.Ax, l=self.lower, u=up)
-        res = self.prob.solve()
-        status = int(res.info.status_val)
+        up[: N - 1] = np.clip(bn_rows / a_max, -BIG, self.infty)
+        up[N - 1:] = 1.0
+        self.lower[N - 1:] = -1.0
+        q = -np.asarray(ustar, np.float64) / a_max
+        status, x = self._solve(q, up)
+        if status != self.accurate:
+            # a warm start can stall ADMM (seen: max_iter from another agent's solution, where a
+            # cold start needs ~150 iterations): retry from zero; ill-conditioned vertices (two
+            # nearly parallel active lines far from u*) can need ~1e5 iterations: allow them
+            self.prob.warm_start(x=np.zeros(2), y=np.zeros(m))
+            status, x = self._solve(q, up)
+            if status != self.accurate and status not in self.infeasible:
+                self.prob.warm_start(x=np.zeros(2), y=np.zeros(m))
+                self.prob.update_settings(max_iter=OSQP_MAX_ITER_HARD)
+                status, x = self._solve(q, up)
+                self.prob.update_settings(max_iter=OSQP_SETTINGS["max_iter"])
         if status in self.infeasible:
             self.prob.warm_start(x=np.zeros(2), y=np.zeros(m))
             return None, True
         if status not in self.solved:
-            raise SimulationError(f"OSQP failed on a CBC QP: {res.info.status}")
-        return np.array(res.x, dtype=np.float64), status == self.accurate
+            raise SimulationError(f"OSQP failed on a CBC QP (status {status})")
+        return np.array(x, dtype=np.float64) * a_max, status == self.accurate
 
-
-def _rows(n, bn, i):
-    """Agent i's rows over the other agents j != i in ascending order."""
-    keep = np.arange(n.shape[0]) != i
-    return n[keep], bn[keep]
+    def _solve(self, q, up):
+        if self._solver is not None:
+            self._solver.update_data_vec(q=q, l=self.lower, u=up)
+            self._solver.update_data_mat(P_x=None, P_i=None, A_x=self.Ax, A_i=None)
+            self._solver.solve()
+            return int(self._solver.info.status_val), self._solver.solution.x
+        self.prob.update(q=q, Ax=self.Ax, l=self.lower, u=up)
+        res = self.prob.solve(raise_error=False)
+        return int(res.info.status_val), res.x
 
 
 def _clip(u, a):
@@ -210,12 +227,13 @@ def _clip(u, a):
 
 
 class OSQPStage:
-    """The host side of a run or a control call: OSQP problems per (swarm, agent), lazily."""
+    """The host side of a run or a control call: one AgentQP per key (swarm, agent), lazily."""
 
     def __init__(self, N: int, a_max):
         self.N = N
         self.a_max = np.asarray(a_max, np.float64)
         self.problems: dict = {}
+        self.others = [np.array([j for j in range(N) if j != i]) for i in range(N)]
         self.solves = 0
         self.inaccurate = 0
         self.seconds = 0.0
@@ -227,12 +245,13 @@ class OSQPStage:
         return qp
 
     def finish(self, agents, pos, vel, ustar, mask, radius, caut, shared_key=None):
-        """F (pre-clip) and brake flags for the agents [(s, i), ...] of swarms given by the arrays
-        pos, vel, ustar [S, N, 2], mask [S, N, N], radius, caut [S]. -> (F [len, 2], brake [len])."""
+        """F (before the clip) and brake flags of the agents [(s, i), ...]; pos, vel, ustar
+        [S, N, 2], mask [S, N, N] (neighbours), radius, caut [S]. -> (F [len, 2], brake [len]).
+        ``shared_key``: one OSQP problem for all agents (control calls) instead of one each."""
         t0 = time.perf_counter()
         swarms = sorted({s for s, _ in agents})
         index = {s: k for k, s in enumerate(swarms)}
-        sl = np.asarray(swarms)
+        sl = np.asarray(swarms, dtype=np.int64)
         n, bn, pre = constraints(pos[sl], vel[sl], mask[sl], np.asarray(radius)[sl],
                                  np.asarray(caut)[sl], self.a_max[sl])
         F = np.zeros((len(agents), 2))
@@ -242,19 +261,18 @@ class OSQPStage:
                 k = index[s]
                 if pre[k, i]:
                     brake[row] = True
+                    F[row] = -vel[s, i]
                     continue
-                nr, br = _rows(n[k, i], bn[k, i], i)
+                o = self.others[i]
                 qp = self.problem(shared_key if shared_key is not None else (s, i))
-                u, accurate = qp.solve(ustar[s, i], nr, br, self.a_max[s])
+                u, accurate = qp.solve(ustar[s, i], n[k, i, o], bn[k, i, o], self.a_max[s])
                 self.solves += 1
                 self.inaccurate += 0 if accurate else 1
                 if u is None:
                     brake[row] = True
+                    F[row] = -vel[s, i]
                 else:
                     F[row] = u
-        for row in np.nonzero(brake)[0]:
-            s, i = agents[row]
-            F[row] = -np.asarray(vel[s, i], np.float64)
         self.seconds += time.perf_counter() - t0
         return F, brake
 
@@ -267,7 +285,7 @@ def _make_kernels(mode: str, force: bool):
     import taichi as ti
 
     from .kernels import step
-    from .kernels.common import clip, desired_inputs
+    from .kernels.common import clip, desired_inputs, vec2
     from .kernels.avoid import cbc
 
     build_neighbours = step.neighbour_func(mode)
@@ -288,12 +306,37 @@ def _make_kernels(mode: str, force: bool):
         sw.step[s] = k + 1
 
     @ti.kernel
-    def run(sw: ti.template(), n_iter: ti.i32, target: ti.i32, record_every: ti.i32,
-            record_base: ti.i32):
+    def advance(sw: ti.template(), n_iter: ti.i32, target: ti.i32, record_every: ti.i32,
+                record_base: ti.i32, resume: ti.types.ndarray(dtype=ti.i32, ndim=1),
+                u_in: ti.types.ndarray(dtype=ti.f64, ndim=3),
+                take: ti.types.ndarray(dtype=ti.i32, ndim=2),
+                add: ti.types.ndarray(dtype=ti.i32, ndim=2),
+                state: ti.types.ndarray(dtype=ti.f64, ndim=3),
+                flag: ti.types.ndarray(dtype=ti.i32, ndim=2),
+                nbr: ti.types.ndarray(dtype=ti.i32, ndim=3),
+                hold: ti.types.ndarray(dtype=ti.i32, ndim=1)):
+        """Advance every swarm towards step `target` (at most n_iter steps).
+
+        A swarm held by the previous launch with resume[s] != 0 first takes the host's inputs
+        u_in[s, i] for the agents with take[s, i], adds add[s] to (brakes, fallbacks) and moves
+        by its held step. A swarm whose step has an agent flagged for OSQP holds before moving;
+        for it, state[s, i] = (pos, vel, u*), flag[s, i], nbr[s, i] = (count, neighbours...) and
+        hold[s] = 1 are exported (hold[s] = 0 for the others)."""
         for s in range(sw.S):
-            for _ in range(n_iter):
+            resumable = resume[s] != 0 and sw.cbc_hold[s] != 0
+            for _ in range(n_iter + 1):  # + 1: the resumed step
                 k = sw.step[s]
-                if k < sw.n_steps[s] and k < target and sw.failed_step[s] < 0 \
+                go = False
+                if resumable:
+                    for i in range(sw.N):
+                        if take[s, i] != 0:
+                            sw.u[s, i] = vec2(u_in[s, i, 0], u_in[s, i, 1])
+                    sw.brakes[s] += add[s, 0]
+                    sw.fallbacks[s] += add[s, 1]
+                    sw.cbc_hold[s] = 0
+                    resumable = False
+                    go = True
+                elif k < sw.n_steps[s] and k < target and sw.failed_step[s] < 0 \
                         and sw.cbc_hold[s] == 0:
                     build_neighbours(sw, s)
                     desired_inputs(sw, s, k)
@@ -307,16 +350,23 @@ def _make_kernels(mode: str, force: bool):
                             if sw.cbc_flag[s, i] == FLAG_OSQP:
                                 held = 1
                     if held != 0:
-                        sw.cbc_hold[s] = 1  # the host finishes the flagged agents, then `finish`
+                        sw.cbc_hold[s] = 1  # wait for the host (the next launch resumes)
                     else:
-                        move(sw, s, k, record_every, record_base)
-
-    @ti.kernel
-    def finish(sw: ti.template(), record_every: ti.i32, record_base: ti.i32):
-        for s in range(sw.S):
+                        go = True
+                if go:
+                    move(sw, s, k, record_every, record_base)
+            hold[s] = sw.cbc_hold[s]
             if sw.cbc_hold[s] != 0:
-                move(sw, s, sw.step[s], record_every, record_base)
-                sw.cbc_hold[s] = 0
+                for i in range(sw.N):
+                    for c in ti.static(range(2)):
+                        state[s, i, c] = ti.cast(sw.pos[s, i][c], ti.f64)
+                        state[s, i, 2 + c] = ti.cast(sw.vel[s, i][c], ti.f64)
+                        state[s, i, 4 + c] = ti.cast(sw.ustar[s, i][c], ti.f64)
+                    flag[s, i] = sw.cbc_flag[s, i]
+                    count = sw.nbr_count[s, i]
+                    nbr[s, i, 0] = count
+                    for k in range(count):
+                        nbr[s, i, 1 + k] = sw.nbr[s, i, k]
 
     @ti.kernel
     def solve_only(sw: ti.template(), do_clip: ti.i32):
@@ -329,7 +379,7 @@ def _make_kernels(mode: str, force: bool):
                     f = clip(f, sw.a_max[s])
                 sw.u[s, i] = f
 
-    return run, finish, solve_only
+    return advance, solve_only
 
 
 def _kernels(mode: str, force: bool):
@@ -365,7 +415,7 @@ def kernel_solve(params: Params, pos, vel, ustar, *, clip: bool = False, arch=No
     sw.pos.from_numpy(pos.astype(fdt))
     sw.vel.from_numpy(np.asarray(vel, np.float64).astype(fdt))
     sw.ustar.from_numpy(np.asarray(ustar, np.float64).astype(fdt))
-    _kernels(mode, False)[2](sw, 1 if clip else 0)
+    _kernels(mode, False)[1](sw, 1 if clip else 0)
     return sw.u.to_numpy().astype(np.float64), sw.cbc_flag.to_numpy(), sw
 
 
@@ -432,31 +482,47 @@ def run_batch(plist, seeds, *, arch=None, precision=None, record_every=None,
         K = min(N - 1, 2 * K)
 
 
-def _resolve_held(sw, stage, plist_arrays, N, is_osqp):
-    """Finish the flagged agents of held swarms with OSQP; update u, brakes and fallbacks."""
-    hold = sw.cbc_hold.to_numpy()
-    held = np.nonzero(hold)[0]
+class _Exchange:
+    """Host buffers between `advance` launches of one run (see ``_answer_held``)."""
+
+    def __init__(self, S, N, K):
+        self.state = np.zeros((S, N, 6))
+        self.flag = np.zeros((S, N), dtype=np.int32)
+        self.nbr = np.zeros((S, N, K + 1), dtype=np.int32)
+        self.hold = np.zeros(S, dtype=np.int32)
+        self.resume = np.zeros(S, dtype=np.int32)
+        self.u = np.zeros((S, N, 2))
+        self.take = np.zeros((S, N), dtype=np.int32)
+        self.add = np.zeros((S, 2), dtype=np.int32)
+
+    def launch(self, advance, sw, n, target, record_every, base):
+        advance(sw, n, target, record_every, base, self.resume, self.u, self.take, self.add,
+                self.state, self.flag, self.nbr, self.hold)
+
+
+def _answer_held(sw, ex, stage, plist_arrays, N, is_osqp):
+    """After a launch: solve the flagged agents of the held swarms with OSQP and stage their
+    inputs and counters for the next launch (which moves them). False when none was held."""
+    ex.resume[:] = ex.hold
+    held = np.nonzero(ex.hold)[0]
     if held.size == 0:
         return False
-    flag = sw.cbc_flag.to_numpy()
-    agents = [(int(s), int(i)) for s in held for i in np.nonzero(flag[s] == FLAG_OSQP)[0]]
-    pos = sw.pos.to_numpy().astype(np.float64)
-    vel = sw.vel.to_numpy().astype(np.float64)
-    ustar = sw.ustar.to_numpy().astype(np.float64)
-    mask = neighbour_mask_from_lists(sw.nbr.to_numpy(), sw.nbr_count.to_numpy(), N)
+    sub = ex.flag[held] == FLAG_OSQP
+    agents = [(int(held[a]), int(i)) for a, i in zip(*np.nonzero(sub))]
+    pos, vel, ustar = ex.state[..., 0:2], ex.state[..., 2:4], ex.state[..., 4:6]
+    nb = ex.nbr[held]
+    mask = np.zeros((sw.S, N, N), dtype=bool)
+    mask[held] = neighbour_mask_from_lists(nb[..., 1:], nb[..., 0], N)
     radius, caut, amax = plist_arrays
     F, brake = stage.finish(agents, pos, vel, ustar, mask, radius, caut)
-    u = sw.u.to_numpy()
-    brakes = sw.brakes.to_numpy()
-    fallbacks = sw.fallbacks.to_numpy()
+    ex.take[:] = 0
+    ex.add[:] = 0
     for (s, i), f, b in zip(agents, F, brake):
-        u[s, i] = _clip(f, amax[s])
-        brakes[s] += int(b)
+        ex.u[s, i] = _clip(f, amax[s])
+        ex.take[s, i] = 1
+        ex.add[s, 0] += int(b)
         if not is_osqp:
-            fallbacks[s] += 1
-    sw.u.from_numpy(u)
-    sw.brakes.from_numpy(brakes)
-    sw.fallbacks.from_numpy(fallbacks)
+            ex.add[s, 1] += 1
     return True
 
 
@@ -471,7 +537,8 @@ def _run(plist, seeds, pos0, vel0, mode, K, precision, record_every, progress):
     H = ((D + 1 + 63) // 64) * 64
     R = (engine.CHUNK_MAX // record_every + 2) if record_every else 1
     sw = engine._state(S, N, H, K, R, is64)
-    run, finish, _ = _kernels(mode, is_osqp)
+    advance = _kernels(mode, is_osqp)[0]
+    ex = _Exchange(S, N, K)
 
     engine._load_swarm_data(sw, plist, fdt)
     sw.cbc_tol.from_numpy(np.full(S, _tolerance(precision), dtype=fdt))
@@ -493,10 +560,9 @@ def _run(plist, seeds, pos0, vel0, mode, K, precision, record_every, progress):
         base = done // record_every + 1 if record_every else 0
         t0 = time.perf_counter()
         while True:
-            run(sw, n, target, record_every or 0, base)
-            if not _resolve_held(sw, stage, plist_arrays, N, is_osqp):
+            ex.launch(advance, sw, n, target, record_every or 0, base)
+            if not _answer_held(sw, ex, stage, plist_arrays, N, is_osqp):
                 break
-            finish(sw, record_every or 0, base)
         failed = sw.failed_step.to_numpy()
         elapsed = time.perf_counter() - t0
         if K < N - 1 and int(sw.nbr_need.to_numpy().max()) > K:
