@@ -119,6 +119,14 @@ def _method_range(alg: str):
     return m.caut_min, m.caut_max
 
 
+def _caut_axis(ds, alg: str):
+    """(values, log scale?, axis label) of an algorithm's c_r axis; the index when c_r is unused (NaN)."""
+    c = _caut(ds, alg)
+    if not np.isfinite(c).all():
+        return np.arange(len(c), dtype=float), False, r"cautiousness index ($c_r$ unused)"
+    return c, _is_log(alg) and c.min() > 0, _c_label(alg)
+
+
 def _is_log(alg: str) -> bool:
     if alg in LOG_CAUT:
         return True
@@ -274,9 +282,9 @@ def _missing_note(n_missing, n_total) -> str:
     return f"\ngrey: not computed yet ({n_missing} of {n_total} cells)" if n_missing else ""
 
 
-def _save(fig, out: Path) -> str:
+def _save(fig, out: Path, dpi=None) -> str:
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=fig.dpi)
+    fig.savefig(out, dpi=dpi or fig.dpi)
     return str(out)
 
 
@@ -305,8 +313,7 @@ def fig_cloud(ds, *, n_agents=None, threshold=0.25, **_):
         ax = fig.add_subplot(rows, cols, k + 1, projection="3d")
         ax.set_box_aspect(None, zoom=0.85)
         mean = seed_mean(ds, alg, n)  # [R, L, C]
-        caut = _caut(ds, alg)
-        log = _is_log(alg)
+        caut, log, _ = _caut_axis(ds, alg)
         cvals = np.log10(caut) if log else caut
         rr, ll, cc = np.meshgrid(radius, sensing, cvals, indexing="ij")
         keep = np.isfinite(mean) & (mean >= threshold)
@@ -360,19 +367,25 @@ def fig_best(ds, *, n_agents=None, argmax=True, **_):
         if argmax:
             c = b["best_cautiousness"].sel(algorithm=alg).values
             fin = c[np.isfinite(c)]
-            if store_kind(ds) == "sweep":
-                caut_all = _caut(ds, alg)
-                lo, hi = float(np.nanmin(caut_all)), float(np.nanmax(caut_all))
+            caut_all = _caut(ds, alg) if store_kind(ds) == "sweep" and "cautiousness" in ds.variables else fin
+            caut_all = np.asarray(caut_all, float)
+            caut_all = caut_all[np.isfinite(caut_all)]
+            if caut_all.size:
+                lo, hi = float(caut_all.min()), float(caut_all.max())
             elif _method_range(alg) is not None:
                 lo, hi = _method_range(alg)
             else:
-                lo, hi = (float(fin.min()), float(fin.max())) if fin.size else (0.1, 1.0)
-            log = _is_log(alg) and lo > 0
-            norm = LogNorm(lo, hi) if log else Normalize(lo, hi if hi > lo else lo + 1)
+                lo, hi = np.nan, np.nan
             ax2 = axes[1, k]
-            mc = _heat(ax2, radius, sensing, c.T, cmap="plasma", norm=norm)
-            ax2.set_title(f"{NAMES.get(alg, alg)}: best " + r"$c_r$", fontsize=9)
-            fig.colorbar(mc, ax=ax2, label=_c_label(alg), shrink=0.9)
+            if np.isfinite(lo) and np.isfinite(hi):
+                log = _is_log(alg) and lo > 0
+                norm = LogNorm(lo, hi if hi > lo else lo * 10) if log else Normalize(lo, hi if hi > lo else lo + 1)
+                mc = _heat(ax2, radius, sensing, c.T, cmap="plasma", norm=norm)
+                fig.colorbar(mc, ax=ax2, label=_c_label(alg), shrink=0.9)
+                ax2.set_title(f"{NAMES.get(alg, alg)}: best " + r"$c_r$", fontsize=9)
+            else:
+                _heat(ax2, radius, sensing, np.full((len(sensing), len(radius)), np.nan))
+                ax2.set_title(f"{NAMES.get(alg, alg)}: " + r"$c_r$ unused", fontsize=9)
             ax2.set_xlabel(_r_label(ds))
             if k == 0:
                 ax2.set_ylabel(_l_label(ds))
@@ -437,10 +450,9 @@ def fig_tuning(ds, *, radius=None, n_agents=None, **_):
         mean = seed_mean(ds, alg, n)[ri]  # [L, C]
         missing += int((~np.isfinite(mean).any(axis=1)).sum())
         total += mean.shape[0]
-        caut = _caut(ds, alg)
-        log = _is_log(alg) and caut.min() > 0
+        caut, log, label = _caut_axis(ds, alg)
         m = _heat(axes[k], caut, sensing, mean, xlog=log)
-        axes[k].set_xlabel(_c_label(alg))
+        axes[k].set_xlabel(label)
         axes[k].set_title(NAMES.get(alg, alg), fontsize=10)
     axes[0].set_ylabel(_l_label(ds))
     fig.colorbar(m, ax=axes.tolist(), label=LAM_LABEL, shrink=0.9)
@@ -481,10 +493,9 @@ def fig_scaling(ds, *, radius=None, sensing=None, **_):
             mean = np.nanmean(a, axis=-1)  # [M, C]
             missing += int((~np.isfinite(mean).any(axis=1)).sum())
             total += mean.shape[0]
-            caut = _caut(ds, alg)
-            log = _is_log(alg) and caut.min() > 0
+            caut, log, label = _caut_axis(ds, alg)
             m = _heat(axes[k], caut, ns, mean, xlog=log)
-            axes[k].set_xlabel(_c_label(alg))
+            axes[k].set_xlabel(label)
             axes[k].set_title(NAMES.get(alg, alg), fontsize=10)
     finally:
         ctx.__exit__(None, None, None)
@@ -544,9 +555,11 @@ def plot(store_path, figure: str, out, **opts) -> list[str]:
     ``out`` is a file (its suffix picks the format: .png, .pdf, .svg) or, for ``all`` or an ``out``
     with no suffix, a directory that receives ``<name>.png``. ``all`` writes every figure the store
     supports. Options: ``radius`` (tuning, scaling), ``sensing`` (scaling), ``n_agents``,
-    ``threshold`` (cloud), ``argmax`` (best). None values are ignored. Returns the paths written.
+    ``threshold`` (cloud), ``argmax`` (best), ``dpi`` (default 110). None values are ignored.
+    Returns the paths written.
     """
     opts = {k: v for k, v in opts.items() if v is not None}
+    dpi = opts.pop("dpi", None)
     ds = open_store(store_path)
     store_kind(ds)
     out = Path(out)
@@ -554,9 +567,9 @@ def plot(store_path, figure: str, out, **opts) -> list[str]:
         names = [n for n in FIGURES if supports(ds, n)[0]]
         if not names:
             raise ConfigError(f"store: {store_path} supports none of the figures")
-        return [_save(FIGURES[n](ds, **opts), out / f"{n}.png") for n in names]
+        return [_save(FIGURES[n](ds, **opts), out / f"{n}.png", dpi) for n in names]
     if figure not in FIGURES:
         raise ConfigError(f"figure: unknown value {figure!r}; allowed: {', '.join(FIGURES)}, all")
     if out.suffix == "" or out.is_dir():
         out = out / f"{figure}.png"
-    return [_save(FIGURES[figure](ds, **opts), out)]
+    return [_save(FIGURES[figure](ds, **opts), out, dpi)]
