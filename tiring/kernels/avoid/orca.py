@@ -66,22 +66,22 @@ def sort_neighbours(sw: ti.template(), s, i, count):
             dp = p - sw.pos[s, j]
             insert_neighbour(sw, s, i, m, j, dp.dot(dp))
             m += 1
-    # then the new neighbours; every mark is 0 again afterwards
-    for k in range(count):
-        j = sw.nbr[s, i, k]
-        if sw.orca_mark[s, j] != 0:
-            sw.orca_mark[s, j] = 0
-            dp = p - sw.pos[s, j]
-            insert_neighbour(sw, s, i, m, j, dp.dot(dp))
-            m += 1
+    # then the new neighbours (none when all count were kept); every mark is 0 again afterwards
+    if m < count:
+        for k in range(count):
+            j = sw.nbr[s, i, k]
+            if sw.orca_mark[s, j] != 0:
+                sw.orca_mark[s, j] = 0
+                dp = p - sw.pos[s, j]
+                insert_neighbour(sw, s, i, m, j, dp.dot(dp))
+                m += 1
     sw.orca_count[s, i] = count
 
 
 @ti.func
-def orca_line(sw: ti.template(), s, i, j, combined_radius, inv_time_horizon, inv_time_step):
-    """Agent i's ORCA half-plane for neighbour j, as (point, direction) vec2s."""
-    position = sw.pos[s, i]
-    velocity = sw.vel[s, i]
+def orca_line(sw: ti.template(), s, i, j, position, velocity, combined_radius, inv_time_horizon,
+              inv_time_step):
+    """Agent i's (at position, velocity) ORCA half-plane for neighbour j: (point, direction)."""
     relative_position = sw.pos[s, j] - position
     relative_velocity = velocity - sw.vel[s, j]
     dist_sq = relative_position.dot(relative_position)
@@ -137,6 +137,7 @@ def avoid(sw: ti.template(), s, i, u_star):
     check_capacity(sw.proj_lines, sw.K)
     count = sw.nbr_count[s, i]
     dt = sw.dt[s]
+    position = sw.pos[s, i]
     velocity = sw.vel[s, i]
     pref_velocity = velocity + dt * u_star
     max_speed = sw.v0[s]
@@ -145,8 +146,8 @@ def avoid(sw: ti.template(), s, i, u_star):
     inv_time_step = 1.0 / dt
     sort_neighbours(sw, s, i, count)
     for k in range(count):
-        point, direction = orca_line(sw, s, i, sw.orca_order[s, i, k], combined_radius,
-                                     inv_time_horizon, inv_time_step)
+        point, direction = orca_line(sw, s, i, sw.orca_order[s, i, k], position, velocity,
+                                     combined_radius, inv_time_horizon, inv_time_step)
         store_line(sw.lines, s, k, point, direction)
     new_velocity, line_fail = linear_program2(sw.lines, s, count, max_speed, pref_velocity, False)
     if line_fail < count:
