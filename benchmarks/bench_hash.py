@@ -20,18 +20,30 @@ import tiring
 from tiring import engine
 
 
+def ring_start(S, N, seed=0, radius=3.716, v0=0.12):
+    """Positions and velocities [S, N, 2] on the ring state (SPEC 3), slightly jittered."""
+    rng = np.random.default_rng(seed)
+    phase = 2 * np.pi * (np.arange(N)[None, :] + rng.uniform(-0.2, 0.2, (S, N))) / N
+    pos = radius * np.stack([np.cos(phase), np.sin(phase)], axis=-1)
+    vel = v0 * np.stack([-np.sin(phase), np.cos(phase)], axis=-1)
+    return pos, vel
+
+
 def measure(N, mode, *, agents, t_end, repeat, sensing, radius, algorithm="potential",
-            cautiousness=1.0):
+            cautiousness=1.0, start="lattice"):
     S = max(1, agents // N)
     p = tiring.Params(algorithm=algorithm, n_agents=N, radius=radius, sensing=sensing,
                       cautiousness=cautiousness, t_end=t_end, window=min(t_end, 1.0),
                       neighbours=mode)
     seeds = list(range(S))
-    engine.run_batch([p.replace(t_end=0.1, window=0.0)] * S, seeds)  # compile, allocate
+    kw = {}
+    if start == "ring":
+        kw["initial_positions"], kw["initial_velocities"] = ring_start(S, N)
+    engine.run_batch([p.replace(t_end=0.1, window=0.0)] * S, seeds, **kw)  # compile, allocate
     best, best_cpu = None, None
     for _ in range(repeat):
         c0 = time.process_time()
-        out = engine.run_batch([p] * S, seeds)
+        out = engine.run_batch([p] * S, seeds, **kw)
         cpu = time.process_time() - c0
         best = out["wall_seconds"] if best is None else min(best, out["wall_seconds"])
         best_cpu = cpu if best_cpu is None else min(best_cpu, cpu)
@@ -54,6 +66,10 @@ def main():
                     help="largest N also run with all pairs (with a shorter run above 1000)")
     ap.add_argument("--crossover", action="store_true",
                     help="hash and all pairs for N in 20..300 (sets --n)")
+    ap.add_argument("--start", choices=("lattice", "ring"), default="lattice",
+                    help="SPEC 5 lattice, or agents spread evenly on the ring state (radius 3.716)")
+    ap.add_argument("--algorithm", default="potential")
+    ap.add_argument("--cautiousness", type=float, default=1.0)
     a = ap.parse_args()
     if a.crossover:
         a.n = [20, 30, 40, 50, 64, 80, 96, 128, 160, 200, 300]
@@ -66,14 +82,16 @@ def main():
             if mode == "all_pairs" and N > 1000:
                 t_end = max(0.3, a.t_end * 1000 / N / 5)  # O(N^2): a short run is enough
             r = measure(N, mode, agents=a.agents, t_end=t_end, repeat=a.repeat,
-                        sensing=a.sensing, radius=a.radius)
+                        sensing=a.sensing, radius=a.radius, algorithm=a.algorithm,
+                        cautiousness=a.cautiousness, start=a.start)
             rows.append(r)
             print(f"# N={N} {mode}: {r['rate']:.3g} agent-steps/s ({r['seconds']:.2f} s), "
                   f"{r['cpu_ns']:.0f} CPU-ns per agent-step", flush=True)
     ref = {r["mode"]: r["cpu_ns"] for r in rows if r["N"] == 100}
     print()
-    print(f"potential, sensing {a.sensing}, radius {a.radius}, ~{a.agents} agents per launch, "
-          f"Taichi CPU ({tiring.runtime.actual_arch()}), f64, best of {a.repeat}")
+    print(f"{a.algorithm} (c_r {a.cautiousness}), sensing {a.sensing}, radius {a.radius}, "
+          f"{a.start} start, ~{a.agents} agents per launch, Taichi CPU "
+          f"({tiring.runtime.actual_arch()}), f64, best of {a.repeat}")
     print()
     print("| N | swarms | steps | neighbours | agent-steps/s (wall) | CPU-ns per agent-step | "
           "cost vs N=100 hash |")

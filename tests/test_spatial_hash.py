@@ -144,6 +144,19 @@ def test_overflow_grows_and_redoes():
     assert a.collisions[0] > 0
 
 
+def test_overflow_past_the_cap_stops_with_an_error(monkeypatch):
+    """Growing the lists would pass TIRING_MAX_NEIGHBOUR_MB: the engine stops and says so."""
+    N = 200
+    p = tiring.Params(algorithm="potential", n_agents=N, radius=0.05, sensing=0.25,
+                      cautiousness=0.05, t_end=0.5, window=0.1, neighbours="hash")
+    pos, vel = tiring.initial.initial_state(N, 0.05, 0.25, 0.12, 5)
+    pos[:100] = np.random.default_rng(5).uniform(-0.08, 0.08, (100, 2))
+    monkeypatch.setenv("TIRING_MAX_NEIGHBOUR_MB", "0.1")
+    with pytest.raises(tiring.SimulationError, match="TIRING_MAX_NEIGHBOUR_MB"):
+        tiring.simulate(p, [5], initial_positions=pos[None], initial_velocities=vel[None],
+                        record_every=400)
+
+
 def test_auto_mode_uses_crossover():
     assert engine.neighbour_mode(tiring.Params(n_agents=engine.HASH_CROSSOVER - 1)) == "all_pairs"
     assert engine.neighbour_mode(tiring.Params(n_agents=engine.HASH_CROSSOVER)) == "hash"

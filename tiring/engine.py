@@ -19,7 +19,7 @@ from .result import Result, METRICS
 
 CHUNK_MAX = 8192  # steps per launch at most; Python returns between launches (progress, Ctrl-C)
 CHUNK_SECONDS = 0.4  # aim for launches of about this long
-HASH_CROSSOVER = 96  # "auto" uses the spatial hash from this N on (see benchmarks/README.md)
+HASH_CROSSOVER = 128  # "auto" uses the spatial hash from this N on (measured: benchmarks/README.md)
 
 
 def _hash_available() -> bool:
@@ -40,6 +40,25 @@ def neighbour_mode(params: Params) -> str:
 def initial_neighbour_capacity(params: Params, mode: str) -> int:
     n = params.n_agents - 1
     return n if mode == "all_pairs" else min(n, 32)
+
+
+MAX_NEIGHBOUR_MB = 4096  # default cap on the neighbour lists [S, N, K] i32 (TIRING_MAX_NEIGHBOUR_MB)
+
+
+def grow_neighbour_capacity(K: int, N: int, S: int) -> int:
+    """The capacity after a neighbour list overflowed K: 2K (at most N - 1). Raises
+    SimulationError, saying what to raise, when the lists of S swarms would pass the cap."""
+    import os
+
+    new = min(N - 1, 2 * K)
+    limit = float(os.environ.get("TIRING_MAX_NEIGHBOUR_MB") or MAX_NEIGHBOUR_MB)
+    mib = padded_size(S) * N * max(new, 1) * 4 / 2**20
+    if mib > limit:
+        raise SimulationError(
+            f"neighbour lists: an agent has more than {K} neighbours; {S} swarms x {N} agents x "
+            f"{new} entries would take {mib:.0f} MiB, over TIRING_MAX_NEIGHBOUR_MB = {limit:g}. "
+            f"Raise TIRING_MAX_NEIGHBOUR_MB, run fewer seeds per batch or lower the sensing radius")
+    return new
 
 
 def parse_seeds(seeds) -> list[int]:
@@ -182,7 +201,7 @@ def run_batch(plist: Sequence[Params], seeds: Sequence[int], *, arch=None, preci
         out = _run(plist, seeds, pos0, vel0, mode, K, precision, record_every, progress)
         if out is not None:
             return out
-        K = min(N - 1, 2 * K)  # a neighbour list overflowed: grow and redo the batch
+        K = grow_neighbour_capacity(K, N, S)  # a neighbour list overflowed: grow, redo the batch
 
 
 def padded_size(S: int) -> int:
