@@ -6,7 +6,10 @@ References:
   * RVO2 in float64: the very sources pyrvo ships (site-packages/pyrvo/src), with `float` turned
     into `double`, compiled here once with g++ (skipped without a compiler). It separates our
     algorithm from pyrvo's float32 rounding: near-tangent lines (linear program 1's discriminant
-    close to 0) amplify float32 round-off to ~sqrt(eps32) * v_0 ~ 3e-5, beyond the 1e-5 tolerance.
+    close to 0) amplify float32 round-off to ~sqrt(eps32) * v_0 ~ 3e-5, beyond the 1e-5 tolerance,
+    and near-parallel lines in linear program 3 (jams) to O(v_0). Ours equals this build to ~3e-16
+    (same order of operations, RVO2's reciprocal divisions), so every agent beyond 1e-5 from
+    pyrvo is shown to be one where pyrvo is at least as far from its own double-precision build.
 
 Inputs are rounded to float32 first, so every implementation sees identical states. pyrvo's
 neighbour test is strict (d^2 < neighbor_dist^2) and ours is d <= l_r: pyrvo gets
@@ -18,7 +21,6 @@ import hashlib
 import os
 import shutil
 import subprocess
-import sys
 import tempfile
 import time
 
@@ -299,7 +301,7 @@ def test_against_pyrvo(compared):
     than that from RVO2 in double precision (near-tangent lines, near-parallel lines in LP3)."""
     have64 = all(c["ref64"] is not None for c in compared.values())
     lines = []
-    worst, worst_clean = (0.0, None), (0.0, None)
+    worst = (0.0, None)
     n_agents = n_over = 0
     for name, c in compared.items():
         err = np.abs(c["ours"] - c["ref32"]).max(axis=-1)
@@ -314,13 +316,7 @@ def test_against_pyrvo(compared):
             own = np.abs(c["ref32"] - c["ref64"]).max(axis=-1)
             # an agent beyond 1e-5 must be one where pyrvo is at least as far from its own f64 build
             assert np.all(err[over] <= own[over] + 1e-7), name
-            clean = own < 0.1 * TOL  # pyrvo's float32 result is reliable here
-            e_clean = np.where(clean, err, 0.0)
-            k = np.unravel_index(np.argmax(e_clean), err.shape)
-            if e_clean[k] > worst_clean[0]:
-                worst_clean = (float(e_clean[k]), (name, int(k[0]), int(k[1])))
-            text += (f", max |pyrvo - RVO2 f64| = {own.max():.2e}, "
-                     f"max |ours - pyrvo| where that is < {0.1 * TOL:g}: {e_clean.max():.2e}")
+            text += f", max |pyrvo - RVO2 f64| = {own.max():.2e}"
         lines.append(text + f", LP3 agent-steps = {c['lp3']}")
         if name in WELL_CONDITIONED:
             assert over.mean() <= 1e-3, name
@@ -329,10 +325,6 @@ def test_against_pyrvo(compared):
     print(f"  worst |ours - pyrvo| = {worst[0]:.3e} at {worst[1]}; {n_over} agents "
           f"({100 * n_over / n_agents:.2f} %) beyond {TOL:g}"
           + (", every one where pyrvo's float32 is as far from RVO2 in f64" if have64 else ""))
-    if have64:
-        print(f"  worst |ours - pyrvo| where pyrvo's float32 is reliable: {worst_clean[0]:.3e} "
-              f"at {worst_clean[1]}")
-        assert worst_clean[0] <= TOL
     assert n_over <= 0.02 * n_agents
 
 
