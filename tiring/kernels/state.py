@@ -85,6 +85,10 @@ class SwarmState:
         self.cbc_flag = ti.field(ti.i32, shape=(S, N))
         self.cbc_hold = ti.field(ti.i32, shape=S)
         self.cbc_tol = ti.field(float, shape=S)
+        # CBC fast path: a neighbour with d^2 >= cbc_skip_d2[s] whose dp.dv >= 0 or
+        # (dp.dv)^2 <= cbc_skip_q2[s] d^2 provably cannot bind (see avoid/cbc.py)
+        self.cbc_skip_d2 = ti.field(float, shape=S)
+        self.cbc_skip_q2 = ti.field(float, shape=S)
         # spatial hash (issue 3): positions in bucket order, grid_pos[s, a] = pos[s, grid_sorted[s, a]]
         # as binned (after the move, before any respawn of the step)
         self.grid_pos = v2.field(shape=(S, N))
