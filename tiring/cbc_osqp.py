@@ -392,6 +392,32 @@ def _tolerance(precision: str) -> float:
     return float(check_tolerance) if check_tolerance is not None else CHECK_TOLERANCE[precision]
 
 
+FAST_PATH = True  # the in-kernel fast path for far, slowly approaching neighbours (avoid/cbc.py)
+
+
+def skip_thresholds(plist):
+    """(D1^2, (S1/4)^2) per swarm for the kernel's exact fast path: S1 = cbrt(4.571 a_max c_r),
+    D1 = D_s + S1^2 / (4 a_max) (see tiring/kernels/avoid/cbc.py)."""
+    a = np.array([p.a_max for p in plist], dtype=np.float64)
+    c = np.array([p.cautiousness for p in plist], dtype=np.float64)
+    d_s = 2.1 * np.array([p.radius for p in plist], dtype=np.float64)
+    s1 = np.cbrt(4.571 * a * c)
+    d1 = d_s + s1 * s1 / (4.0 * a)
+    return d1 * d1, (s1 / 4.0) ** 2
+
+
+def _load_cbc(sw, plist, precision, fdt):
+    """The CBC fields of the state: tolerance, fast-path thresholds, no swarm held."""
+    S = len(plist)
+    sw.cbc_tol.from_numpy(np.full(S, _tolerance(precision), dtype=fdt))
+    d2, q2 = skip_thresholds(plist)
+    if not FAST_PATH:
+        d2 = np.zeros(S)
+    sw.cbc_skip_d2.from_numpy(d2.astype(fdt))
+    sw.cbc_skip_q2.from_numpy(q2.astype(fdt))
+    sw.cbc_hold.from_numpy(np.zeros(S, dtype=np.int32))
+
+
 # --------------------------------------------------------------------------------------------
 # control
 
@@ -409,14 +435,18 @@ def kernel_solve(params: Params, pos, vel, ustar, *, clip: bool = False, arch=No
     B, N = pos.shape[:2]
     fdt = np.float64 if precision == "f64" else np.float32
     mode = engine.neighbour_mode(params)
-    sw = engine._state(B, N, 1, N - 1, 1, precision == "f64")
-    engine._load_swarm_data(sw, [params] * B, fdt)
-    sw.cbc_tol.from_numpy(np.full(B, _tolerance(precision), dtype=fdt))
-    sw.pos.from_numpy(pos.astype(fdt))
-    sw.vel.from_numpy(np.asarray(vel, np.float64).astype(fdt))
-    sw.ustar.from_numpy(np.asarray(ustar, np.float64).astype(fdt))
+    S = engine.padded_size(B) if hasattr(engine, "padded_size") else B
+    arrays = [pos, np.asarray(vel, np.float64), np.asarray(ustar, np.float64)]
+    plist = [params] * S
+    arrays = [np.concatenate([x, np.repeat(x[:1], S - B, axis=0)]) for x in arrays]
+    sw = engine._state(S, N, 1, N - 1, 1, precision == "f64")
+    engine._load_swarm_data(sw, plist, fdt)
+    _load_cbc(sw, plist, precision, fdt)
+    sw.pos.from_numpy(arrays[0].astype(fdt))
+    sw.vel.from_numpy(arrays[1].astype(fdt))
+    sw.ustar.from_numpy(arrays[2].astype(fdt))
     _kernels(mode, False)[1](sw, 1 if clip else 0)
-    return sw.u.to_numpy().astype(np.float64), sw.cbc_flag.to_numpy(), sw
+    return sw.u.to_numpy().astype(np.float64)[:B], sw.cbc_flag.to_numpy()[:B], sw
 
 
 def control(params: Params, pos, vel, ustar, *, arch=None, precision="f64") -> np.ndarray:
@@ -440,7 +470,7 @@ def control(params: Params, pos, vel, ustar, *, arch=None, precision="f64") -> n
     u, flag, sw = kernel_solve(params, pos, vel, ustar, clip=True, arch=arch, precision=precision)
     agents = [tuple(x) for x in np.argwhere(flag == FLAG_OSQP)]
     if agents:
-        mask = neighbour_mask_from_lists(sw.nbr.to_numpy(), sw.nbr_count.to_numpy(), N)
+        mask = neighbour_mask_from_lists(sw.nbr.to_numpy()[:B], sw.nbr_count.to_numpy()[:B], N)
         F, _ = stage.finish(agents, pos, vel, ustar, mask, radius, caut, shared_key=0)
         for (s, i), f in zip(agents, F):
             u[s, i] = _clip(f, a)
@@ -529,7 +559,11 @@ def _answer_held(sw, ex, stage, plist_arrays, N, is_osqp):
 def _run(plist, seeds, pos0, vel0, mode, K, precision, record_every, progress):
     from . import engine
 
-    S, N = pos0.shape[0], pos0.shape[1]
+    S_real, N = pos0.shape[0], pos0.shape[1]
+    # pad to the engine's batch sizes (nearby sizes share one compiled kernel); padding never steps
+    S = engine.padded_size(S_real) if hasattr(engine, "padded_size") else S_real
+    plist = list(plist) + [plist[0]] * (S - S_real)
+    pos0, vel0 = (np.concatenate([x, np.repeat(x[:1], S - S_real, axis=0)]) for x in (pos0, vel0))
     is64 = precision == "f64"
     fdt = np.float64 if is64 else np.float32
     is_osqp = plist[0].cbc_solver == "osqp"
@@ -540,9 +574,8 @@ def _run(plist, seeds, pos0, vel0, mode, K, precision, record_every, progress):
     advance = _kernels(mode, is_osqp)[0]
     ex = _Exchange(S, N, K)
 
-    engine._load_swarm_data(sw, plist, fdt)
-    sw.cbc_tol.from_numpy(np.full(S, _tolerance(precision), dtype=fdt))
-    sw.cbc_hold.from_numpy(np.zeros(S, dtype=np.int32))
+    engine._load_swarm_data(sw, plist, fdt, active=S_real)
+    _load_cbc(sw, plist, precision, fdt)
     sw.pos.from_numpy(pos0.astype(fdt))
     sw.vel.from_numpy(vel0.astype(fdt))
     sw.hist.from_numpy(np.broadcast_to(pos0[:, None], (S, H, N, 2)).astype(fdt))
@@ -615,8 +648,11 @@ def _run(plist, seeds, pos0, vel0, mode, K, precision, record_every, progress):
         "osqp_inaccurate": stage.inaccurate,
         "osqp_seconds": stage.seconds,
     }
+    for key, value in list(out.items()):  # drop the padding slots
+        if isinstance(value, np.ndarray):
+            out[key] = value[:S_real]
     if record_every:
-        out["positions"] = np.concatenate(records_p, axis=1)
-        out["velocities"] = np.concatenate(records_v, axis=1)
+        out["positions"] = np.concatenate(records_p, axis=1)[:S_real]
+        out["velocities"] = np.concatenate(records_v, axis=1)[:S_real]
         out["times"] = np.arange(out["positions"].shape[1]) * record_every * plist[0].time_step
     return out

@@ -17,6 +17,12 @@ more, and the disc |u| <= 2 a_max never binds (the box lies inside it). Two exac
 a constraint with bn >= sqrt(2) a_max holds on the whole box and is left out; one with
 bn < -2 a_max excludes the whole box, so the QP is infeasible.
 
+Fast path (exact): with S1 = cbrt(4.571 a_max c_r), a neighbour at d >= D1 = D_s + S1^2/(4 a_max)
+whose radial speed dp.dv/d >= -S1/4 has sqrt(4 a_max (d - D_s)) >= S1, h >= 3/4 S1 and so
+bn >= (3/4)^3 S1^3/c_r - a_max/2 = 1.428 a_max > sqrt(2) a_max (1% margin): its constraint holds on
+the whole box and is left out before any square root (`sw.cbc_skip_d2[s]` = D1^2,
+`sw.cbc_skip_q2[s]` = (S1/4)^2, set by tiring.cbc_osqp; cbc_skip_d2 = 0 disables the fast path).
+
 Brake (SPEC): F = -v_i when any neighbour has d <= D_s (or d - D_s underflows) or the constraints
 cannot all hold; `sw.brakes[s] += 1` per braking agent-step.
 
@@ -152,18 +158,24 @@ def avoid(sw: ti.template(), s, i, u_star):
     n_lines = box_lines(sw.lines, s, 0, a)
     brake = False
     count = sw.nbr_count[s, i]
+    skip_d2 = sw.cbc_skip_d2[s]
+    skip_q2 = sw.cbc_skip_q2[s]
     for k in range(count):
         j = sw.nbr[s, i, k]
         dp = p - sw.pos[s, j]
         dv = v - sw.vel[s, j]
-        d = ti.sqrt(dp.dot(dp))
+        d2 = dp.dot(dp)
+        q = dp.dot(dv)
+        if skip_d2 > 0.0 and d2 >= skip_d2 and (q >= 0.0 or q * q <= skip_q2 * d2):
+            continue  # far and not approaching fast: provably bn >= sqrt(2) a_max (module doc)
+        d = ti.sqrt(d2)
         g = 4.0 * a * (d - d_s)
         if d <= d_s or g <= 0.0:
             brake = True
             break
         sq = ti.sqrt(g)
         inv_d = 1.0 / d
-        radial = dp.dot(dv) * inv_d
+        radial = q * inv_d
         w = cross(dp, dv) * inv_d
         h = ti.min(ti.max(radial + sq, -H_CLAMP), H_CLAMP)
         bn = h * h * h * inv_c + w * w * inv_d + 2.0 * a * radial / sq
