@@ -362,8 +362,21 @@ def status(store) -> dict:
             rate_wall = n / span if span > 0 else None
             session = s
             break
-    rate = rate_wall or rate_compute
     remaining = total - sims_done
+    # ETA: each algorithm's remaining simulations at its own measured engine seconds per
+    # simulation (methods differ a lot in cost), sped up by the parallelism of the last run
+    eta = None
+    if remaining == 0:
+        eta = 0.0
+    elif rate_compute:
+        parallel = (rate_wall / rate_compute) if rate_wall else 1.0
+        need = 0.0
+        for v in per_alg.values():
+            left = v["simulations"] - v["simulations_done"]
+            per_sim = (v["seconds"] / v["simulations_done"]) if v["simulations_done"] and v["seconds"] > 0 \
+                else 1.0 / rate_compute
+            need += left * per_sim
+        eta = need / max(parallel, 1e-9)
     return {
         "store": os.fspath(store),
         "grid": attrs.get("grid_name"),
@@ -382,7 +395,7 @@ def status(store) -> dict:
         "rate_per_compute_second": rate_compute,
         "rate_wall": rate_wall,
         "last_session": session,
-        "eta_seconds": (remaining / rate) if (rate and remaining) else (0.0 if remaining == 0 else None),
+        "eta_seconds": eta,
     }
 
 
@@ -419,5 +432,5 @@ def status_text(store) -> str:
         lines.append("complete")
     else:
         lines.append(f"remaining: {s['simulations'] - s['simulations_done']:,} simulations, "
-                     f"ETA {_hms(s['eta_seconds'])} at the measured rate")
+                     f"ETA {_hms(s['eta_seconds'])} at the measured rates")
     return "\n".join(lines)
