@@ -326,7 +326,13 @@ def test_recording_plan():
     p = tiring.Params(algorithm="none", t_end=12000.0)  # 800000 steps of 0.015 s
     rec, sub, n_frames, steps = anim._plan(p, 200, None, 10.0)
     assert n_frames == 200 and steps == p.n_steps  # the frames span the whole run
-    assert rec * sub == p.n_steps // 199 and rec <= 2 * round(10 / 12 / 0.015)
+    assert rec == round(10 / 12 / 0.015) and p.n_steps - 199 * rec < rec * sub * 199 <= p.n_steps
+    rec, sub, n_frames, steps = anim._plan(p.replace(t_end=2000.0), 100, None, 10.0)
+    assert rec == 56 and sub * 99 * 56 <= p.replace(t_end=2000.0).n_steps  # 1346 steps = 2 x 673
+    rec, sub, n_frames, steps = anim._plan(p.replace(t_end=1000.0, window=500.0), 40, 1346, 10.0)
+    assert (rec, sub, steps) == (2, 673, 39 * 1346)  # a divisor of a given every, fine enough for trails
+    rec, sub, n_frames, steps = anim._plan(p.replace(t_end=2000.0), 100, 1346, 10.0)
+    assert (rec, sub) == (673, 2)  # 2 would exceed the memory bound on records
     assert steps // rec <= max(2000, 1_000_000 // p.n_agents)  # memory bound on records
     rec, sub, n_frames, steps = anim._plan(p, 50, 10, 10.0)  # a short movie
     assert (n_frames, steps, rec * sub) == (50, 490, 10)
@@ -343,9 +349,8 @@ def test_snapshots_skip_unavailable(tmp_path, monkeypatch, capsys):
                                                        window=5.0)),
     ))
     monkeypatch.setattr(anim, "_available", lambda: {"none", "potential", "gyro"})
-    monkeypatch.setattr(anim, "STRIP", dict(algorithm="none", n_agents=6, radius=0.1, t_end=3.0,
-                                            window=1.0))
-    monkeypatch.setattr(anim, "STRIP_CAUT", (0.0,))
+    monkeypatch.setattr(anim, "STRIP", dict(algorithm="none", n_agents=6, t_end=3.0, window=1.0))
+    monkeypatch.setattr(anim, "STRIP_CASES", ((0.1, 1.0, 0.0, 0),))
     monkeypatch.setattr(anim, "STRIP_TRAIL", 0.1)
     written = anim.snapshots(tmp_path)
     assert [Path(p).name for p in written] == ["a_test.png", "figure1.png", "figure2.png"]

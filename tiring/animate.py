@@ -99,32 +99,42 @@ def detect_respawns(times, positions, velocities, *, a_max: float, dt: float) ->
 # ----------------------------------------------------------------------------------------------
 # recording plan
 
+def _divisors(n: int) -> list[int]:
+    small = [d for d in range(1, int(math.isqrt(n)) + 1) if n % d == 0]
+    return sorted(set(small + [n // d for d in small]))
+
+
 def _plan(params: Params, frames: int, every: int | None, trail: float):
-    """(record_every, frame_stride_in_records, n_frames, steps_to_run)."""
+    """(record_every, records_per_frame, n_frames, steps_to_run).
+
+    Records come about 12 per trail length (fine enough for trails and for telling respawns from
+    motion), never more than ~1e6 agent-records in all. Without ``every`` the frames spread over the
+    whole run, ``every`` rounded to a multiple of the record interval; with ``every`` the record
+    interval is a divisor of it, and a movie shorter than the run simulates only what it shows.
+    """
     if isinstance(frames, bool) or not isinstance(frames, (int, np.integer)) or frames < 1:
         raise ConfigError(f"frames: expected an integer >= 1, got {frames!r}")
-    n_steps = params.n_steps
-    if every is None:
-        every = max(1, n_steps // max(frames - 1, 1))
-    elif isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
+    if every is not None and (isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1):
         raise ConfigError(f"every: expected an integer >= 1 (steps between frames), got {every!r}")
+    n_steps = params.n_steps
+    dt = params.time_step
+    cap = max(2000, 1_000_000 // params.n_agents)
+    want = max(1, int(round(trail / 12.0 / dt))) if trail > 0 else n_steps
+    spread = every is None
+    if spread:
+        every = max(1, n_steps // max(frames - 1, 1))
+        rec = min(max(want, math.ceil(n_steps / cap)), every)
+        every = (every // rec) * rec
     every = int(every)
     n_frames = int(min(frames, n_steps // every + 1))
     steps = (n_frames - 1) * every if n_frames > 1 else min(n_steps, every)
-    if steps < n_steps - every:
-        pass  # a short movie: run only as long as it needs
-    else:
-        steps = n_steps
-    dt = params.time_step
-    # records: about 12 per trail, at most one per step, at most ~1e6 agent-records in memory
-    want = max(1, int(round(trail / 12.0 / dt))) if trail > 0 else every
-    cap = max(2000, 1_000_000 // params.n_agents)
-    want = max(want, math.ceil(steps / cap))
-    sub = max(1, every // want)  # records per frame
-    while every % sub:
-        sub -= 1
-    rec = every // sub
-    return rec, sub, n_frames, steps
+    if spread or steps >= n_steps - every:
+        steps = n_steps  # (nearly) the whole run; otherwise a short movie runs only what it shows
+    min_rec = math.ceil(steps / cap)
+    divs = [d for d in _divisors(every) if d >= min_rec] or [every]
+    fine = [d for d in divs if d <= max(want, min_rec)]
+    rec = max(fine) if fine else min(divs)
+    return rec, every // rec, n_frames, steps
 
 
 def _shorten(params: Params, steps: int) -> Params:
@@ -294,8 +304,8 @@ class _Scene:
         if self.info is not None:
             coll = int(rec.collision_count[k])
             self.info.set_text(f"t = {t:8.1f} s\n"
-                               f"lambda = {rec.lam[k]:.3f} (last {min(t, p.window):.0f} s)\n"
-                               f"Phi = {rec.phi[k]:.3f}  tau = {rec.tau[k]:.3f}\n"
+                               f"\u03bb = {rec.lam[k]:.3f} (last {min(t, p.window):.0f} s)\n"
+                               f"\u03a6 = {rec.phi[k]:.3f}  \u03c4 = {rec.tau[k]:.3f}\n"
                                f"collisions = {coll}")
 
 
@@ -360,9 +370,11 @@ def write_animation(rec: Recording, gif: Path, mp4_path: Path | None = None, *, 
                           hspace=0.18)
     ax = fig.add_subplot(gs[0])
     scene = _Scene(ax, rec, centre=centre, half=half, trail=trail)
-    ax.legend(loc="lower right", fontsize=7, framealpha=0.8, handletextpad=0.2)
-    ax.set_xlabel("x [length units]", fontsize=7, labelpad=1)
-    ax.set_ylabel("y [length units]", fontsize=7, labelpad=1)
+    ax.legend(loc="upper right", fontsize=7, framealpha=0.8, handletextpad=0.2)
+    ax.set_xticks([])  # the view follows the swarm: a scale bar instead of ticks (and faster frames)
+    ax.set_yticks([])
+    ax.set_xlabel("view follows the swarm centre; bar: length units", fontsize=7, labelpad=2)
+    _scale_bar(ax, half)
     ax2 = fig.add_subplot(gs[1])
     ax2.set_xlim(0, max(rec.times[records[-1]], 1e-9))
     ax2.set_ylim(0, 1)
@@ -420,25 +432,26 @@ SITUATIONS: tuple[Situation, ...] = (
               dict(algorithm="none", radius=0.05, sensing=1.0, collisions=False, t_end=3000.0,
                    window=500.0)),
     Situation("b_collisions", "(b) Collisions from insufficient collision avoidance",
-              dict(algorithm="potential", radius=0.1, sensing=0.3, cautiousness=0.002,
-                   t_end=2000.0, window=500.0)),
+              dict(algorithm="potential", radius=0.05, sensing=0.3, cautiousness=0.01,
+                   t_end=2000.0, window=500.0), marks=100.0),
     Situation("c_scattering", "(c) Excessive collision avoidance",
-              dict(algorithm="potential", radius=0.05, sensing=1.0, cautiousness=1.0,
+              dict(algorithm="gyro", radius=0.05, sensing=1.0, cautiousness=1.0,
                    t_end=2000.0, window=500.0)),
     Situation("d_cbc_deadlock", "(d) A deadlock with CBC",
-              dict(algorithm="cbc", radius=0.25, sensing=1.0, cautiousness=1.0, t_end=1500.0,
+              dict(algorithm="cbc", radius=0.25, sensing=1.0, cautiousness=1000.0, t_end=1500.0,
                    window=500.0)),
     Situation("e_orca_flock", "(e) ORCA causing an \"unplanned flock\"",
-              dict(algorithm="orca", radius=0.25, sensing=1.0, cautiousness=5.0, t_end=1500.0,
-                   window=500.0)),
+              dict(algorithm="orca", radius=0.15, sensing=0.8, cautiousness=0.3, t_end=2000.0,
+                   window=500.0), seed=3),
     Situation("f_orca_double_mill", "(f) Attempted double-milling with ORCA",
-              dict(algorithm="orca", radius=0.05, sensing=0.5, cautiousness=0.5, t_end=1500.0,
+              dict(algorithm="orca", radius=0.1, sensing=1.0, cautiousness=10.0, t_end=1500.0,
                    window=500.0)),
 )
 
-# Figure 2: rings of decreasing quality (one potential-fields batch, different c_r)
-STRIP = dict(algorithm="potential", radius=0.05, sensing=1.0, t_end=2000.0, window=500.0)
-STRIP_CAUT = (0.0, 0.01, 0.05, 0.15, 0.4, 1.0)
+# Figure 2: rings of decreasing quality, one ORCA batch (shared t_end and dt): (r, l_r, c_r, seed)
+STRIP = dict(algorithm="orca", t_end=1500.0, window=500.0)
+STRIP_CASES = ((0.0, 0.5, 0.1, 1), (0.1, 0.5, 0.1, 0), (0.15, 0.5, 0.1, 0), (0.15, 0.5, 1.0, 0),
+               (0.1, 0.5, 10.0, 0), (0.15, 0.8, 0.3, 3))
 STRIP_TRAIL = 15.0
 
 
@@ -464,6 +477,18 @@ def snapshot_figure(rec: Recording, ax, *, trail=15.0, marks=60.0, caption=None)
             va="bottom", bbox=dict(boxstyle="round", fc="white", ec="0.7", alpha=0.85))
     ax.set_xticks([])
     ax.set_yticks([])
+    _scale_bar(ax, half)
+
+
+def _scale_bar(ax, half):
+    """A bar of a round length (1, 2, 5 x 10^k length units) in the lower right corner."""
+    from mpl_toolkits.axes_grid1.anchored_artists import AnchoredSizeBar
+
+    target = 0.4 * half
+    k = math.floor(math.log10(target))
+    length = max(m * 10.0 ** k for m in (1, 2, 5) if m * 10.0 ** k <= target)
+    ax.add_artist(AnchoredSizeBar(ax.transData, length, f"{length:g}", "lower right", pad=0.3,
+                                  sep=2, frameon=False, size_vertical=0, fontproperties={"size": 7}))
 
 
 def _snapshot_record(params: Params, seed: int, trail: float, arch=None) -> Recording:
@@ -514,33 +539,46 @@ def snapshots(out_dir, *, only=None, arch=None, strip=True) -> list[str]:
         fig.savefig(path)
         written.append(str(path))
     if strip and (only is None or "strip" in only):
-        written.append(lambda_strip(out / "figure2.png", arch=arch))
+        path = lambda_strip(out / "figure2.png", arch=arch)
+        if path is not None:
+            written.append(path)
     return written
 
 
-def lambda_strip(path, *, arch=None) -> str:
-    """A Figure 2-like strip: final states of one batch (potential fields, rising c_r), by lambda."""
+def lambda_strip(path, *, arch=None) -> str | None:
+    """A Figure 2-like strip: final states of one batch (``STRIP`` with ``STRIP_CASES``), by lambda.
+
+    Returns the path written, or None (with a message) when the strip's method is not available.
+    """
     from matplotlib.figure import Figure
     from .engine import run_batch
     from .result import Result, METRICS
 
+    if STRIP["algorithm"] not in _available():
+        print(f"tiring: figure2 strip skipped: method {STRIP['algorithm']!r} is not available yet",
+              file=sys.stderr)
+        return None
     base = Params(**STRIP)
-    plist = [base.replace(cautiousness=c) for c in STRIP_CAUT]
+    plist = [base.replace(radius=r, sensing=l, cautiousness=c) for r, l, c, _ in STRIP_CASES]
+    seeds = [s for *_, s in STRIP_CASES]
     trail = STRIP_TRAIL
-    rec_every = max(1, int(round(trail / 12.0 / base.time_step)))
-    out = run_batch(plist, [0] * len(plist), record_every=rec_every, arch=arch)
+    rec_every = max(1, int(round(trail / 12.0 / min(p.time_step for p in plist))))
+    out = run_batch(plist, seeds, record_every=rec_every, arch=arch)
     recs = []
     for s, p in enumerate(plist):
-        res = Result(params=p, seeds=np.array([0]), **{m: out[m][s:s + 1] for m in METRICS})
+        res = Result(params=p, seeds=np.array([seeds[s]]), **{m: out[m][s:s + 1] for m in METRICS})
         res.times, res.positions, res.velocities = out["times"], out["positions"][s:s + 1], out["velocities"][s:s + 1]
         recs.append(Recording.from_result(res))
     recs.sort(key=lambda r: -r.lam_result)
-    fig = Figure(figsize=(2.6 * len(recs), 2.9), dpi=110, layout="constrained")
+    fig = Figure(figsize=(2.6 * len(recs), 3.0), dpi=110, layout="constrained")
     axes = fig.subplots(1, len(recs), squeeze=False)[0]
     for ax, rec in zip(axes, recs):
         snapshot_figure(rec, ax, trail=trail, caption=f"$\\lambda$ = {rec.lam_result:.2f}")
-    fig.suptitle(r"Examples of the ring quality $\lambda$ (potential fields, $r$ = 0.05, $\ell_r$ = 1, "
-                 r"$c_r$ from 0 to 1; $\lambda$ over the last 500 s)", fontsize=9)
+    fig.suptitle(rf"Examples of the ring quality $\lambda$ ({NAMES_STRIP.get(base.algorithm, base.algorithm)}, "
+                 rf"t = {base.t_end:g} s, $\lambda$ over the last {base.window:g} s)", fontsize=9)
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
     return str(path)
+
+
+NAMES_STRIP = {"orca": "ORCA", "cbc": "CBC", "potential": "potential fields", "gyro": "gyro", "none": "no avoidance"}

@@ -173,11 +173,13 @@ def status(store: str):
 def plot(store: str,
          figure: Annotated[str, typer.Option(help="cloud, best, lines, tuning, scaling or all")] = "all",
          out: Annotated[str, typer.Option(help="output file (a directory for 'all')")] = "results/figures",
-         radius: Annotated[Optional[float], typer.Option(help="radius for the tuning figure")] = None):
+         radius: Annotated[Optional[float], typer.Option(help="radius for the tuning figure (default: grid value nearest 0.08) and the scaling figure (nearest 0.15)")] = None,
+         sensing: Annotated[Optional[float], typer.Option(help="sensing radius for the scaling figure (default: nearest 1.0)")] = None,
+         n_agents: Annotated[Optional[int], typer.Option("--n-agents", help="N for the cloud/best/lines/tuning figures (default 20)")] = None):
     """Draw the paper's figures from a sweep (or tune) store. Never starts Taichi."""
     from . import plots
 
-    written = plots.plot(store, figure, out, radius=radius)
+    written = plots.plot(store, figure, out, radius=radius, sensing=sensing, n_agents=n_agents)
     for path in (written or []):
         print(path)
 
@@ -193,6 +195,9 @@ def animate(
     out: Annotated[str, typer.Option(help="output .gif (or .mp4 when ffmpeg is available)")] = "ring.gif",
     frames: Annotated[int, typer.Option(help="frames in the animation")] = 200,
     fps: Annotated[int, typer.Option(help="frames per second")] = 20,
+    every: Annotated[Optional[int], typer.Option(help="simulation steps between frames (default: spread the frames over the whole run; otherwise only the steps shown are simulated)")] = None,
+    trail: Annotated[float, typer.Option(help="trail length, simulated seconds")] = 10.0,
+    arch: Arch = None,
 ):
     """Animate one seed of one parameter set."""
     params = _params(algorithm=algorithm, n_agents=n_agents, radius=radius, sensing=sensing,
@@ -203,8 +208,9 @@ def animate(
         raise ConfigError(f"seed: must be >= 0, got {seed}")
     from . import animate as anim
 
-    path = anim.animate(params, seed, out, frames=frames, fps=fps)
-    print(path)
+    for path in anim.animate(params, seed, out, frames=frames, fps=fps, every=every, trail=trail,
+                             arch=arch):
+        print(path)
 
 
 @app.command()
