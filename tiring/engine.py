@@ -332,7 +332,7 @@ def simulate(params: Params, seeds: Iterable[int], *, arch=None, precision=None,
                  arch=runtime.actual_arch() or arch, wall_seconds=float(out["wall_seconds"]))
     if record_every:
         res.times, res.positions, res.velocities = out["times"], out["positions"], out["velocities"]
-    res.extra = {k: out[k] for k in ("neighbour_mode", "neighbour_capacity") if k in out}
+    res.extra = {k: out[k] for k in ("neighbour_mode", "neighbour_capacity", "cbc_safe") if k in out}
     return res
 
 
