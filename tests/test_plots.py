@@ -1,7 +1,6 @@
 """Figures from small synthetic stores (docs/STORE_LAYOUT.md), animations of a short run."""
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 from pathlib import Path
@@ -320,6 +319,17 @@ def test_animation_gif(tmp_path):
         assert len(np.unique(np.asarray(im.convert("L")))) > 5
     with pytest.raises(anim.ConfigError, match="out"):
         anim.animate(p, 0, tmp_path / "ring.avi", frames=3)
+
+
+def test_mp4_when_ffmpeg_available(tmp_path):
+    from matplotlib import animation
+
+    if not animation.writers.is_available("ffmpeg"):
+        pytest.skip("no ffmpeg writer: GIF only")
+    p = tiring.Params(algorithm="none", n_agents=6, radius=0.1, t_end=12.0, window=2.0)
+    paths = anim.animate(p, 0, tmp_path / "ring.gif", frames=4, every=1, dpi=50)
+    assert paths == [str(tmp_path / "ring.gif"), str(tmp_path / "ring.mp4")]
+    assert Path(paths[1]).stat().st_size > 0
 
 
 def test_recording_plan():

@@ -319,7 +319,8 @@ def fig_cloud(ds, *, n_agents=None, threshold=0.25, **_):
         keep = np.isfinite(mean) & (mean >= threshold)
         done = int(np.isfinite(mean).any(axis=-1).sum())
         mappable = ax.scatter(rr[keep], cc[keep], ll[keep], c=mean[keep], cmap=LAM_CMAP, norm=norm,
-                              s=4 if keep.sum() > 5000 else 12, depthshade=False, linewidths=0)
+                              s=2 if keep.sum() > 20000 else (4 if keep.sum() > 5000 else 12),
+                              alpha=0.7 if keep.sum() > 20000 else 1.0, depthshade=False, linewidths=0)
         ax.set_xlim(radius.min(), radius.max() if radius.max() > radius.min() else radius.min() + 1e-3)
         ax.set_ylim(cvals.min(), cvals.max() if cvals.max() > cvals.min() else cvals.min() + 1e-3)
         ax.set_zlim(sensing.min(), sensing.max() if sensing.max() > sensing.min() else sensing.min() + 1e-3)
