@@ -59,19 +59,11 @@ def base_cell(sw: ti.template(), s):
 
 
 @ti.func
-def bucket_of(sw: ti.template(), cx, cy, gx, direct):
-    b = cx + cy * gx
-    if direct == 0:
-        h = (ti.cast(cx, ti.u32) * ti.u32(73856093)) ^ (ti.cast(cy, ti.u32) * ti.u32(19349663))
-        b = ti.cast(h & ti.u32(sw.T - 1), ti.i32)
-    return b
-
-
-@ti.func
 def build_grid(sw: ti.template(), s):
-    """Bin the current positions of swarm s (counting sort into T buckets)."""
+    """Bin the current positions of swarm s (counting sort of cell keys modulo T)."""
     N = ti.static(sw.N)
     T = ti.static(sw.T)
+    mask = ti.static(sw.T - 1)
     lo = sw.pos[s, 0]
     hi = sw.pos[s, 0]
     for i in range(1, N):
@@ -86,22 +78,20 @@ def build_grid(sw: ti.template(), s):
     # clamps keep every index inside the table even for a non-finite (failing) state
     gx = ti.min(ti.max(ti.cast(ti.floor(ext[0] * inv), ti.i32), 0), MAX_CELLS) + 1
     gy = ti.min(ti.max(ti.cast(ti.floor(ext[1] * inv), ti.i32), 0), MAX_CELLS) + 1
-    direct = 1 if gx * gy <= T else 0
     sw.grid_corner[s] = lo
     sw.grid_inv[s] = inv
     sw.grid_gx[s] = gx
     sw.grid_gy[s] = gy
-    sw.grid_direct[s] = direct
+    sw.grid_direct[s] = 1 if gx * gy <= T else 0
     for b in range(T):
         sw.grid_start[s, b] = 0
     for i in range(N):
         q = (sw.pos[s, i] - lo) * inv
         cx = ti.min(ti.max(ti.cast(ti.floor(q[0]), ti.i32), 0), gx - 1)
         cy = ti.min(ti.max(ti.cast(ti.floor(q[1]), ti.i32), 0), gy - 1)
-        b = bucket_of(sw, cx, cy, gx, direct)
-        sw.grid_key[s, i] = cx + cy * gx
-        sw.grid_bucket[s, i] = b
-        sw.grid_start[s, b] += 1
+        key = cx + cy * gx
+        sw.grid_key[s, i] = key
+        sw.grid_start[s, key & mask] += 1
     total = 0
     for b in range(T):
         total += sw.grid_start[s, b]
@@ -109,39 +99,50 @@ def build_grid(sw: ti.template(), s):
     sw.grid_start[s, T] = N
     for ii in range(N):
         i = N - 1 - ii
-        b = sw.grid_bucket[s, i]
+        key = sw.grid_key[s, i]
+        b = key & mask
         at = sw.grid_start[s, b] - 1
         sw.grid_start[s, b] = at  # ends up at the start of bucket b
         sw.grid_sorted[s, at] = i
         sw.grid_pos[s, at] = sw.pos[s, i]
+        sw.grid_bucket[s, at] = key
 
 
 @ti.func
-def cell_range(sw: ti.template(), s, cx, cy, c, gx, gy, direct):
-    """Range [lo, hi) of ``grid_sorted`` for the c-th (0..8) of the 3x3 cells around (cx, cy), and
-    the cell key its agents must have (-1: all of them are in range, no test needed). With direct
-    buckets the three cells of a row are one contiguous range, returned for c = 1, 4, 7."""
-    dy = c // 3 - 1
-    dx = c % 3 - 1
-    ny = cy + dy
+def key_range(sw: ti.template(), s, klo, khi, part):
+    """Index range [lo, hi) of the bucket-ordered arrays that holds every agent with a cell key in
+    [klo, khi] (consecutive cells of one row, so consecutive buckets; part 1 is the second piece
+    when the buckets wrap around T, else empty). Other cells' agents in it fail the key test."""
+    mask = ti.static(sw.T - 1)
     lo = 0
     hi = 0
-    want = -1
-    if ny >= 0 and ny < gy:
-        if direct != 0:
-            if dx == 0:
-                a = ti.max(cx - 1, 0) + ny * gx
-                b = ti.min(cx + 1, gx - 1) + ny * gx
-                lo = sw.grid_start[s, a]
-                hi = sw.grid_start[s, b + 1]
+    if klo <= khi:
+        blo = klo & mask
+        bhi = khi & mask
+        if blo <= bhi:
+            if part == 0:
+                lo = sw.grid_start[s, blo]
+                hi = sw.grid_start[s, bhi + 1]
         else:
-            nx = cx + dx
-            if nx >= 0 and nx < gx:
-                want = nx + ny * gx
-                bkt = bucket_of(sw, nx, ny, gx, direct)
-                lo = sw.grid_start[s, bkt]
-                hi = sw.grid_start[s, bkt + 1]
-    return ti.math.ivec3(lo, hi, want)
+            if part == 0:
+                lo = sw.grid_start[s, blo]
+                hi = sw.grid_start[s, ti.static(sw.T)]
+            else:
+                lo = sw.grid_start[s, 0]
+                hi = sw.grid_start[s, bhi + 1]
+    return ti.math.ivec2(lo, hi)
+
+
+@ti.func
+def row_keys(cx, cy, dy, gx, gy):
+    """Keys [klo, khi] of the cells (cx - 1 .. cx + 1, cy + dy) inside the grid (klo > khi: none)."""
+    ny = cy + dy
+    klo = 0
+    khi = -1
+    if ny >= 0 and ny < gy:
+        klo = ny * gx + ti.max(cx - 1, 0)
+        khi = ny * gx + ti.min(cx + 1, gx - 1)
+    return ti.math.ivec2(klo, khi)
 
 
 @ti.func
@@ -162,7 +163,7 @@ def neighbours(sw: ti.template(), s):
     """sw.nbr[s, i, :] = { j != i : |p_i - p_j| <= l_r } ascending, as ``neighbours.all_pairs``.
 
     Agents are visited in bucket order (each list is independent of the others) and candidates
-    come from ``grid_pos``, so that memory is read nearly in sequence."""
+    come from the bucket-ordered copies, so that memory is read nearly in sequence."""
     N = ti.static(sw.N)
     K = ti.static(sw.K)
     l_r = sw.sensing[s]
@@ -174,23 +175,23 @@ def neighbours(sw: ti.template(), s):
         sw.grid_tag[s] = 0
         gx = sw.grid_gx[s]
         gy = sw.grid_gy[s]
-        direct = sw.grid_direct[s]
         for a in range(N):
             i = sw.grid_sorted[s, a]
             p = sw.grid_pos[s, a]
-            key = sw.grid_key[s, i]
+            key = sw.grid_bucket[s, a]
             cx = key % gx
             cy = key // gx
             count = 0
-            for c in range(9):
-                rng = cell_range(sw, s, cx, cy, c, gx, gy, direct)
+            for c in range(6):
+                keys = row_keys(cx, cy, c // 2 - 1, gx, gy)
+                rng = key_range(sw, s, keys[0], keys[1], c % 2)
                 for idx in range(rng[0], rng[1]):
                     dp = p - sw.grid_pos[s, idx]
                     if dp.dot(dp) <= l_r2:
-                        j = sw.grid_sorted[s, idx]
-                        if j != i and (rng[2] < 0 or sw.grid_key[s, j] == rng[2]):
+                        kj = sw.grid_bucket[s, idx]
+                        if kj >= keys[0] and kj <= keys[1] and idx != a:
                             if count < K:
-                                insert_sorted(sw, s, i, count, j)
+                                insert_sorted(sw, s, i, count, sw.grid_sorted[s, idx])
                             count += 1
             need = ti.max(need, count)
             sw.nbr_count[s, i] = ti.min(count, K)
@@ -201,65 +202,113 @@ def neighbours(sw: ti.template(), s):
 
 
 @ti.func
-def binned_position(sw: ti.template(), s, i):
-    """Agent i's position when the grid was built (found in its bucket)."""
-    b = sw.grid_bucket[s, i]
-    p = sw.pos[s, i]
-    for idx in range(sw.grid_start[s, b], sw.grid_start[s, b + 1]):
-        if sw.grid_sorted[s, idx] == i:
-            p = sw.grid_pos[s, idx]
-    return p
+def respawn_in_order(sw: ti.template(), s, k, n_pairs):
+    """SPEC 2.5 on the colliding pairs of the step: sort them by (i, j), then respawn each pair
+    whose agents have not respawned yet (the positions of those have not changed)."""
+    for a in range(1, n_pairs):  # insertion sort, lexicographic (i, j)
+        x = sw.grid_pairs[s, a]
+        m = a
+        while m > 0:
+            y = sw.grid_pairs[s, m - 1]
+            if y[0] < x[0] or (y[0] == x[0] and y[1] < x[1]):
+                break
+            sw.grid_pairs[s, m] = y
+            m -= 1
+        sw.grid_pairs[s, m] = x
+    r_safe = lower_left(sw, s)
+    for a in range(n_pairs):
+        ij = sw.grid_pairs[s, a]
+        if sw.respawned[s, ij[0]] == 0 and sw.respawned[s, ij[1]] == 0:
+            r_safe = respawn_pair(sw, s, ij[0], ij[1], k, r_safe)
+
+
+@ti.func
+def respawn_scan(sw: ti.template(), s, k):
+    """SPEC 2.5 when the pair buffer overflowed: for i ascending, the first j > i (in index order)
+    with neither respawned and d^2 < 4 r^2, found through the grid."""
+    N = ti.static(sw.N)
+    limit2 = 4.0 * sw.radius[s] * sw.radius[s]
+    r_safe = lower_left(sw, s)
+    gx = sw.grid_gx[s]
+    gy = sw.grid_gy[s]
+    for i in range(N):
+        if sw.respawned[s, i] == 0:
+            p = sw.pos[s, i]
+            key = sw.grid_key[s, i]
+            cx = key % gx
+            cy = key // gx
+            jc = N
+            for c in range(6):
+                keys = row_keys(cx, cy, c // 2 - 1, gx, gy)
+                rng = key_range(sw, s, keys[0], keys[1], c % 2)
+                for idx in range(rng[0], rng[1]):
+                    j = sw.grid_sorted[s, idx]
+                    kj = sw.grid_bucket[s, idx]
+                    if j > i and j < jc and kj >= keys[0] and kj <= keys[1]:
+                        if sw.respawned[s, j] == 0:
+                            dp = p - sw.grid_pos[s, idx]
+                            if dp.dot(dp) < limit2:
+                                jc = j
+            if jc < N:
+                r_safe = respawn_pair(sw, s, i, jc, k, r_safe)
 
 
 @ti.func
 def collisions(sw: ti.template(), s, k):
-    """SPEC 2.5 through the grid: colliding pairs in ascending (i, j) with the all-pairs skip rule
-    and respawns; the smallest distance over the pairs closer than max(l_r, 2r), after the move and
-    before any respawn (as ``step.collisions_all_pairs``, whose scan sees every pair)."""
+    """SPEC 2.5 through the grid, and the smallest distance over the pairs closer than
+    max(l_r, 2r) after the move and before any respawn (as ``step.collisions_all_pairs``, whose
+    scan sees every pair).
+
+    One pass over the agents in bucket order visits every pair of neighbouring cells once (the
+    agent's own cell and the next one in its row, and the three cells of the next row), keeps the
+    minimum and stores the pairs closer than 2r. Those are then handled in (i, j) order with the
+    skip rule; if there were more than the buffer holds, an ordered scan through the grid finds
+    them again (exact either way)."""
     N = ti.static(sw.N)
+    CAP = ti.static(sw.grid_pairs_cap)
     r = sw.radius[s]
     if r > 0:
         build_grid(sw, s)
         limit2 = 4.0 * r * r
         base = base_cell(sw, s)
         base2 = base * base
-        collide = sw.collide[s] != 0
         min_d2 = sw.min_d2[s]
-        r_safe = vec2(0.0, 0.0)
-        have_corner = False
+        n_pairs = 0
         gx = sw.grid_gx[s]
         gy = sw.grid_gy[s]
-        direct = sw.grid_direct[s]
         for i in range(N):
             sw.respawned[s, i] = 0
-        for i in range(N):
-            # grid_pos holds the positions before this step's respawns; agents that have not
-            # respawned are still there
-            p = sw.pos[s, i]
-            alive = sw.respawned[s, i] == 0
-            if not alive:
-                p = binned_position(sw, s, i)
-            key = sw.grid_key[s, i]
+        for a in range(N):
+            p = sw.grid_pos[s, a]
+            key = sw.grid_bucket[s, a]
             cx = key % gx
             cy = key // gx
-            jc = N  # the first partner j > i that all-pairs would respawn i with (N: none)
-            for c in range(9):
-                rng = cell_range(sw, s, cx, cy, c, gx, gy, direct)
+            for c in range(4):
+                # c = 0, 1: this row from the own cell on; c = 2, 3: the next row
+                keys = row_keys(cx, cy, c // 2, gx, gy)
+                if c < 2:
+                    keys[0] = key
+                rng = key_range(sw, s, keys[0], keys[1], c % 2)
                 for idx in range(rng[0], rng[1]):
-                    dp = p - sw.grid_pos[s, idx]
-                    d2 = dp.dot(dp)
-                    if d2 < base2:
-                        j = sw.grid_sorted[s, idx]
-                        if j > i and (rng[2] < 0 or sw.grid_key[s, j] == rng[2]):
+                    kj = sw.grid_bucket[s, idx]
+                    if kj >= keys[0] and kj <= keys[1] and (kj != key or idx > a):
+                        dp = p - sw.grid_pos[s, idx]
+                        d2 = dp.dot(dp)
+                        if d2 < base2:
                             min_d2 = ti.min(min_d2, d2)
-                            if collide and alive and d2 < limit2 and j < jc:
-                                if sw.respawned[s, j] == 0:
-                                    jc = j
-            if jc < N:
-                if not have_corner:
-                    r_safe = lower_left(sw, s)
-                    have_corner = True
-                r_safe = respawn_pair(sw, s, i, jc, k, r_safe)
+                            if d2 < limit2:
+                                if n_pairs < CAP:
+                                    i = sw.grid_sorted[s, a]
+                                    j = sw.grid_sorted[s, idx]
+                                    sw.grid_pairs[s, n_pairs] = ti.math.ivec2(ti.min(i, j),
+                                                                              ti.max(i, j))
+                                n_pairs += 1
         sw.min_d2[s] = min_d2
+        respawns = n_pairs > 0 and sw.collide[s] != 0
+        if respawns:
+            if n_pairs <= CAP:
+                respawn_in_order(sw, s, k, n_pairs)
+            else:
+                respawn_scan(sw, s, k)
         # without respawns the grid still bins the state the next step starts from
-        sw.grid_tag[s] = 0 if have_corner else k + 2
+        sw.grid_tag[s] = 0 if respawns else k + 2

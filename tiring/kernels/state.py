@@ -63,9 +63,10 @@ class SwarmState:
         self.orca_mark = ti.field(ti.i32, shape=(S, N))
         # spatial hash (issue 3, tiring/kernels/spatial_hash.py): T buckets per swarm (a power of
         # two >= 2N); grid_start [S, T+1] bucket b lists grid_sorted[s, grid_start[b]:grid_start[b+1]]
-        # (agent indices, ascending); grid_key/grid_bucket [S, N] each agent's cell cx + cy*gx and
-        # bucket; per swarm the grid's corner, 1/cell, size gx, gy, direct (1: bucket = cell key)
-        # and tag (k+1: the grid is valid for the state at the start of step k; 0: stale)
+        # (agent indices, ascending); grid_key [S, N] each agent's cell key cx + cy*gx (its bucket
+        # is key mod T), grid_bucket [S, N] the keys in bucket order; per swarm the grid's corner,
+        # 1/cell, size gx, gy, direct (1: no two cells share a bucket) and tag (k+1: the grid is
+        # valid for the state at the start of step k; 0: stale)
         T = hash_table_size if hash_table_size is not None else 1 << max(4, (2 * N - 1).bit_length())
         if T & (T - 1):
             raise ValueError(f"hash_table_size: must be a power of two, got {T}")
@@ -92,6 +93,9 @@ class SwarmState:
         # spatial hash (issue 3): positions in bucket order, grid_pos[s, a] = pos[s, grid_sorted[s, a]]
         # as binned (after the move, before any respawn of the step)
         self.grid_pos = v2.field(shape=(S, N))
+        # and the colliding pairs (i, j) of the step, in the order found (at most grid_pairs_cap)
+        self.grid_pairs_cap = 64
+        self.grid_pairs = ti.Vector.field(2, ti.i32, shape=(S, self.grid_pairs_cap))
 
     PER_SWARM_FLOAT = ("radius", "sensing", "caut", "dt", "alpha", "beta", "v0", "a_max")
     PER_SWARM_INT = ("delay_steps", "n_steps", "win_first", "sample_every", "collide")
