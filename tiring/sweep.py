@@ -312,6 +312,14 @@ def _drive(g, st, client, arch, precision, progress, executor):
     done = st.done()
     summary.update(seconds=elapsed, complete=bool(np.all(done[g.selected])),
                    tasks_failed=len(failures))
+    if progress:
+        n_sel = int(g.selected.sum())
+        state = "complete" if summary["complete"] else f"{int(done[g.selected].sum())}/{n_sel} cells done"
+        if tasks:
+            print(f"{st.path}: {summary['simulations_run']:,} simulations in {elapsed:.1f} s ({state})",
+                  file=sys.stderr)
+        else:
+            print(f"{st.path}: nothing to do ({state})", file=sys.stderr)
     if failures:
         t, e = failures[0]
         raise SimulationError(
