@@ -67,7 +67,8 @@ def fallback_grid(t_end, precisions):
 
     cells = [(r, l, c, seed) for r in (0.05, 0.1, 0.15, 0.25) for l in (0.25, 0.5, 1.0)
              for c in (1e-5, 1e-3, 0.1, 10.0, 1e3, 1e5) for seed in (0, 1)]
-    plist = [tiring.Params(algorithm="cbc", radius=r, sensing=l, cautiousness=c, t_end=t_end)
+    plist = [tiring.Params(algorithm="cbc", radius=r, sensing=l, cautiousness=c, t_end=t_end,
+                           window=min(2000.0, t_end))
              for r, l, c, _ in cells]
     seeds = [seed for *_, seed in cells]
     report = []

@@ -30,11 +30,16 @@ Self-check and fallback. Every in-kernel answer is checked against its own lines
 tolerance tol = sw.cbc_tol[s] * a_max (cbc_osqp sets 1e-9 in f64, 1e-4 in f32):
   - a solution must be feasible (every n.u - bn <= tol, box included) and satisfy KKT:
     u* - u = sum of lambda_k n_k over the active lines (|n_k.u - bn_k| <= tol), lambda_k >= -tol,
-    residual <= tol; tried with no line, each of the first 3 active lines, and their pairs;
-  - an infeasibility must be certified with margin: the optimum u' of the lines before the one
-    that failed (f) satisfies them within tol and violates f by more than tol, and line f moved out
-    by tol has no point satisfying the earlier lines loosened by tol. Then every u violates some
-    constraint by more than tol.
+    residual <= tol; tried with no line, each active line and each pair of them;
+  - an infeasibility must be certified: the optimum u' of the lines before the one that failed
+    (f) satisfies them within tol (largest violation e) and violates f, and line f has no point
+    satisfying the earlier lines loosened by e, recomputed without RVO2's 1e-5 parallelism
+    threshold. Then lines 0 .. f have no common point (up to the round-off of that interval).
+    So a brake in the kernel is exact up to round-off; RVO2's threshold can make linear program 2
+    report infeasibility wrongly for nearly parallel lines, which this check catches. At the
+    feasibility boundary (QPs feasible or infeasible by less than about 1e-10 a_max, which CBC
+    deadlocks at large c_r produce all the time: agents ride hdot = -h^3/c_r) OSQP decides within
+    its own tolerance and may brake where the kernel does not, or the reverse.
 An answer that fails its check sets `sw.cbc_flag[s, i] = 1`: tiring.cbc_osqp then holds the swarm
 before it moves and finishes that agent with OSQP (counted in `sw.fallbacks[s]`). The flag is 0
 for a checked solution and 2 for a brake. With `sw.cbc_tol[s] < 0` every QP is left to OSQP.
@@ -48,6 +53,7 @@ NEEDS_NEIGHBOURS = True
 
 FLAG_SOLVED, FLAG_OSQP, FLAG_BRAKE = 0, 1, 2
 H_CLAMP = 1e10  # |h| above this is clamped before cubing (f32 overflow guard, see above)
+ACTIVE_MAX = 12  # active lines the KKT check handles (more: the agent goes to OSQP)
 
 
 @ti.func
@@ -60,43 +66,40 @@ def normal_bound(line):
 @ti.func
 def check_solution(sw: ti.template(), s, n_lines, u, u_star, tol):
     """True when u is feasible for lines 0 .. n_lines-1 and satisfies the KKT conditions of
-    min |u - u*|^2 within tol (absolute, acceleration units)."""
+    min |u - u*|^2 within tol (absolute, acceleration units): u* - u is a nonnegative combination
+    of at most two active normals (Caratheodory in the plane), tried over all active lines
+    (up to ACTIVE_MAX of them; more leaves the agent to OSQP)."""
     ok = True
     n_active = 0
-    a0, a1, a2 = 0, 0, 0
+    active = ti.Vector([0] * ACTIVE_MAX, dt=ti.i32)
     for k in range(n_lines):
         n, bn = normal_bound(sw.lines[s, k])
         r = n.dot(u) - bn
         if r > tol:
             ok = False
         if r >= -tol:
-            if n_active == 0:
-                a0 = k
-            elif n_active == 1:
-                a1 = k
-            elif n_active == 2:
-                a2 = k
+            if n_active < ACTIVE_MAX:
+                active[n_active] = k
             n_active += 1
+    if ok and n_active > ACTIVE_MAX:
+        ok = False
     if ok:
         g = u_star - u
         stationary = g.dot(g) <= tol * tol
         # one active line: g = lambda n, lambda >= 0
-        for m in range(ti.min(n_active, 3)):
+        for m in range(n_active):
             if not stationary:
-                k = a0 if m == 0 else (a1 if m == 1 else a2)
-                n, bn = normal_bound(sw.lines[s, k])
+                n, bn = normal_bound(sw.lines[s, active[m]])
                 lam = n.dot(g)
                 res = g - lam * n
                 if lam >= -tol and res.dot(res) <= tol * tol:
                     stationary = True
         # two active lines (a vertex): g = lambda_j n_j + lambda_k n_k, both >= 0
-        for m in range(ti.min(n_active, 3)):
-            if not stationary and n_active >= 2:
-                j = a0 if m < 2 else a1
-                k = a1 if m == 0 else a2
-                if m == 0 or n_active >= 3:
-                    nj, bj = normal_bound(sw.lines[s, j])
-                    nk, bk = normal_bound(sw.lines[s, k])
+        for m in range(n_active):
+            for q in range(m):
+                if not stationary:
+                    nj, bj = normal_bound(sw.lines[s, active[q]])
+                    nk, bk = normal_bound(sw.lines[s, active[m]])
                     dt = cross(nj, nk)
                     if dt != 0.0:
                         lj = cross(g, nk) / dt
@@ -110,29 +113,32 @@ def check_solution(sw: ti.template(), s, n_lines, u, u_star, tol):
 
 @ti.func
 def certify_infeasible(sw: ti.template(), s, fail, u_prev, tol):
-    """True when lines 0 .. fail cannot hold together even loosened by tol (see module doc).
+    """True when lines 0 .. fail provably have no common point (see module doc).
 
-    u_prev is linear_program2's optimum of lines 0 .. fail-1."""
+    u_prev is linear_program2's optimum of lines 0 .. fail-1: it must satisfy them within tol
+    (let e >= 0 be its largest violation) and violate line `fail`; then, if line `fail` has no
+    point satisfying lines 0 .. fail-1 loosened by e, no point satisfies lines 0 .. fail (the
+    segment from u_prev to such a point would cross line `fail` inside the loosened polygon)."""
     ok = True
+    e = 0.0
     for j in range(fail):
         n, bn = normal_bound(sw.lines[s, j])
-        if n.dot(u_prev) - bn > tol:
-            ok = False
+        e = ti.max(e, n.dot(u_prev) - bn)
     line_f = sw.lines[s, fail]
     nf, bf = normal_bound(line_f)
-    if nf.dot(u_prev) - bf <= tol:
+    if e > tol or nf.dot(u_prev) - bf <= 0.0:
         ok = False
     if ok:
-        # the loosened line f: n_f.u = bf + tol, points pf + t dir_f
+        # points bf nf + t dir_f of line f against the loosened lines j: c t <= r
         direction = line_f.zw
-        pf = (bf + tol) * nf
+        pf = bf * nf
         t_lo = -1e30
         t_hi = 1e30
         empty = False
         for j in range(fail):
             n, bn = normal_bound(sw.lines[s, j])
             c = n.dot(direction)
-            r = bn + tol - n.dot(pf)
+            r = bn + e - n.dot(pf)
             if ti.abs(c) <= 1e-20:
                 if r < 0.0:
                     empty = True
