@@ -3,26 +3,34 @@
 Every CBC run (``Params(algorithm="cbc")``, both ``cbc_solver`` values) and every CBC
 ``tiring.control`` goes through this module (two one-line hooks in ``tiring.engine``).
 
-cbc_solver = "osqp" (the reference, the paper's method): every step, a Taichi kernel builds the
-neighbour sets and desired inputs of every swarm and stops before moving; the host solves one QP
-per agent with OSQP (``AgentQP``: one OSQP problem per agent, set up once with a fixed sparsity
-and updated every step, warm-started from its previous solution; tight tolerances, polished);
-a second kernel integrates, handles collisions, the delay buffer, metrics and records. A QP that
-OSQP finds primal infeasible, or an agent with a neighbour at d <= D_s, brakes (F = -v_i).
+cbc_solver = "osqp" (the reference, the paper's method): every step, one kernel launch
+(``advance``) moves the swarms by the previous step with the host's inputs, then builds the
+neighbour sets and desired inputs of the next step and stops before moving, exporting the state;
+the host solves one QP per agent with OSQP (``AgentQP``: one OSQP problem per agent, set up once
+with a fixed dense sparsity and updated every step, warm-started from its previous solution;
+eps 1e-10 relative to a_max, polished; a solve that does not reach OSQP's "solved" status is
+retried from a cold start, then with 1e6 iterations). A QP that OSQP finds primal infeasible, or
+an agent with a neighbour at d <= D_s, brakes (F = -v_i).
 
 cbc_solver = "kernel" (the default): the QP is solved exactly in the kernel
-(``tiring.kernels.avoid.cbc``), many steps per launch. The fallback design: the kernel checks its
-own answer (feasibility and KKT, or a certificate of infeasibility with margin, tolerance
-``check_tolerance`` x a_max). An agent whose answer fails the check is flagged, and its swarm
+(``tiring.kernels.avoid.cbc``), many steps per launch, and every answer checks itself: a
+solution must be feasible and satisfy KKT within ``check_tolerance`` x a_max (1e-9 in f64,
+1e-4 in f32), a brake must come with a certificate of infeasibility (exact up to round-off).
+
+The fallback design. An agent whose in-kernel answer fails its check is flagged, and its swarm
 *holds* at that step: its inputs are computed but it does not move, and it sits out the rest of
 the launch while the other swarms go on. After the launch the host finishes every flagged agent
-with its OSQP problem (exactly the "osqp" stage's solve), writes its input, and a kernel moves the
-held swarms by that step; the launch is then repeated up to the same target step so that held
-swarms catch up. So a flagged agent gets the reference answer at the very step it arose, the
-trajectory is what the "osqp" stage would give for that agent-step, and nothing is ever
-approximated silently. Each such agent-step counts one in ``fallbacks`` (Result.fallbacks). The
-cost is one host round trip per launch that saw a flag, which is negligible while flags are rare
-(see benchmarks/README.md "CBC (issue 5)" for how rare they are on a demo grid).
+with its OSQP problem (exactly the "osqp" stage's solve), and the next launch first moves the
+held swarms by that step with those inputs, then continues; launches repeat up to the chunk's
+target step until no swarm holds. So a flagged agent gets the reference answer at the very step
+where the check failed, and nothing is approximated silently; each such agent-step counts one in
+``fallbacks`` (Result.fallbacks). The cost is one host round trip per launch that saw a flag.
+What fails the check in practice: RVO2's linear program (tiring.kernels.halfplane) treats lines
+within 1e-5 rad as parallel, so it can ignore a constraint that crosses another inside the box,
+or call a thin feasible sliver infeasible. QPs at the feasibility boundary (feasible or
+infeasible by less than ~1e-10 a_max: CBC deadlocks at large c_r ride hdot = -h^3/c_r) are
+decided in the kernel, up to round-off; OSQP decides those within its own tolerance, so there the
+two solvers may brake differently. How rare fallbacks are: benchmarks/README.md "CBC (issue 5)".
 
 Brakes (``brakes``) count braking agent-steps from both sides (kernel and OSQP).
 """
