@@ -9,7 +9,7 @@ neighbour sets and desired inputs of the next step and stops before moving, expo
 the host solves one QP per agent with OSQP (``AgentQP``: one OSQP problem per agent, set up once
 with a fixed dense sparsity and updated every step, warm-started from its previous solution;
 eps 1e-10 relative to a_max, polished; a solve that does not reach OSQP's "solved" status is
-retried from a cold start, then with 1e6 iterations). A QP that OSQP finds primal infeasible, or
+retried from a cold start, then with 3e5 iterations). A QP that OSQP finds primal infeasible, or
 an agent with a neighbour at d <= D_s, brakes (F = -v_i).
 
 cbc_solver = "kernel" (the default): the QP is solved exactly in the kernel
@@ -52,7 +52,7 @@ check_tolerance = None  # overrides CHECK_TOLERANCE when set (a float)
 OSQP_SETTINGS = dict(eps_abs=1e-10, eps_rel=1e-10, eps_prim_inf=1e-9, eps_dual_inf=1e-9,
                      max_iter=20000, polishing=True, polish_refine_iter=10, verbose=False,
                      warm_starting=True)
-OSQP_MAX_ITER_HARD = 1_000_000  # the last retry of a QP that did not converge (see AgentQP)
+OSQP_MAX_ITER_HARD = 300_000  # the last retry of a QP that did not converge (see AgentQP)
 OSQP_STEPS_PER_CHUNK = 64  # steps between progress calls in the "osqp" stage
 
 FLAG_SOLVED, FLAG_OSQP, FLAG_BRAKE = 0, 1, 2
