@@ -7,30 +7,37 @@ uniform grid that follows the swarm:
   under rounding, see below); if l_r = r = 0 no grid is needed (no neighbours, no collisions);
 * cells count from the swarm's bounding-box lower-left corner: cx = floor((x - x_min) / h), so a
   swarm that drifts or whose respawns pile up in the lower left keeps working (no world box);
-* a cell (cx, cy) goes to bucket cx + cy * gx when the gx * gy cells fit the table of T buckets
-  (``SwarmState.T``, a power of two >= 2N), else to a hash of (cx, cy) modulo T; distinct cells
-  sharing a bucket only add candidates that the cell-key test rejects (each agent stores its key,
-  so no candidate is seen twice);
+* cell (cx, cy) has the key cx + cy * gx and goes to bucket key mod T (``SwarmState.T``, a power
+  of two >= 2N). When the gx * gy cells fit in T, every cell has its own bucket; otherwise cells
+  whose keys differ by a multiple of T share one, and their agents fail the key test (every agent
+  carries its key, so none is seen twice). The three cells of a grid row are consecutive buckets,
+  hence one contiguous range of the bucket-ordered arrays (two when it wraps around T);
 * counting sort: count per bucket, prefix sum, scatter in descending agent index, so that every
-  bucket lists its agents in ascending index. There is no per-cell capacity to overflow: a dense
-  clump just makes its buckets long (the search degrades towards all-pairs, results stay exact).
+  bucket lists its agents in ascending index; the scatter also copies positions and keys into
+  bucket order (``grid_pos``, ``grid_bucket``), so scans read memory nearly in sequence. There is
+  no per-cell capacity to overflow: a dense clump just makes its buckets long (the search degrades
+  towards all-pairs, results stay exact).
 
 Neighbour sets: agents are visited in bucket order; agent i scans the 3x3 cells around its own
-(one contiguous range of the bucket-ordered arrays per grid row when buckets are cell keys), keeps
-j != i with |p_i - p_j|^2 <= l_r^2 (the very test of ``neighbours.all_pairs``, on a copy of the
-same positions) and insertion-sorts them into ``sw.nbr[s, i, :]`` ascending, so every method sees
-the same list as with all pairs. The count beyond capacity K is recorded in ``sw.nbr_need[s]``;
-the engine grows K and redoes the batch.
+(three row ranges), keeps j != i with |p_i - p_j|^2 <= l_r^2 (the very test of
+``neighbours.all_pairs``, on a copy of the same positions) and insertion-sorts them into
+``sw.nbr[s, i, :]`` ascending, so every method sees the same list as with all pairs, in the same
+order. The count beyond capacity K is recorded in ``sw.nbr_need[s]``; the engine grows K and redoes
+the batch (or stops with an error when the lists would pass TIRING_MAX_NEIGHBOUR_MB).
 
-Collisions: for i ascending, the first j > i in index order with neither agent respawned and
-d^2 < 4 r^2 is the pair all-pairs would handle next (positions of agents that have not respawned
-in this step have not moved, so the cells built after the move stay valid for them). Respawns use
+Collisions: one pass in bucket order visits each pair of agents in neighbouring cells once (own
+cell and the next in the row, and the three cells of the next row), on the positions after the
+move. It tracks the minimum distance and collects the pairs closer than 2r (up to
+``grid_pairs_cap``). Those are sorted by (i, j) and handled as SPEC 2.5 says: a pair is skipped if
+either agent already respawned in this step, else both respawn. The positions of agents that have
+not respawned have not moved, so the pairs collected beforehand are exactly the ones all-pairs
+would meet. If more pairs collide than the buffer holds, an ordered scan through the grid (for i
+ascending, the first j > i with neither respawned and d^2 < 4 r^2) does the same. Respawns use
 ``step.respawn_pair`` and ``step.lower_left`` unchanged, so r_safe covers all agents.
 
 min_distance: all-pairs records, at every step, the closest pair after the move and before any
 respawn. The hash records the same minimum over the pairs it is guaranteed to see, those with
-d < max(l_r, 2 r) (from the binned copy of the positions, so agents respawned earlier in the step
-count at their pre-respawn places, as in all-pairs). The result equals the all-pairs value whenever
+d < max(l_r, 2 r). The result equals the all-pairs value whenever
 that is below max(l_r, 2 r); when no pair ever came that close it is ``inf`` ("no pair closer than
 max(l_r, 2 r) was seen") where all-pairs reports the larger true value.
 
@@ -263,16 +270,23 @@ def collisions(sw: ti.template(), s, k):
     agent's own cell and the next one in its row, and the three cells of the next row), keeps the
     minimum and stores the pairs closer than 2r. Those are then handled in (i, j) order with the
     skip rule; if there were more than the buffer holds, an ordered scan through the grid finds
-    them again (exact either way)."""
+    them again (exact either way).
+
+    As in ``step.collisions_all_pairs`` the pass is skipped while it provably cannot change
+    anything (``scan_d`` = the closest pair at the last scan, or max(l_r, 2r) if none was closer,
+    less twice the farthest any agent moved since, still above both 2r and the smallest distance
+    seen); then the next neighbour search bins the agents itself."""
     N = ti.static(sw.N)
     CAP = ti.static(sw.grid_pairs_cap)
     r = sw.radius[s]
-    if r > 0:
+    bound = sw.scan_d[s] - 2.0 * sw.travel[s]
+    seen = ti.sqrt(sw.min_d2[s])
+    if r > 0 and bound <= ti.max(2.0 * r, seen) * (1.0 + 1e-6) + 1e-12:
         build_grid(sw, s)
         limit2 = 4.0 * r * r
         base = base_cell(sw, s)
         base2 = base * base
-        min_d2 = sw.min_d2[s]
+        closest = base2  # the closest pair of the step if closer than max(l_r, 2r)
         n_pairs = 0
         gx = sw.grid_gx[s]
         gy = sw.grid_gy[s]
@@ -295,7 +309,7 @@ def collisions(sw: ti.template(), s, k):
                         dp = p - sw.grid_pos[s, idx]
                         d2 = dp.dot(dp)
                         if d2 < base2:
-                            min_d2 = ti.min(min_d2, d2)
+                            closest = ti.min(closest, d2)
                             if d2 < limit2:
                                 if n_pairs < CAP:
                                     i = sw.grid_sorted[s, a]
@@ -303,12 +317,17 @@ def collisions(sw: ti.template(), s, k):
                                     sw.grid_pairs[s, n_pairs] = ti.math.ivec2(ti.min(i, j),
                                                                               ti.max(i, j))
                                 n_pairs += 1
-        sw.min_d2[s] = min_d2
+        if closest < base2:
+            sw.min_d2[s] = ti.min(sw.min_d2[s], closest)
+        # every pair is at least this far apart (pairs closer than max(l_r, 2r) were all seen)
+        sw.scan_d[s] = ti.sqrt(closest)
+        sw.travel[s] = 0.0
         respawns = n_pairs > 0 and sw.collide[s] != 0
         if respawns:
             if n_pairs <= CAP:
                 respawn_in_order(sw, s, k, n_pairs)
             else:
                 respawn_scan(sw, s, k)
+            sw.scan_d[s] = 0.0  # agents jumped: scan again next step
         # without respawns the grid still bins the state the next step starts from
         sw.grid_tag[s] = 0 if respawns else k + 2
