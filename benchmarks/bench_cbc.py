@@ -116,7 +116,8 @@ def main():
           f"(OSQP stage: {a.osqp_swarms} swarms x {a.osqp_steps} steps); cores {os.cpu_count()}, "
           f"load average {os.getloadavg()[0]:.1f}")
     report = []
-    workloads = [(f"ring l_r={l:g}", l, 1.0, True) for l in a.sensing] + [("start l_r=1 c_r=100", 1.0, 100.0, False)]
+    workloads = [(f"ring l_r={l:g}", l, 1.0, True) for l in a.sensing]
+    workloads.append(("start l_r=1 c_r=100", 1.0, 100.0, False))
     for name, sensing, caut, ring in workloads:
         base = dict(n_agents=a.agents, radius=0.1, sensing=sensing, dt=0.015,
                     t_end=a.steps * 0.015, window=0.015)
