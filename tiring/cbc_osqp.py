@@ -152,8 +152,7 @@ class AgentQP:
     min 1/2 |u|^2 - u*.u subject to rows 0 .. N-2: n_j . u <= bn_j (one row per other agent j,
     in ascending j; bound +inf when j is not a neighbour) and rows N-1, N: -a_max <= u_x, u_y <=
     a_max, posed in units of a_max. The sparsity is dense and fixed, so every step is an update
-    (q, A values, bounds) and a
-    warm-started solve (OSQP's default: it starts from the previous solution).
+    (q, A values, bounds) and a warm-started solve (OSQP's default: from the previous solution).
     """
 
     def __init__(self, N: int):
