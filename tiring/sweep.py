@@ -203,6 +203,8 @@ def run_grid(grid_or_path, out, *, workers: int | None = None, scheduler: str | 
     """Run (or resume) the sweep ``grid_or_path`` into the zarr store ``out``.
 
     grid_or_path: a preset name, a TOML path, a dict in the grid schema or a ``tiring.grid.Grid``.
+    With ``workers``, Dask spawns processes that re-import the calling script: call this under
+    ``if __name__ == "__main__":`` in a script.
     Returns a summary dict (store, grid, fingerprint, tasks_run, simulations_run, seconds, complete).
     Raises ConfigError (nothing created or changed) for bad input, SimulationError when tasks
     failed (the store keeps every finished task; rerun to retry the rest).
