@@ -37,12 +37,13 @@ def states(N: int, h: float, r: float, rng) -> np.ndarray:
     return out
 
 
-def assert_lists(out, ref, b):
-    count = out["count"][b]
+def assert_lists(out, ref, b, which=""):
+    count = out["count" + which][b]
     for i, want in enumerate(ref):
-        got = out["nbr"][b, i, :count[i]]
-        assert np.array_equal(got, want), (b, i, got, want)
-    assert out["need"][b] == max((len(w) for w in ref), default=0)
+        got = out["nbr" + which][b, i, :count[i]]
+        assert np.array_equal(got, want), (which, b, i, got, want)
+    if not which:
+        assert out["need"][b] == max((len(w) for w in ref), default=0)
 
 
 @pytest.mark.parametrize("N", [2, 50, 500, 5000])
@@ -59,6 +60,8 @@ def test_hash_equals_brute_force(N):
             ref = col["neighbours"]
             assert max((len(w) for w in ref), default=0) <= K
             assert_lists(out, ref, b)
+            if lr > 0:  # the lists the collision pass builds for the next step
+                assert_lists(out, ref, b, "_next")
             assert out["collisions"][b] == len(col["pairs"])
             assert np.array_equal(out["respawned"][b].astype(bool), col["respawned"])
             assert np.array_equal(out["positions"][b], col["positions"])

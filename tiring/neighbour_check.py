@@ -32,7 +32,7 @@ def _prepare(params: Params, positions, K, precision, velocities=None):
     return sw
 
 
-def _kernel(mode: str):
+def _kernel(kind: str, mode: str):
     import taichi as ti
     from .kernels import cache, step
 
@@ -40,15 +40,20 @@ def _kernel(mode: str):
         neighbours = step.neighbour_func(mode)
         collisions = step.collision_func(mode)
 
-        @ti.kernel
-        def run(sw: ti.template()):
-            for s in range(sw.S):
-                neighbours(sw, s)
-                collisions(sw, s, 0)
+        if kind == "neighbours":
+            @ti.kernel
+            def run(sw: ti.template()):
+                for s in range(sw.S):
+                    neighbours(sw, s)
+        else:
+            @ti.kernel
+            def run(sw: ti.template()):
+                for s in range(sw.S):
+                    collisions(sw, s, 0)
 
         return run
 
-    return cache.kernel(("neighbour_check", mode), build)
+    return cache.kernel(("neighbour_check", kind, mode), build)
 
 
 def check(params: Params, positions, mode: str, *, K: int | None = None, precision: str = "f64",
@@ -58,21 +63,25 @@ def check(params: Params, positions, mode: str, *, K: int | None = None, precisi
     Returns numpy arrays: ``nbr [B, N, K]`` and ``count [B, N]`` (agent i's neighbours are
     ``nbr[b, i, :count[b, i]]``), ``need [B]`` (the largest count before capacity K, default N - 1,
     cut it), then after the collision pass ``positions``, ``velocities``, ``respawned [B, N]`` (0/1),
-    ``collisions [B]`` and ``min_d2 [B]`` (squared length; the float type's max when no pair
-    counted).
+    ``collisions [B]``, ``min_d2 [B]`` (squared length; the float type's max when no pair
+    counted), and ``nbr_next``, ``count_next``: the lists as the collision pass leaves them (the
+    hash builds the next step's lists there, from the positions before any respawn).
     """
     sw = _prepare(params, positions, K, precision, velocities)
-    _kernel(mode)(sw)
-    return {
-        "nbr": sw.nbr.to_numpy(),
-        "count": sw.nbr_count.to_numpy(),
-        "need": sw.nbr_need.to_numpy(),
+    _kernel("neighbours", mode)(sw)
+    out = {"nbr": sw.nbr.to_numpy(), "count": sw.nbr_count.to_numpy(),
+           "need": sw.nbr_need.to_numpy()}
+    _kernel("collisions", mode)(sw)
+    out.update({
         "positions": sw.pos.to_numpy().astype(np.float64),
         "velocities": sw.vel.to_numpy().astype(np.float64),
         "respawned": sw.respawned.to_numpy(),
         "collisions": sw.collisions.to_numpy(),
         "min_d2": sw.min_d2.to_numpy().astype(np.float64),
-    }
+        "nbr_next": sw.nbr.to_numpy(),
+        "count_next": sw.nbr_count.to_numpy(),
+    })
+    return out
 
 
 def neighbour_lists(params: Params, positions, mode: str, *, K: int | None = None,

@@ -176,8 +176,12 @@ def neighbours(sw: ti.template(), s):
     l_r = sw.sensing[s]
     l_r2 = l_r * l_r
     need = sw.nbr_need[s]
-    if l_r > 0:
-        if sw.grid_tag[s] != sw.step[s] + 1:
+    k = sw.step[s]
+    sw.grid_nbr_want[s] = k + 1
+    if l_r > 0 and sw.grid_nbr_tag[s] == k + 1:
+        sw.grid_nbr_tag[s] = 0  # the collision pass of the last step built them (need counted)
+    elif l_r > 0:
+        if sw.grid_tag[s] != k + 1:
             build_grid(sw, s)
         sw.grid_tag[s] = 0
         gx = sw.grid_gx[s]
@@ -206,6 +210,15 @@ def neighbours(sw: ti.template(), s):
         for i in range(N):
             sw.nbr_count[s, i] = 0
     sw.nbr_need[s] = need
+
+
+@ti.func
+def add_neighbour(sw: ti.template(), s, i, j):
+    """Put j in agent i's ascending list; sw.nbr_count holds the raw count meanwhile."""
+    c = sw.nbr_count[s, i]
+    if c < ti.static(sw.K):
+        insert_sorted(sw, s, i, c, j)
+    sw.nbr_count[s, i] = c + 1
 
 
 @ti.func
@@ -290,8 +303,15 @@ def collisions(sw: ti.template(), s, k):
         n_pairs = 0
         gx = sw.grid_gx[s]
         gy = sw.grid_gy[s]
+        # the neighbour lists of the next step come with the same pairs (if this step used them)
+        l_r = sw.sensing[s]
+        l_r2 = l_r * l_r
+        lists = l_r > 0 and sw.grid_nbr_want[s] == k + 1
         for i in range(N):
             sw.respawned[s, i] = 0
+        if lists:
+            for i in range(N):
+                sw.nbr_count[s, i] = 0
         for a in range(N):
             p = sw.grid_pos[s, a]
             key = sw.grid_bucket[s, a]
@@ -308,6 +328,12 @@ def collisions(sw: ti.template(), s, k):
                     if kj >= keys[0] and kj <= keys[1] and (kj != key or idx > a):
                         dp = p - sw.grid_pos[s, idx]
                         d2 = dp.dot(dp)
+                        if lists and d2 <= l_r2:
+                            # d2 is the same number from either side: a - b = -(b - a) exactly
+                            i = sw.grid_sorted[s, a]
+                            j = sw.grid_sorted[s, idx]
+                            add_neighbour(sw, s, i, j)
+                            add_neighbour(sw, s, j, i)
                         if d2 < base2:
                             closest = ti.min(closest, d2)
                             if d2 < limit2:
@@ -323,6 +349,15 @@ def collisions(sw: ti.template(), s, k):
         sw.scan_d[s] = ti.sqrt(closest)
         sw.travel[s] = 0.0
         respawns = n_pairs > 0 and sw.collide[s] != 0
+        if lists:
+            need = 0
+            for i in range(N):
+                c = sw.nbr_count[s, i]
+                need = ti.max(need, c)
+                sw.nbr_count[s, i] = ti.min(c, ti.static(sw.K))
+            if not respawns:  # else the lists are stale and the next step builds them again
+                sw.nbr_need[s] = ti.max(sw.nbr_need[s], need)
+        sw.grid_nbr_tag[s] = k + 2 if lists and not respawns else 0
         if respawns:
             if n_pairs <= CAP:
                 respawn_in_order(sw, s, k, n_pairs)

@@ -96,6 +96,11 @@ class SwarmState:
         # and the colliding pairs (i, j) of the step, in the order found (at most grid_pairs_cap)
         self.grid_pairs_cap = 64
         self.grid_pairs = ti.Vector.field(2, ti.i32, shape=(S, self.grid_pairs_cap))
+        # neighbour lists built by the collision pass for the next step: grid_nbr_want[s] = k+1 when
+        # the neighbour search ran in step k, grid_nbr_tag[s] = k+1 when sw.nbr holds the lists of
+        # the state at the start of step k (0: no)
+        self.grid_nbr_want = ti.field(ti.i32, shape=S)
+        self.grid_nbr_tag = ti.field(ti.i32, shape=S)
 
     PER_SWARM_FLOAT = ("radius", "sensing", "caut", "dt", "alpha", "beta", "v0", "a_max")
     PER_SWARM_INT = ("delay_steps", "n_steps", "win_first", "sample_every", "collide")
