@@ -8,8 +8,9 @@ Workload: ``potential``, sensing 0.5, radius 0.01, S = agents // N swarms per la
 per swarm), SPEC 5 start (a lattice of spacing 0.5, so about 4 neighbours per agent) and a short run.
 Each point is compiled and warmed up first (same shapes), then timed ``--repeat`` times; the best
 time is kept (the machine is shared and noisy). Cost is compared in CPU time per agent-step
-(process CPU seconds / agent-steps: less sensitive to other load than wall time; with 2 threads
-it is about 2x the wall time per agent-step on an idle machine). Prints a markdown table.
+(process CPU seconds from the end of the first kernel launch to the end of the last, over the
+agent-steps in between, so that setup is excluded: less sensitive to other load than wall time;
+with 2 busy threads it is about 2x the wall time per agent-step on an idle machine). Prints a markdown table.
 """
 import argparse
 import time
@@ -42,15 +43,16 @@ def measure(N, mode, *, agents, t_end, repeat, sensing, radius, algorithm="poten
     engine.run_batch([p.replace(t_end=0.1, window=0.0)] * S, seeds, **kw)  # compile, allocate
     best, best_cpu = None, None
     for _ in range(repeat):
-        c0 = time.process_time()
-        out = engine.run_batch([p] * S, seeds, **kw)
-        cpu = time.process_time() - c0
+        # CPU time between the ends of the first and the last kernel launch (setup excluded)
+        marks = []
+        out = engine.run_batch([p] * S, seeds, **kw,
+                               progress=lambda done, total: marks.append((time.process_time(), done)))
+        cpu = (marks[-1][0] - marks[0][0]) / (S * N * (marks[-1][1] - marks[0][1]))
         best = out["wall_seconds"] if best is None else min(best, out["wall_seconds"])
         best_cpu = cpu if best_cpu is None else min(best_cpu, cpu)
     steps = p.n_steps
-    work = S * N * steps
     return {"N": N, "mode": mode, "S": S, "steps": steps, "seconds": best,
-            "rate": work / best, "cpu_ns": 1e9 * best_cpu / work,
+            "rate": S * N * steps / best, "cpu_ns": 1e9 * best_cpu,
             "collisions": int(out["collisions"].sum()), "K": int(out["neighbour_capacity"])}
 
 
