@@ -82,11 +82,17 @@ def _osqp_rate(kw, B, N, steps, precision):
 
     p = Params(n_agents=N, cbc_solver="osqp", **kw)
     b = max(2, B // 100)
-    n = max(5, steps // 50)
-    p = p.replace(t_end=p.time_step * n, window=p.time_step)
+    n = max(20, steps // 20)
+    short = p.replace(t_end=p.time_step * 2, window=p.time_step)
+    simulate(short, range(b), precision=precision)  # compile the stage's kernels
+    # setup of the per-agent OSQP problems is part of each run: take the difference of two lengths
+    t0 = time.perf_counter()
+    simulate(short, range(b), precision=precision)
+    t_short = time.perf_counter() - t0
+    p = p.replace(t_end=p.time_step * (n + 2), window=p.time_step)
     t0 = time.perf_counter()
     simulate(p, range(b), precision=precision)
-    return b * N * n / (time.perf_counter() - t0)
+    return b * N * n / max(time.perf_counter() - t0 - t_short, 1e-9)
 
 
 def _bytes_per_swarm(N, H=168, K=None, precision="f64"):
