@@ -133,6 +133,8 @@ def run(arch=None, precision="f32", algorithm=None, quick=False) -> dict:
         try:
             if name in ("none", "potential", "gyro"):
                 anchor = ("numpy", _numpy_rate(kw, B, N, steps))
+            elif name == "potential-N1000":  # numpy's [S, N, N] pair arrays: 2 swarms are enough
+                anchor = ("numpy", _numpy_rate(kw, 2, N, steps))
             elif name == "orca" and importlib.util.find_spec("pyrvo"):
                 anchor = ("RVO2 (pyrvo)", _pyrvo_rate(kw, B, N, steps))
             elif name == "cbc":
