@@ -29,13 +29,7 @@ def _need_gpu():
         pytest.skip("no GPU backend found by Taichi")
 
 
-SETTINGS = {
-    "none": dict(radius=0.05),
-    "potential": dict(radius=0.1, sensing=0.5, cautiousness=0.2),
-    "gyro": dict(radius=0.1, sensing=0.5, cautiousness=0.3),
-    "orca": dict(radius=0.1, sensing=1.0, cautiousness=2.0),
-    "cbc": dict(radius=0.1, sensing=1.0, cautiousness=1.0),
-}
+from test_precision import SETTINGS  # one collision-prone setting per method
 
 
 @pytest.mark.parametrize("algorithm", list(SETTINGS))
