@@ -19,7 +19,7 @@ from .result import Result, METRICS
 
 CHUNK_MAX = 8192  # steps per launch at most; Python returns between launches (progress, Ctrl-C)
 CHUNK_SECONDS = 0.4  # aim for launches of about this long
-HASH_CROSSOVER = 128  # "auto" uses the spatial hash from this N on (measured: benchmarks/README.md)
+HASH_CROSSOVER = 40  # "auto" uses the spatial hash from this N on (measured: benchmarks/README.md)
 
 
 def _hash_available() -> bool:
