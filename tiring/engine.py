@@ -52,7 +52,7 @@ def grow_neighbour_capacity(K: int, N: int, S: int) -> int:
 
     new = min(N - 1, 2 * K)
     limit = float(os.environ.get("TIRING_MAX_NEIGHBOUR_MB") or MAX_NEIGHBOUR_MB)
-    mib = padded_size(S) * N * max(new, 1) * 4 / 2**20
+    mib = padded_size(S, N) * N * max(new, 1) * 4 / 2**20
     if mib > limit:
         raise SimulationError(
             f"neighbour lists: an agent has more than {K} neighbours; {S} swarms x {N} agents x "
@@ -204,14 +204,16 @@ def run_batch(plist: Sequence[Params], seeds: Sequence[int], *, arch=None, preci
         K = grow_neighbour_capacity(K, N, S)  # a neighbour list overflowed: grow, redo the batch
 
 
-def padded_size(S: int) -> int:
+def padded_size(S: int, N: int = 20) -> int:
     """Swarm slots allocated for S swarms: S rounded up to one of 8 sizes per octave.
 
     A state's shape is part of its compiled kernel (about 3-10 s to build), so batches of nearby
     sizes share one; the extra slots never step.
     """
     if S <= 16:
-        return 16
+        # small batches share one size; for large swarms (where a slot costs megabytes) only
+        # powers of two, so one N = 10000 swarm is not allocated 16 times
+        return 16 if N <= 256 else 1 << (S - 1).bit_length()
     step = 1 << max(0, S.bit_length() - 4)
     return -(-S // step) * step
 
@@ -227,7 +229,7 @@ def _pad(plist, arrays, S):
 
 def _run(plist, seeds, pos0, vel0, mode, K, precision, record_every, progress):
     S_real, N = pos0.shape[0], pos0.shape[1]
-    S = padded_size(S_real)
+    S = padded_size(S_real, N)
     plist, (pos0, vel0) = _pad(plist, [pos0, vel0], S)
     is64 = precision == "f64"
     fdt = np.float64 if is64 else np.float32
@@ -366,7 +368,7 @@ def control(params: Params, positions, velocities, u_desired, *, dt=None, arch=N
     fdt = np.float64 if is64 else np.float32
     mode = neighbour_mode(params)
     K = N - 1
-    S = padded_size(B)
+    S = padded_size(B, N)
     plist, (pos, vel, ustar) = _pad([params] * B, [pos, vel, ustar], S)
     sw = _state(S, N, 1, K, 1, is64)
     _load_swarm_data(sw, plist, fdt)
