@@ -297,21 +297,7 @@ def _make_kernels(mode: str, force: bool):
     from .kernels.avoid import cbc
 
     build_neighbours = step.neighbour_func(mode)
-    collide = step.collision_func(mode)
-
-    @ti.func
-    def move(sw: ti.template(), s, k, record_every, record_base):
-        step.integrate(sw, s, k)
-        collide(sw, s, k)
-        step.push_history(sw, s, k)
-        step.sample_metrics(sw, s, k)
-        if record_every > 0:
-            if (k + 1) % record_every == 0:
-                slot = (k + 1) // record_every - record_base
-                for i in range(sw.N):
-                    sw.rec_pos[s, slot, i] = sw.pos[s, i]
-                    sw.rec_vel[s, slot, i] = sw.vel[s, i]
-        sw.step[s] = k + 1
+    move = step.make_advance(mode)  # integrate, collisions, history, metrics, records
 
     @ti.kernel
     def advance(sw: ti.template(), n_iter: ti.i32, target: ti.i32, record_every: ti.i32,
@@ -567,32 +553,19 @@ def _answer_held(sw, ex, stage, plist_arrays, N, is_osqp):
 def _run(plist, seeds, pos0, vel0, mode, K, precision, record_every, progress):
     from . import engine
 
-    S_real, N = pos0.shape[0], pos0.shape[1]
-    # pad to the engine's batch sizes (nearby sizes share one compiled kernel); padding never steps
-    S = engine.padded_size(S_real) if hasattr(engine, "padded_size") else S_real
-    plist = list(plist) + [plist[0]] * (S - S_real)
-    pos0, vel0 = (np.concatenate([x, np.repeat(x[:1], S - S_real, axis=0)]) for x in (pos0, vel0))
-    is64 = precision == "f64"
-    fdt = np.float64 if is64 else np.float32
+    N = pos0.shape[1]
+    sw, plist, fdt, S_real = engine.prepare(plist, pos0, vel0, K, precision, record_every)
+    S = len(plist)
     is_osqp = plist[0].cbc_solver == "osqp"
-    D = max(p.delay_steps for p in plist)
-    H = ((D + 1 + 63) // 64) * 64
-    R = (engine.CHUNK_MAX // record_every + 2) if record_every else 1
-    sw = engine._state(S, N, H, K, R, is64)
     advance = _kernels(mode, is_osqp)[0]
     ex = _Exchange(S, N, K)
-
-    engine._load_swarm_data(sw, plist, fdt, active=S_real)
     _load_cbc(sw, plist, precision, fdt)
-    sw.pos.from_numpy(pos0.astype(fdt))
-    sw.vel.from_numpy(vel0.astype(fdt))
-    sw.hist.from_numpy(np.broadcast_to(pos0[:, None], (S, H, N, 2)).astype(fdt))
     plist_arrays = tuple(np.array([getattr(p, name) for p in plist], dtype=np.float64)
                          for name in ("radius", "cautiousness", "a_max"))
     stage = OSQPStage(N, plist_arrays[2])
 
     total = max(p.n_steps for p in plist)
-    records_p, records_v = [pos0.copy()[:, None]], [vel0.copy()[:, None]]
+    records = ([pos0.copy()[:, None]], [vel0.copy()[:, None]])
     done, chunk = 0, (OSQP_STEPS_PER_CHUNK if is_osqp else 16)
     t_start = time.perf_counter()
     while done < total:
@@ -604,63 +577,15 @@ def _run(plist, seeds, pos0, vel0, mode, K, precision, record_every, progress):
             ex.launch(advance, sw, n, target, record_every or 0, base)
             if not _answer_held(sw, ex, stage, plist_arrays, N, is_osqp):
                 break
-        failed = sw.failed_step.to_numpy()
-        elapsed = time.perf_counter() - t0
-        if K < N - 1 and int(sw.nbr_need.to_numpy().max()) > K:
+        if not engine.after_launch(sw, plist, seeds, K, done, n, record_every, records):
             return None
-        if np.any(failed >= 0):
-            s = int(np.argmax(failed >= 0))
-            k = int(failed[s])
-            raise SimulationError(
-                f"non-finite state in swarm {s} (seed {seeds[s]}) at step {k} "
-                f"(t = {(k + 1) * plist[s].time_step:.6g} s)")
-        if record_every:
-            count = (done + n) // record_every - (done // record_every)
-            if count:
-                records_p.append(sw.rec_pos.to_numpy()[:, :count].astype(np.float64))
-                records_v.append(sw.rec_vel.to_numpy()[:, :count].astype(np.float64))
+        elapsed = time.perf_counter() - t0
         done += n
         if progress is not None:
             progress(done, total)
         if not is_osqp:
-            if elapsed < engine.CHUNK_SECONDS / 2:
-                chunk = min(engine.CHUNK_MAX, chunk * 2)
-            elif elapsed > engine.CHUNK_SECONDS * 2 and chunk > 16:
-                chunk //= 2
-    wall = time.perf_counter() - t_start
-
-    n_samples = np.maximum(sw.n_samples.to_numpy(), 1)
-    fat = sw.sum_phi.to_numpy() / n_samples
-    tan = sw.sum_tau.to_numpy() / n_samples
-    radii = np.array([p.radius for p in plist])
-    min_d = np.sqrt(sw.min_d2.to_numpy().astype(np.float64))
-    min_d[radii == 0] = np.nan
-    out = {
-        "lam": 1.0 - np.maximum(fat, tan),
-        "fatness": fat,
-        "tangentness": tan,
-        "collisions": sw.collisions.to_numpy().astype(np.int64),
-        "collisions_window": sw.collisions_window.to_numpy().astype(np.int64),
-        "brakes": sw.brakes.to_numpy().astype(np.int64),
-        "min_distance": min_d,
-        "ring_radius": sw.sum_radius.to_numpy() / n_samples,
-        "speed": sw.sum_speed.to_numpy() / n_samples,
-        "lp3": sw.lp3.to_numpy().astype(np.int64),
-        "fallbacks": sw.fallbacks.to_numpy().astype(np.int64),
-        "dt": np.array([p.time_step for p in plist]),
-        "delay_steps": np.array([p.delay_steps for p in plist]),
-        "wall_seconds": wall,
-        "neighbour_mode": mode,
-        "neighbour_capacity": K,
-        "osqp_solves": stage.solves,
-        "osqp_inaccurate": stage.inaccurate,
-        "osqp_seconds": stage.seconds,
-    }
-    for key, value in list(out.items()):  # drop the padding slots
-        if isinstance(value, np.ndarray):
-            out[key] = value[:S_real]
-    if record_every:
-        out["positions"] = np.concatenate(records_p, axis=1)[:S_real]
-        out["velocities"] = np.concatenate(records_v, axis=1)[:S_real]
-        out["times"] = np.arange(out["positions"].shape[1]) * record_every * plist[0].time_step
-    return out
+            chunk = engine.next_chunk(chunk, elapsed)
+    return engine.results(sw, plist, fdt, S_real, record_every, records,
+                          wall_seconds=time.perf_counter() - t_start, neighbour_mode=mode,
+                          neighbour_capacity=K, osqp_solves=stage.solves,
+                          osqp_inaccurate=stage.inaccurate, osqp_seconds=stage.seconds)

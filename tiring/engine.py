@@ -227,9 +227,10 @@ def _pad(plist, arrays, S):
             [np.concatenate([a, np.repeat(a[:1], extra, axis=0)]) for a in arrays])
 
 
-def _run(plist, seeds, pos0, vel0, mode, K, precision, record_every, progress):
+def prepare(plist, pos0, vel0, K, precision, record_every, pad=True):
+    """Pad the batch, allocate (or reuse) its state and load it. Returns (sw, plist, fdt, S_real)."""
     S_real, N = pos0.shape[0], pos0.shape[1]
-    S = padded_size(S_real, N)
+    S = padded_size(S_real, N) if pad else S_real
     plist, (pos0, vel0) = _pad(plist, [pos0, vel0], S)
     is64 = precision == "f64"
     fdt = np.float64 if is64 else np.float32
@@ -237,48 +238,47 @@ def _run(plist, seeds, pos0, vel0, mode, K, precision, record_every, progress):
     H = ((D + 1 + 63) // 64) * 64
     R = (CHUNK_MAX // record_every + 2) if record_every else 1
     sw = _state(S, N, H, K, R, is64)
-    run = _kernel("run", plist[0].algorithm, mode)
-
     _load_swarm_data(sw, plist, fdt, active=S_real)
     sw.pos.from_numpy(pos0.astype(fdt))
     sw.vel.from_numpy(vel0.astype(fdt))
     sw.hist.from_numpy(np.broadcast_to(pos0[:, None], (S, H, N, 2)).astype(fdt))
+    return sw, plist, fdt, S_real
 
-    total = max(p.n_steps for p in plist)
-    records_p, records_v = [pos0.copy()[:, None]], [vel0.copy()[:, None]]
-    done, chunk = 0, 16
-    t_start = time.perf_counter()
-    while done < total:
-        n = min(chunk, total - done, CHUNK_MAX)
-        if record_every:
-            # a launch covers steps done .. done+n-1, recording states (done, done+n]
-            base = done // record_every + 1
-        t0 = time.perf_counter()
-        run(sw, n, record_every or 0, base if record_every else 0)
-        failed = sw.failed_step.to_numpy()
-        elapsed = time.perf_counter() - t0
-        if K < N - 1 and int(sw.nbr_need.to_numpy().max()) > K:
-            return None
-        if np.any(failed >= 0):
-            s = int(np.argmax(failed >= 0))
-            k = int(failed[s])
-            raise SimulationError(
-                f"non-finite state in swarm {s} (seed {seeds[s]}) at step {k} "
-                f"(t = {(k + 1) * plist[s].time_step:.6g} s)")
-        if record_every:
-            count = (done + n) // record_every - (done // record_every)
-            if count:
-                records_p.append(sw.rec_pos.to_numpy()[:, :count].astype(np.float64))
-                records_v.append(sw.rec_vel.to_numpy()[:, :count].astype(np.float64))
-        done += n
-        if progress is not None:
-            progress(done, total)
-        if elapsed < CHUNK_SECONDS / 2:
-            chunk = min(CHUNK_MAX, chunk * 2)
-        elif elapsed > CHUNK_SECONDS * 2 and chunk > 16:
-            chunk //= 2
-    wall = time.perf_counter() - t_start
 
+def after_launch(sw, plist, seeds, K, done, n, record_every, records) -> bool:
+    """Checks after a launch that covered steps done .. done+n-1: False when a neighbour list
+    overflowed (the batch must be redone with more capacity); SimulationError for a non-finite
+    state; appends the launch's recorded states to ``records`` ([positions], [velocities])."""
+    N = sw.N
+    if K < N - 1 and int(sw.nbr_need.to_numpy().max()) > K:
+        return False
+    failed = sw.failed_step.to_numpy()
+    if np.any(failed >= 0):
+        s = int(np.argmax(failed >= 0))
+        k = int(failed[s])
+        raise SimulationError(
+            f"non-finite state in swarm {s} (seed {seeds[s]}) at step {k} "
+            f"(t = {(k + 1) * plist[s].time_step:.6g} s)")
+    if record_every:
+        count = (done + n) // record_every - (done // record_every)
+        if count:
+            real = records[0][0].shape[0]  # the first record is the unpadded initial state
+            records[0].append(sw.rec_pos.to_numpy()[:real, :count].astype(np.float64))
+            records[1].append(sw.rec_vel.to_numpy()[:real, :count].astype(np.float64))
+    return True
+
+
+def next_chunk(chunk: int, elapsed: float) -> int:
+    """Steps for the next launch, aiming at launches of about CHUNK_SECONDS."""
+    if elapsed < CHUNK_SECONDS / 2:
+        return min(CHUNK_MAX, chunk * 2)
+    if elapsed > CHUNK_SECONDS * 2 and chunk > 16:
+        return chunk // 2
+    return chunk
+
+
+def results(sw, plist, fdt, S_real, record_every, records, **extra) -> dict:
+    """The run_batch dict from a finished state, padding slots dropped."""
     n_samples = np.maximum(sw.n_samples.to_numpy(), 1)
     fat = sw.sum_phi.to_numpy() / n_samples
     tan = sw.sum_tau.to_numpy() / n_samples
@@ -301,18 +301,40 @@ def _run(plist, seeds, pos0, vel0, mode, K, precision, record_every, progress):
         "fallbacks": sw.fallbacks.to_numpy().astype(np.int64),
         "dt": np.array([p.time_step for p in plist]),
         "delay_steps": np.array([p.delay_steps for p in plist]),
-        "wall_seconds": wall,
-        "neighbour_mode": mode,
-        "neighbour_capacity": K,
     }
-    for key, value in list(out.items()):  # drop the padding slots
-        if isinstance(value, np.ndarray):
-            out[key] = value[:S_real]
+    for key, value in out.items():  # drop the padding slots
+        out[key] = value[:S_real]
+    out.update(extra)
     if record_every:
-        out["positions"] = np.concatenate(records_p, axis=1)[:S_real]
-        out["velocities"] = np.concatenate(records_v, axis=1)[:S_real]
+        out["positions"] = np.concatenate(records[0], axis=1)
+        out["velocities"] = np.concatenate(records[1], axis=1)
         out["times"] = np.arange(out["positions"].shape[1]) * record_every * plist[0].time_step
     return out
+
+
+def _run(plist, seeds, pos0, vel0, mode, K, precision, record_every, progress):
+    sw, plist, fdt, S_real = prepare(plist, pos0, vel0, K, precision, record_every)
+    run = _kernel("run", plist[0].algorithm, mode)
+    total = max(p.n_steps for p in plist)
+    records = ([pos0.copy()[:, None]], [vel0.copy()[:, None]])
+    done, chunk = 0, 16
+    t_start = time.perf_counter()
+    while done < total:
+        n = min(chunk, total - done, CHUNK_MAX)
+        # a launch covers steps done .. done+n-1, recording states (done, done+n]
+        base = done // record_every + 1 if record_every else 0
+        t0 = time.perf_counter()
+        run(sw, n, record_every or 0, base)
+        if not after_launch(sw, plist, seeds, K, done, n, record_every, records):
+            return None
+        elapsed = time.perf_counter() - t0
+        done += n
+        if progress is not None:
+            progress(done, total)
+        chunk = next_chunk(chunk, elapsed)
+    return results(sw, plist, fdt, S_real, record_every, records,
+                   wall_seconds=time.perf_counter() - t_start, neighbour_mode=mode,
+                   neighbour_capacity=K)
 
 
 def simulate(params: Params, seeds: Iterable[int], *, arch=None, precision=None, record_every=None,

@@ -177,6 +177,28 @@ def sample_metrics(sw: ti.template(), s, k):
         sw.n_samples[s] += 1
 
 
+def make_advance(mode: str):
+    """The second pass of a step, ``advance(sw, s, k, record_every, record_base)``: integrate the
+    inputs in ``sw.u``, collisions, the delay buffer, metrics, records, and the step counter."""
+    collide = collision_func(mode)
+
+    @ti.func
+    def advance(sw: ti.template(), s, k, record_every, record_base):
+        integrate(sw, s, k)
+        collide(sw, s, k)
+        push_history(sw, s, k)
+        sample_metrics(sw, s, k)
+        if record_every > 0:
+            if (k + 1) % record_every == 0:
+                slot = (k + 1) // record_every - record_base
+                for i in range(sw.N):
+                    sw.rec_pos[s, slot, i] = sw.pos[s, i]
+                    sw.rec_vel[s, slot, i] = sw.vel[s, i]
+        sw.step[s] = k + 1
+
+    return advance
+
+
 def make_run_kernel(algorithm: str, mode: str):
     """Kernel ``run(sw, n_steps, record_every, record_base)``: advance every unfinished swarm by up
     to ``n_steps`` steps; with ``record_every > 0`` store the state after every step whose number
@@ -187,7 +209,7 @@ def make_run_kernel(algorithm: str, mode: str):
     avoid = module.avoid
     needs_neighbours = module.NEEDS_NEIGHBOURS
     build_neighbours = neighbour_func(mode)
-    collide = collision_func(mode)
+    advance = make_advance(mode)
 
     @ti.kernel
     def run(sw: ti.template(), n_steps: ti.i32, record_every: ti.i32, record_base: ti.i32):
@@ -202,17 +224,7 @@ def make_run_kernel(algorithm: str, mode: str):
                     for i in range(sw.N):
                         sw.u[s, i] = clip(avoid(sw, s, i, sw.ustar[s, i]), sw.a_max[s])
                     # pass 2: move, then collisions, delay buffer, metrics
-                    integrate(sw, s, k)
-                    collide(sw, s, k)
-                    push_history(sw, s, k)
-                    sample_metrics(sw, s, k)
-                    if record_every > 0:
-                        if (k + 1) % record_every == 0:
-                            slot = (k + 1) // record_every - record_base
-                            for i in range(sw.N):
-                                sw.rec_pos[s, slot, i] = sw.pos[s, i]
-                                sw.rec_vel[s, slot, i] = sw.vel[s, i]
-                    sw.step[s] = k + 1
+                    advance(sw, s, k, record_every, record_base)
 
     return run
 
