@@ -163,6 +163,14 @@ def _now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
 
 
+def chunk_codecs() -> list:
+    """Every array's bytes-to-bytes codecs: zstd, then a crc32c checksum of the compressed chunk,
+    so that a damaged chunk file raises on read instead of decoding to garbage."""
+    from zarr.codecs import Crc32cCodec, ZstdCodec
+
+    return [ZstdCodec(level=0), Crc32cCodec()]
+
+
 def create(path, grid, *, arch: str, precision: str, replace: bool = False) -> None:
     """Make the store for ``grid`` at ``path``: built beside it, then renamed into place."""
     import zarr
@@ -198,11 +206,12 @@ def create(path, grid, *, arch: str, precision: str, replace: bool = False) -> N
             "sessions": [],
         }
         g = zarr.open_group(tmp, mode="w-", zarr_format=3, attributes=attrs)
+        codecs = chunk_codecs()
 
         def arr(name, data, dims, attrs, fill=None):
             data = np.asarray(data)
             a = g.create_array(name, shape=data.shape, dtype=data.dtype if data.dtype.kind != "U" else str,
-                               dimension_names=list(dims), attributes=attrs,
+                               dimension_names=list(dims), attributes=attrs, compressors=codecs,
                                fill_value=fill)
             a[...] = data
             return a
@@ -235,22 +244,22 @@ def create(path, grid, *, arch: str, precision: str, replace: bool = False) -> N
         for name in METRICS:
             units, long_name = METRIC_INFO[name]
             g.create_array(name, shape=(A, M, R, L, C, Z), chunks=(1, 1, 1, 1, C, Z),
-                           dtype="float64", fill_value=np.nan, dimension_names=list(DIMS),
+                           dtype="float64", fill_value=np.nan, dimension_names=list(DIMS), compressors=codecs,
                            attributes={"units": units, "long_name": long_name,
                                        "coordinates": COORDS_OF_METRICS})
         cell_chunks = (1, M, R, L)
         g.create_array("selected", shape=(A, M, R, L), chunks=cell_chunks, dtype="bool",
-                       fill_value=False, dimension_names=list(CELL_DIMS),
+                       fill_value=False, dimension_names=list(CELL_DIMS), compressors=codecs,
                        attributes={"long_name": "cell is part of the grid ([[select]])"})[...] = grid.selected
         g.create_array("done", shape=(A, M, R, L), chunks=cell_chunks, dtype="bool",
-                       fill_value=False, dimension_names=list(CELL_DIMS),
+                       fill_value=False, dimension_names=list(CELL_DIMS), compressors=codecs,
                        attributes={"long_name": "cell finished (all its cautiousness values and seeds)"})
         g.create_array("task_seconds", shape=(A, M, R, L), chunks=cell_chunks, dtype="float64",
-                       fill_value=np.nan, dimension_names=list(CELL_DIMS),
+                       fill_value=np.nan, dimension_names=list(CELL_DIMS), compressors=codecs,
                        attributes={"long_name": "engine wall time spent on the cell (its share of its task)",
                                    "units": "s"})
         g.create_array("finished_at", shape=(A, M, R, L), chunks=cell_chunks, dtype="float64",
-                       fill_value=np.nan, dimension_names=list(CELL_DIMS),
+                       fill_value=np.nan, dimension_names=list(CELL_DIMS), compressors=codecs,
                        attributes={"long_name": "when the cell was marked done (Unix time)",
                                    "units": "seconds since 1970-01-01 00:00:00 UTC"})
         import warnings
