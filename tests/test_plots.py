@@ -36,15 +36,17 @@ def _synthetic_lam(alg, n, r, l, c, seed_noise):
 
 def make_store(path, *, algorithms=("cbc", "orca", "potential", "gyro"), n_agents=(20,),
                radius=(0.0, 0.0625, 0.125, 0.1875, 0.25), sensing=(0.0, 1 / 3, 2 / 3, 1.0), C=6,
-               seeds=3, missing=0.0, rng=0):
+               seeds=3, missing=0.0, rng=0, select=None):
     """A sweep store made by ``tiring.store.create`` and filled with made-up metrics through the
-    driver's own writes; ``missing`` is the fraction of cells left unfinished (NaN, not done)."""
+    driver's own writes; ``missing`` is the fraction of cells left unfinished (NaN, not done);
+    ``select`` the grid's ``[[select]]`` blocks (cells outside them are never written)."""
     from tiring import grid as G, store as S
 
     g = G.parse({"name": "plots-test", "algorithms": list(algorithms), "n_agents": list(n_agents),
                  "radius": [float(x) for x in radius], "sensing": [float(x) for x in sensing],
                  "seeds": {"range": [0, seeds]}, "cautiousness": {"count": C},
-                 "params": {"t_end": 100.0, "window": 50.0}}, check_kernels=False)
+                 "params": {"t_end": 100.0, "window": 50.0}, **({"select": select} if select else {})},
+                check_kernels=False)
     S.create(path, g, arch="cpu", precision="f64")
     st = S.Store(path)
     rng = np.random.default_rng(rng)
@@ -52,7 +54,8 @@ def make_store(path, *, algorithms=("cbc", "orca", "potential", "gyro"), n_agent
     for a, alg in enumerate(algorithms):
         caut = g.cautiousness[a]
         for m, n in enumerate(n_agents):
-            cells = [(r, l) for r in range(R) for l in range(L) if rng.random() >= missing]
+            cells = [(r, l) for r in range(R) for l in range(L)
+                     if g.selected[a, m, r, l] and rng.random() >= missing]
             if not cells:
                 continue
             vals = {name: rng.random((len(cells), C, seeds)) for name in METRICS}
@@ -107,6 +110,11 @@ def stores(tmp_path_factory):
         "scaling": make_store(d / "scaling.zarr", algorithms=("cbc", "orca"),
                               n_agents=(5, 10, 20, 40), radius=(0.15,), sensing=(1.0,), C=5),
         "tune": make_tune_store(d / "tune.zarr", algorithms=("cbc", "potential"), missing=0.25),
+        # the shape of the reproduction presets: every method at N = 20, an N sweep for two of them
+        "selected": make_store(d / "selected.zarr", algorithms=("potential", "cbc", "orca"),
+                               n_agents=(5, 10, 20, 40), radius=(0.0, 0.15, 0.25), sensing=(0.5, 1.0),
+                               C=4, select=[{"n_agents": [20]}, {"algorithms": ["cbc", "orca"],
+                                            "radius": [0.15], "sensing": [1.0]}]),
     }
 
 
@@ -186,6 +194,59 @@ def test_scaling_figure(stores, tmp_path):
     assert "number of agents $N$" in _labels(fig)
     mesh = fig.axes[0].collections[0]
     assert mesh.get_array().shape == (4, 5)  # N rows x c_r columns
+
+
+def test_scaling_draws_only_methods_with_an_n_sweep(stores, tmp_path):
+    ds = plots.open_store(stores["selected"])
+    assert plots.n_sweep_algorithms(ds, 1, 1) == ["cbc", "orca"]  # potential has N = 20 only
+    assert plots.n_sweep_algorithms(ds, 0, 1) == []
+    fig = plots.fig_scaling(ds)
+    heat = [a for a in fig.axes if a.get_label() != "<colorbar>"]
+    assert [a.get_title() for a in heat] == ["CBC", "ORCA"]
+    ns = [5, 10, 20, 40]
+    for a in heat:
+        assert a.collections[0].get_array().shape == (4, 4)  # N rows x c_r columns, all computed
+        assert not np.ma.getmaskarray(a.collections[0].get_array()).any()
+        assert len(a.collections) == 1  # no cell outside the grid
+        assert [int(t) for t in a.get_yticks()] == ns  # a tick at each N, at its value
+        edges = a.collections[0].get_coordinates()[:, 0, 1]
+        assert np.all((edges[:-1] < ns) & (ns < edges[1:]))  # each row holds its N, at its value
+        np.testing.assert_allclose(edges[1:-1], [7.5, 15, 30])  # rows meet halfway between N values
+    assert "not computed" not in fig.get_suptitle() and "not in this grid" not in fig.get_suptitle()
+    # elsewhere no method has an N sweep: a one-line ConfigError, and "all" leaves the figure out
+    ok, why = plots.supports(ds, "scaling", radius=0.0)
+    assert not ok and "N sweep" in why
+    with pytest.raises(plots.ConfigError, match="N sweep"):
+        plots.plot(stores["selected"], "scaling", tmp_path / "s.png", radius=0.0)
+    written = plots.plot(stores["selected"], "all", tmp_path / "all", dpi=60)
+    assert sorted(Path(p).name for p in written) == ["best.png", "cloud.png", "lines.png", "scaling.png",
+                                                     "tuning.png"]
+
+
+def test_cells_outside_the_selection_say_not_in_this_grid(stores):
+    """N = 5 cells of potential are outside the grid: white and "not in this grid", never "not
+    computed yet"; a selected cell that is not done is grey and "not computed yet"."""
+    ds = plots.open_store(stores["selected"])
+    missing, outside = plots.cell_state(ds, "cbc", ("radius", "sensing"), n_agents=0)  # N = 5
+    assert not missing.any()
+    np.testing.assert_array_equal(outside, [[True, True], [True, False], [True, True]])
+    fig = plots.fig_best(ds, n_agents=5)
+    title = fig.get_suptitle()
+    assert "not in this grid (16 of 18 cells)" in title and "not computed" not in title
+    heat = [a for a in fig.axes if a.get_title().endswith(r"best $\lambda$ over $c_r$")]
+    assert [a.get_title().split(":")[0] for a in heat] == ["CBC", "ORCA", "Potential"]
+    lam_mesh, white = heat[0].collections  # lambda, then the outside overlay
+    assert np.array_equal(np.ma.getmaskarray(lam_mesh.get_array()), outside.T)
+    assert np.array_equal(~np.ma.getmaskarray(white.get_array()), outside.T)
+    assert len(heat[2].collections) == 2 and np.ma.getmaskarray(heat[2].collections[0].get_array()).all()
+    # a selected cell without results: grey, "not computed yet"
+    partial = ds.copy()
+    done = partial["done"].values.copy()
+    a, m = list(ds["algorithm"].values).index("orca"), list(ds["n_agents"].values).index(5)
+    done[a, m, 1, 1] = False
+    partial["done"] = (partial["done"].dims, done)
+    title = plots.fig_scaling(partial).get_suptitle()
+    assert "grey: not computed yet (1 of 8 cells)" in title and "not in this grid" not in title
 
 
 def test_tune_store_best_and_lines(stores, tmp_path):

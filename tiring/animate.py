@@ -25,6 +25,7 @@ import numpy as np
 
 from .errors import ConfigError
 from .params import Params
+from . import registry
 
 AGENT = "#1f77b4"
 RESPAWNED = "#ff7f0e"
@@ -574,11 +575,8 @@ def lambda_strip(path, *, arch=None) -> str | None:
     axes = fig.subplots(1, len(recs), squeeze=False)[0]
     for ax, rec in zip(axes, recs):
         snapshot_figure(rec, ax, trail=trail, caption=f"$\\lambda$ = {rec.lam_result:.2f}")
-    fig.suptitle(rf"Examples of the ring quality $\lambda$ ({NAMES_STRIP.get(base.algorithm, base.algorithm)}, "
+    fig.suptitle(rf"Examples of the ring quality $\lambda$ ({registry.get(base.algorithm).label}, "
                  rf"t = {base.t_end:g} s, $\lambda$ over the last {base.window:g} s)", fontsize=9)
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path)
     return str(path)
-
-
-NAMES_STRIP = {"orca": "ORCA", "cbc": "CBC", "potential": "potential fields", "gyro": "gyro", "none": "no avoidance"}

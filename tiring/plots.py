@@ -19,7 +19,9 @@ Figures (``FIGURES``):
 ``best`` and ``lines`` also accept a tune store (variables ``best_lam``, ``best_lam_std``,
 ``best_cautiousness``); the store kind is detected from its variables. Lambda uses one colour scale
 (viridis over [0, 1]) in every figure. Cells whose ``done`` flag is not set, or whose values are NaN,
-are drawn as missing (grey) and left out of averages.
+are drawn grey ("not computed yet") and cells outside the grid's selection (``[[select]]``,
+the store's ``selected`` flags) white ("not in this grid"); both are left out of averages. Method
+names, c_r ranges, scales and meanings come from ``tiring.registry``.
 """
 from __future__ import annotations
 
@@ -29,15 +31,13 @@ import warnings
 import numpy as np
 
 from .errors import ConfigError
+from .registry import METHODS
 
 LAM_CMAP = "viridis"
 LAM_NORM = (0.0, 1.0)
-MISSING = "0.82"  # colour of cells not yet computed
+MISSING = "0.82"  # colour of selected cells not computed yet
+OUTSIDE = "white"  # colour of cells outside the grid's selection
 ORDER = ("cbc", "orca", "potential", "gyro", "none")  # the paper's panel order
-NAMES = {"cbc": "CBC", "orca": "ORCA", "potential": "Potential", "gyro": "Gyro", "none": "None"}
-CAUT_MEANING = {"cbc": "barrier factor", "orca": "time horizon, s", "potential": "force multiplier",
-                "gyro": "force multiplier", "none": "unused"}
-LOG_CAUT = {"cbc", "orca"}
 LAM_LABEL = r"ring quality $\lambda$"
 
 
@@ -76,14 +76,33 @@ def _algorithms(ds) -> list[str]:
     return sorted(names, key=lambda a: (ORDER.index(a) if a in ORDER else len(ORDER), a))
 
 
-def _done(ds, **sel) -> np.ndarray | None:
-    """The ``done`` flags as bool (after ``sel``), or None when the store has none."""
-    if "done" not in ds.variables:
+def _flags(ds, var: str, alg: str, dims, index) -> np.ndarray | None:
+    """A cell flag (``done`` or ``selected``) of one algorithm as bool over ``dims``, the other cell
+    dimensions taken at the positions ``index``; None when the store has no such variable."""
+    if var not in ds.variables:
         return None
-    d = ds["done"]
-    if sel:
-        d = d.sel(**sel)
-    return np.asarray(d.values).astype(bool)
+    d = ds[var].sel(algorithm=alg)
+    if index:
+        d = d.isel(**index)
+    return np.asarray(d.transpose(*dims).values).astype(bool)
+
+
+def cell_state(ds, alg: str, dims, **index) -> tuple[np.ndarray, np.ndarray]:
+    """(missing, outside), bool over ``dims`` (the remaining cell dimensions of ``algorithm``,
+    ``n_agents``, ``radius``, ``sensing`` after ``index``, positions by dimension): cells of the grid
+    that are not done yet, and cells outside the grid's selection. A store without ``done`` flags
+    counts every cell done; one without ``selected`` flags, every cell selected.
+    """
+    shape = tuple(ds.sizes[d] for d in dims)
+    done = _flags(ds, "done", alg, dims, index)
+    selected = _flags(ds, "selected", alg, dims, index)
+    done = np.ones(shape, bool) if done is None else done
+    selected = np.ones(shape, bool) if selected is None else selected
+    return selected & ~done, ~selected
+
+
+def _n_index(ds, n: int) -> int:
+    return [int(v) for v in ds["n_agents"].values].index(int(n))
 
 
 def _nearest(values, target: float) -> int:
@@ -107,12 +126,14 @@ def _caut(ds, alg: str) -> np.ndarray:
     return np.asarray(c.values, dtype=float)
 
 
+def label(alg: str) -> str:
+    """A method's display name (the registry's ``label``), the code name when it has none."""
+    m = METHODS.get(alg)
+    return m.label if m is not None and m.label else alg
+
+
 def _method_range(alg: str):
     """(min, max) of c_r for a method from the registry, or None."""
-    try:
-        from .registry import METHODS
-    except Exception:  # noqa: BLE001
-        return None
     m = METHODS.get(alg)
     if m is None or not np.isfinite(m.caut_min) or not np.isfinite(m.caut_max):
         return None
@@ -128,16 +149,8 @@ def _caut_axis(ds, alg: str):
 
 
 def _is_log(alg: str) -> bool:
-    if alg in LOG_CAUT:
-        return True
-    try:
-        from .registry import METHODS
-
-        if alg in METHODS:
-            return METHODS[alg].caut_scale == "log"
-    except Exception:  # noqa: BLE001
-        pass
-    return False
+    m = METHODS.get(alg)
+    return m is not None and m.caut_scale == "log"
 
 
 def _quiet():
@@ -149,13 +162,12 @@ def _quiet():
 
 
 def _lam_sweep(ds, alg: str, n: int) -> np.ndarray:
-    """Per-seed lambda [R, L, C, Z] for one algorithm and N, NaN where the cell is not done."""
+    """Per-seed lambda [R, L, C, Z] for one algorithm and N, NaN where the cell is not done or not
+    in the grid."""
     lam = ds["lam"].sel(algorithm=alg, n_agents=n).transpose("radius", "sensing", "caut_index", "seed")
     a = np.array(lam.values, dtype=float)
-    done = _done(ds, algorithm=alg, n_agents=n)
-    if done is not None:
-        d = ds["done"].sel(algorithm=alg, n_agents=n).transpose("radius", "sensing")
-        a[~np.asarray(d.values).astype(bool)] = np.nan
+    missing, outside = cell_state(ds, alg, ("radius", "sensing"), n_agents=_n_index(ds, n))
+    a[missing | outside] = np.nan
     return a
 
 
@@ -190,15 +202,13 @@ def best_over_cautiousness(store, *, n_agents=None):
     try:
         for k, alg in enumerate(algs):
             if kind == "tune":
-                sel = dict(algorithm=alg, n_agents=n)
                 for name, dst in (("best_lam", best), ("best_cautiousness", arg), ("best_lam_std", std)):
                     if name in ds.data_vars:
-                        dst[k] = np.asarray(ds[name].sel(**sel).transpose("radius", "sensing").values, float)
-                done = _done(ds, **sel)
-                if done is not None:
-                    d = np.asarray(ds["done"].sel(**sel).transpose("radius", "sensing").values).astype(bool)
-                    for dst in (best, arg, std):
-                        dst[k][~d] = np.nan
+                        v = ds[name].sel(algorithm=alg, n_agents=n).transpose("radius", "sensing")
+                        dst[k] = np.asarray(v.values, float)
+                missing, outside = cell_state(ds, alg, ("radius", "sensing"), n_agents=_n_index(ds, n))
+                for dst in (best, arg, std):
+                    dst[k][missing | outside] = np.nan
                 continue
             per_seed = _lam_sweep(ds, alg, n)  # [R, L, C, Z]
             mean = np.nanmean(per_seed, axis=-1)  # [R, L, C]
@@ -241,7 +251,8 @@ def _l_label(ds):
 
 
 def _c_label(alg):
-    return rf"cautiousness $c_r$ [{CAUT_MEANING.get(alg, '')}]"
+    m = METHODS.get(alg)
+    return rf"cautiousness $c_r$ [{m.caut_short if m is not None else ''}]"
 
 
 def _edges(values, log=False) -> np.ndarray:
@@ -264,12 +275,18 @@ def _lam_norm():
     return Normalize(*LAM_NORM)
 
 
-def _heat(ax, x, y, z, *, xlog=False, ylog=False, cmap=LAM_CMAP, norm=None):
-    """pcolormesh of z [len(y), len(x)] with NaN cells drawn grey."""
+def _heat(ax, x, y, z, *, outside=None, xlog=False, ylog=False, cmap=LAM_CMAP, norm=None):
+    """pcolormesh of z [len(y), len(x)] with NaN cells drawn grey and the cells where ``outside``
+    (bool, z's shape) is set drawn white, over the lambda mesh (the axes' first collection)."""
+    from matplotlib.colors import ListedColormap
+
     z = np.ma.masked_invalid(np.asarray(z, dtype=float))
     ax.set_facecolor(MISSING)
-    m = ax.pcolormesh(_edges(x, xlog), _edges(y, ylog), z, cmap=cmap, norm=norm or _lam_norm(),
-                      shading="flat")
+    xe, ye = _edges(x, xlog), _edges(y, ylog)
+    m = ax.pcolormesh(xe, ye, z, cmap=cmap, norm=norm or _lam_norm(), shading="flat")
+    if outside is not None and np.any(outside):
+        ones = np.ma.masked_where(~np.asarray(outside, bool), np.ones(z.shape))
+        ax.pcolormesh(xe, ye, ones, cmap=ListedColormap([OUTSIDE]), shading="flat")
     if xlog:
         ax.set_xscale("log")
     if ylog:
@@ -277,9 +294,14 @@ def _heat(ax, x, y, z, *, xlog=False, ylog=False, cmap=LAM_CMAP, norm=None):
     return m
 
 
-def _missing_note(n_missing, n_total) -> str:
-    """A suptitle suffix for partial stores."""
-    return f"\ngrey: not computed yet ({n_missing} of {n_total} cells)" if n_missing else ""
+def _missing_note(n_missing, n_outside, n_total) -> str:
+    """A suptitle suffix for partial stores and for grids that select part of their axes."""
+    parts = []
+    if n_missing:
+        parts.append(f"grey: not computed yet ({n_missing} of {n_total} cells)")
+    if n_outside:
+        parts.append(f"white: not in this grid ({n_outside} of {n_total} cells)")
+    return "\n" + "; ".join(parts) if parts else ""
 
 
 def _save(fig, out: Path, dpi=None) -> str:
@@ -291,63 +313,97 @@ def _save(fig, out: Path, dpi=None) -> str:
 # ----------------------------------------------------------------------------------------------
 # the figures
 
+def _cloud_panel(ax, ds, alg, n, threshold):
+    """One algorithm's 3-D point cloud of seed-mean lambda; returns the scatter."""
+    radius = np.asarray(ds["radius"].values, float)
+    sensing = np.asarray(ds["sensing"].values, float)
+    mean = seed_mean(ds, alg, n)  # [R, L, C]
+    caut, log, _ = _caut_axis(ds, alg)
+    cvals = np.log10(caut) if log else caut
+    rr, ll, cc = np.meshgrid(radius, sensing, cvals, indexing="ij")
+    keep = np.isfinite(mean) & (mean >= threshold)
+    big = keep.sum()
+    sc = ax.scatter(rr[keep], cc[keep], ll[keep], c=mean[keep], cmap=LAM_CMAP, norm=_lam_norm(),
+                    s=2 if big > 20000 else (4 if big > 5000 else 12), alpha=0.7 if big > 20000 else 1.0,
+                    depthshade=False, linewidths=0)
+    for setter, v in ((ax.set_xlim, radius), (ax.set_ylim, cvals), (ax.set_zlim, sensing)):
+        setter(v.min(), v.max() if v.max() > v.min() else v.min() + 1e-3)
+    ax.set_xlabel(r"$r$", labelpad=2)
+    ax.set_ylabel(r"$\log_{10} c_r$" if log else r"$c_r$", labelpad=2)
+    ax.set_zlabel(r"$\ell_r$", labelpad=2)
+    ax.tick_params(labelsize=7, pad=0)
+    missing, outside = cell_state(ds, alg, ("radius", "sensing"), n_agents=_n_index(ds, n))
+    in_grid = int((~outside).sum())
+    title = label(alg)
+    if missing.any():
+        title += f"  ({in_grid - int(missing.sum())}/{in_grid} cells done)"
+    if outside.any():
+        title += f"  ({int(outside.sum())} cells not in this grid)"
+    ax.set_title(title, fontsize=10)
+    return sc
+
+
 def fig_cloud(ds, *, n_agents=None, threshold=0.25, **_):
     """Figure 3: lambda over r x c_r x l_r, one 3-D point cloud per algorithm."""
     import mpl_toolkits.mplot3d  # noqa: F401  (registers the 3-D projection)
+    from matplotlib.figure import Figure
 
     _need(ds, "cloud")
     n = _pick_n(ds, n_agents)
     algs = _algorithms(ds)
-    radius = np.asarray(ds["radius"].values, float)
-    sensing = np.asarray(ds["sensing"].values, float)
     cols = 2 if len(algs) in (3, 4) else len(algs)
     rows = -(-len(algs) // cols)
-    from matplotlib.figure import Figure
-
     fig = Figure(figsize=(5.0 * cols + 1.2, 4.6 * rows + 0.5))
     fig.dpi = 110
     fig.subplots_adjust(left=0.0, right=0.88, bottom=0.02, top=0.9, wspace=0.05, hspace=0.12)
-    norm = _lam_norm()
     mappable = None
     for k, alg in enumerate(algs):
         ax = fig.add_subplot(rows, cols, k + 1, projection="3d")
         ax.set_box_aspect(None, zoom=0.85)
-        mean = seed_mean(ds, alg, n)  # [R, L, C]
-        caut, log, _ = _caut_axis(ds, alg)
-        cvals = np.log10(caut) if log else caut
-        rr, ll, cc = np.meshgrid(radius, sensing, cvals, indexing="ij")
-        keep = np.isfinite(mean) & (mean >= threshold)
-        done = int(np.isfinite(mean).any(axis=-1).sum())
-        mappable = ax.scatter(rr[keep], cc[keep], ll[keep], c=mean[keep], cmap=LAM_CMAP, norm=norm,
-                              s=2 if keep.sum() > 20000 else (4 if keep.sum() > 5000 else 12),
-                              alpha=0.7 if keep.sum() > 20000 else 1.0, depthshade=False, linewidths=0)
-        ax.set_xlim(radius.min(), radius.max() if radius.max() > radius.min() else radius.min() + 1e-3)
-        ax.set_ylim(cvals.min(), cvals.max() if cvals.max() > cvals.min() else cvals.min() + 1e-3)
-        ax.set_zlim(sensing.min(), sensing.max() if sensing.max() > sensing.min() else sensing.min() + 1e-3)
-        ax.set_xlabel(r"$r$", labelpad=2)
-        ax.set_ylabel(r"$\log_{10} c_r$" if log else r"$c_r$", labelpad=2)
-        ax.set_zlabel(r"$\ell_r$", labelpad=2)
-        ax.tick_params(labelsize=7, pad=0)
-        title = f"{NAMES.get(alg, alg)}"
-        cells = len(radius) * len(sensing)
-        if done < cells:
-            title += f"  ({done}/{cells} cells done)"
-        ax.set_title(title, fontsize=10)
+        mappable = _cloud_panel(ax, ds, alg, n, threshold)
+    meanings = ", ".join(f"{label(a)} {METHODS[a].caut_short}" for a in algs if a in METHODS)
     fig.suptitle(rf"Ring quality $\lambda$ over $r$, $c_r$, $\ell_r$ (N = {n}; points with "
                  rf"$\lambda < {threshold:g}$ omitted)" "\n"
-                 r"$r$, $\ell_r$ in length units; $c_r$: CBC barrier factor, ORCA time horizon in s, "
-                 "Potential/Gyro force multiplier", fontsize=10)
+                 rf"$r$, $\ell_r$ in length units; $c_r$: {meanings}", fontsize=10)
     cax = fig.add_axes((0.9, 0.25, 0.018, 0.5))
     fig.colorbar(mappable, cax=cax, label=LAM_LABEL)
     return fig
 
 
-def fig_best(ds, *, n_agents=None, argmax=True, **_):
-    """Figure 4: best lambda over c_r as r x l_r heat maps (+ the argmax c_r row)."""
+def _caut_range(ds, alg, found) -> tuple[float, float]:
+    """(min, max) of an algorithm's c_r axis: the store's values, else those found, else the
+    registry's range; NaN when c_r is unused."""
+    caut = _caut(ds, alg) if store_kind(ds) == "sweep" and "cautiousness" in ds.variables else found
+    caut = np.asarray(caut, float)
+    caut = caut[np.isfinite(caut)]
+    if caut.size:
+        return float(caut.min()), float(caut.max())
+    return _method_range(alg) or (np.nan, np.nan)
+
+
+def _argmax_panel(fig, ax, ds, b, alg, outside):
+    """The bottom row of Figure 4: the best c_r of every (r, l_r) cell."""
     from matplotlib.colors import LogNorm, Normalize
 
+    radius, sensing = b["radius"].values, b["sensing"].values
+    c = b["best_cautiousness"].sel(algorithm=alg).values
+    lo, hi = _caut_range(ds, alg, c[np.isfinite(c)])
+    if np.isfinite(lo) and np.isfinite(hi):
+        log = _is_log(alg) and lo > 0
+        norm = LogNorm(lo, hi if hi > lo else lo * 10) if log else Normalize(lo, hi if hi > lo else lo + 1)
+        mc = _heat(ax, radius, sensing, c.T, outside=outside.T, cmap="plasma", norm=norm)
+        fig.colorbar(mc, ax=ax, label=_c_label(alg), shrink=0.9)
+        ax.set_title(f"{label(alg)}: best " + r"$c_r$", fontsize=9)
+    else:
+        _heat(ax, radius, sensing, np.full((len(sensing), len(radius)), np.nan), outside=outside.T)
+        ax.set_title(f"{label(alg)}: " + r"$c_r$ unused", fontsize=9)
+
+
+def fig_best(ds, *, n_agents=None, argmax=True, **_):
+    """Figure 4: best lambda over c_r as r x l_r heat maps (+ the argmax c_r row)."""
     _need(ds, "best")
     b = best_over_cautiousness(ds, n_agents=n_agents)
+    n = int(b.attrs["n_agents"])
     algs = [str(a) for a in b["algorithm"].values]
     radius, sensing = b["radius"].values, b["sensing"].values
     rows = 2 if argmax else 1
@@ -355,47 +411,22 @@ def fig_best(ds, *, n_agents=None, argmax=True, **_):
     fig.dpi = 110
     axes = fig.subplots(rows, len(algs), squeeze=False, sharex=True, sharey=True)
     m = None
-    missing = total = 0
+    missing = outside = total = 0
     for k, alg in enumerate(algs):
+        miss, out = cell_state(ds, alg, ("radius", "sensing"), n_agents=_n_index(ds, n))
+        missing, outside, total = missing + int(miss.sum()), outside + int(out.sum()), total + miss.size
         z = b["best_lam"].sel(algorithm=alg).values  # [R, L]
-        missing += int((~np.isfinite(z)).sum())
-        total += z.size
-        ax = axes[0, k]
-        m = _heat(ax, radius, sensing, z.T)
-        ax.set_title(f"{NAMES.get(alg, alg)}: best " + r"$\lambda$ over $c_r$", fontsize=9)
-        if k == 0:
-            ax.set_ylabel(_l_label(ds))
+        m = _heat(axes[0, k], radius, sensing, z.T, outside=out.T)
+        axes[0, k].set_title(f"{label(alg)}: best " + r"$\lambda$ over $c_r$", fontsize=9)
         if argmax:
-            c = b["best_cautiousness"].sel(algorithm=alg).values
-            fin = c[np.isfinite(c)]
-            caut_all = _caut(ds, alg) if store_kind(ds) == "sweep" and "cautiousness" in ds.variables else fin
-            caut_all = np.asarray(caut_all, float)
-            caut_all = caut_all[np.isfinite(caut_all)]
-            if caut_all.size:
-                lo, hi = float(caut_all.min()), float(caut_all.max())
-            elif _method_range(alg) is not None:
-                lo, hi = _method_range(alg)
-            else:
-                lo, hi = np.nan, np.nan
-            ax2 = axes[1, k]
-            if np.isfinite(lo) and np.isfinite(hi):
-                log = _is_log(alg) and lo > 0
-                norm = LogNorm(lo, hi if hi > lo else lo * 10) if log else Normalize(lo, hi if hi > lo else lo + 1)
-                mc = _heat(ax2, radius, sensing, c.T, cmap="plasma", norm=norm)
-                fig.colorbar(mc, ax=ax2, label=_c_label(alg), shrink=0.9)
-                ax2.set_title(f"{NAMES.get(alg, alg)}: best " + r"$c_r$", fontsize=9)
-            else:
-                _heat(ax2, radius, sensing, np.full((len(sensing), len(radius)), np.nan))
-                ax2.set_title(f"{NAMES.get(alg, alg)}: " + r"$c_r$ unused", fontsize=9)
-            ax2.set_xlabel(_r_label(ds))
-            if k == 0:
-                ax2.set_ylabel(_l_label(ds))
-        else:
-            ax.set_xlabel(_r_label(ds))
+            _argmax_panel(fig, axes[1, k], ds, b, alg, out)
+        axes[-1, k].set_xlabel(_r_label(ds))
+    for row in axes:
+        row[0].set_ylabel(_l_label(ds))
     fig.colorbar(m, ax=axes[0, :].tolist(), label=LAM_LABEL, shrink=0.9)
     src = "tune store" if store_kind(ds) == "tune" else "sweep store, mean over seeds"
-    fig.suptitle(rf"Best ring quality over cautiousness $c_r$ (N = {int(b.attrs['n_agents'])}, {src})"
-                 + _missing_note(missing, total), fontsize=10)
+    fig.suptitle(rf"Best ring quality over cautiousness $c_r$ (N = {n}, {src})"
+                 + _missing_note(missing, outside, total), fontsize=10)
     return fig
 
 
@@ -418,7 +449,7 @@ def fig_lines(ds, *, n_agents=None, **_):
             if not np.isfinite(mean).any():
                 continue
             col = colours.get(alg)
-            ax.plot(radius, mean, "-o", ms=3, color=col, label=NAMES.get(alg, alg))
+            ax.plot(radius, mean, "-o", ms=3, color=col, label=label(alg))
             if np.isfinite(spread).any():
                 ax.fill_between(radius, mean - spread, mean + spread, color=col, alpha=0.2, lw=0)
     finally:
@@ -446,65 +477,74 @@ def fig_tuning(ds, *, radius=None, n_agents=None, **_):
     fig.dpi = 110
     axes = fig.subplots(1, len(algs), squeeze=False, sharey=True)[0]
     m = None
-    missing = total = 0
+    missing = outside = total = 0
     for k, alg in enumerate(algs):
         mean = seed_mean(ds, alg, n)[ri]  # [L, C]
-        missing += int((~np.isfinite(mean).any(axis=1)).sum())
-        total += mean.shape[0]
-        caut, log, label = _caut_axis(ds, alg)
-        m = _heat(axes[k], caut, sensing, mean, xlog=log)
-        axes[k].set_xlabel(label)
-        axes[k].set_title(NAMES.get(alg, alg), fontsize=10)
+        miss, out = cell_state(ds, alg, ("sensing",), n_agents=_n_index(ds, n), radius=ri)
+        missing, outside, total = missing + int(miss.sum()), outside + int(out.sum()), total + miss.size
+        caut, log, xlabel = _caut_axis(ds, alg)
+        m = _heat(axes[k], caut, sensing, mean, outside=np.broadcast_to(out[:, None], mean.shape), xlog=log)
+        axes[k].set_xlabel(xlabel)
+        axes[k].set_title(label(alg), fontsize=10)
     axes[0].set_ylabel(_l_label(ds))
     fig.colorbar(m, ax=axes.tolist(), label=LAM_LABEL, shrink=0.9)
     fig.suptitle(rf"How $c_r$ and $\ell_r$ affect $\lambda$ at $r = {radii[ri]:.4g}$ "
                  rf"(grid radius nearest {target:g}; N = {n}; mean over seeds)"
-                 + _missing_note(missing, total), fontsize=10)
+                 + _missing_note(missing, outside, total), fontsize=10)
     return fig
 
 
-def fig_scaling(ds, *, radius=None, sensing=None, **_):
-    """Figure 7: lambda against N and c_r at (r, l_r) nearest (0.15, 1.0)."""
-    _need(ds, "scaling")
-    radii = np.asarray(ds["radius"].values, float)
-    sens = np.asarray(ds["sensing"].values, float)
-    ri = _nearest(radii, 0.15 if radius is None else float(radius))
-    li = _nearest(sens, 1.0 if sensing is None else float(sensing))
-    ns = np.asarray(ds["n_agents"].values, int)
-    algs = []
+def _scaling_point(ds, radius=None, sensing=None) -> tuple[int, int]:
+    """Positions of the grid (r, l_r) nearest ``radius`` and ``sensing`` (default 0.15 and 1.0)."""
+    ri = _nearest(ds["radius"].values, 0.15 if radius is None else float(radius))
+    li = _nearest(ds["sensing"].values, 1.0 if sensing is None else float(sensing))
+    return ri, li
+
+
+def n_sweep_algorithms(ds, ri: int, li: int) -> list[str]:
+    """The algorithms whose grid holds an N sweep (2 or more N) at grid position (ri, li)."""
+    out = []
     for alg in _algorithms(ds):
-        lam = ds["lam"].sel(algorithm=alg).isel(radius=ri, sensing=li)
-        if np.isfinite(np.asarray(lam.values, float)).any() or alg in ("cbc", "orca"):
-            algs.append(alg)
-    algs = algs or _algorithms(ds)
+        missing, outside = cell_state(ds, alg, ("n_agents",), radius=ri, sensing=li)
+        if (~outside).sum() >= 2:
+            out.append(alg)
+    return out
+
+
+def fig_scaling(ds, *, radius=None, sensing=None, **_):
+    """Figure 7: lambda against N and c_r at (r, l_r) nearest (0.15, 1.0), for the algorithms with an
+    N sweep there; each N is drawn at its value (rows between the midpoints, a tick at each N)."""
+    ri, li = _scaling_point(ds, radius, sensing)
+    _need(ds, "scaling", radius=radius, sensing=sensing)
+    algs = n_sweep_algorithms(ds, ri, li)
+    ns = np.asarray(ds["n_agents"].values, int)
     fig = _figure(3.8 * len(algs) + 0.8, 3.6)
     fig.dpi = 110
     axes = fig.subplots(1, len(algs), squeeze=False, sharey=True)[0]
     m = None
-    missing = total = 0
+    missing = outside = total = 0
     ctx = _quiet()
     try:
         for k, alg in enumerate(algs):
             lam = ds["lam"].sel(algorithm=alg).isel(radius=ri, sensing=li)
             a = np.array(lam.transpose("n_agents", "caut_index", "seed").values, dtype=float)
-            if "done" in ds.variables:
-                d = np.asarray(ds["done"].sel(algorithm=alg).isel(radius=ri, sensing=li)
-                               .transpose("n_agents").values).astype(bool)
-                a[~d] = np.nan
+            miss, out = cell_state(ds, alg, ("n_agents",), radius=ri, sensing=li)
+            missing, outside, total = missing + int(miss.sum()), outside + int(out.sum()), total + miss.size
+            a[miss | out] = np.nan
             mean = np.nanmean(a, axis=-1)  # [M, C]
-            missing += int((~np.isfinite(mean).any(axis=1)).sum())
-            total += mean.shape[0]
-            caut, log, label = _caut_axis(ds, alg)
-            m = _heat(axes[k], caut, ns, mean, xlog=log)
-            axes[k].set_xlabel(label)
-            axes[k].set_title(NAMES.get(alg, alg), fontsize=10)
+            caut, log, xlabel = _caut_axis(ds, alg)
+            m = _heat(axes[k], caut, ns, mean, outside=np.broadcast_to(out[:, None], mean.shape), xlog=log)
+            axes[k].set_xlabel(xlabel)
+            axes[k].set_title(label(alg), fontsize=10)
     finally:
         ctx.__exit__(None, None, None)
+    axes[0].set_yticks(ns)
     axes[0].set_ylabel(r"number of agents $N$")
     fig.colorbar(m, ax=axes.tolist(), label=LAM_LABEL, shrink=0.9)
-    fig.suptitle(rf"Effect of $N$ and $c_r$ on $\lambda$ at $r = {radii[ri]:.4g}$, "
-                 rf"$\ell_r = {sens[li]:.4g}$ (mean over seeds)"
-                 + _missing_note(missing, total), fontsize=10)
+    r, l_r = ds["radius"].values[ri], ds["sensing"].values[li]
+    fig.suptitle(rf"Effect of $N$ and $c_r$ on $\lambda$ at $r = {r:.4g}$, $\ell_r = {l_r:.4g}$ "
+                 "(mean over seeds; methods with an N sweep)"
+                 + _missing_note(missing, outside, total), fontsize=10)
     return fig
 
 
@@ -517,8 +557,9 @@ FIGURES = {
 }
 
 
-def supports(store, name: str) -> tuple[bool, str]:
-    """Whether figure ``name`` can be drawn from this store, and if not, why."""
+def supports(store, name: str, *, radius=None, sensing=None) -> tuple[bool, str]:
+    """Whether figure ``name`` can be drawn from this store, and if not, why. The scaling figure
+    needs a method whose grid holds an N sweep at the (r, l_r) nearest ``radius``, ``sensing``."""
     ds = open_store(store)
     kind = store_kind(ds)
     size = {d: ds.sizes.get(d, 1) for d in ("radius", "sensing", "caut_index", "n_agents")}
@@ -541,11 +582,16 @@ def supports(store, name: str) -> tuple[bool, str]:
     short = [d for d in dims if size[d] < 2]
     if short:
         return False, f"the {name} figure needs at least 2 values of {', '.join(short)}"
+    if name == "scaling":
+        ri, li = _scaling_point(ds, radius, sensing)
+        if not n_sweep_algorithms(ds, ri, li):
+            return False, (f"the scaling figure needs an N sweep: no method of this grid has 2 or "
+                           f"more N at r = {ds['radius'].values[ri]:g}, l_r = {ds['sensing'].values[li]:g}")
     return True, ""
 
 
-def _need(ds, name):
-    ok, why = supports(ds, name)
+def _need(ds, name, **point):
+    ok, why = supports(ds, name, **point)
     if not ok:
         raise ConfigError(f"figure: {why}")
 
@@ -565,7 +611,8 @@ def plot(store_path, figure: str, out, **opts) -> list[str]:
     store_kind(ds)
     out = Path(out)
     if figure == "all":
-        names = [n for n in FIGURES if supports(ds, n)[0]]
+        point = {k: opts.get(k) for k in ("radius", "sensing")}
+        names = [n for n in FIGURES if supports(ds, n, **point)[0]]
         if not names:
             raise ConfigError(f"store: {store_path} supports none of the figures")
         return [_save(FIGURES[n](ds, **opts), out / f"{n}.png", dpi) for n in names]

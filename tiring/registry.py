@@ -19,6 +19,8 @@ class Method:
     caut_scale: str  # "linear" or "log": how sweeps space c_r
     t_end: float  # default simulated seconds
     caut_meaning: str
+    label: str = ""  # display name in figures and animations
+    caut_short: str = ""  # c_r's meaning and unit, short enough for an axis label
 
     def module(self):
         """The Taichi module that defines ``avoid(sw, s, i, u_star) -> vec2``."""
@@ -26,11 +28,16 @@ class Method:
 
 
 METHODS: dict[str, Method] = {
-    "none": Method("none", float("-inf"), float("inf"), "linear", 12000.0, "unused"),
-    "potential": Method("potential", 0.0, 1.0, "linear", 32000.0, "repulsive force multiplier"),
-    "gyro": Method("gyro", 0.0, 1.0, "linear", 32000.0, "steering force multiplier"),
-    "cbc": Method("cbc", 1e-5, 1e5, "log", 12000.0, "factor slowing the approach to the barrier"),
-    "orca": Method("orca", 0.1, 10.0, "log", 12000.0, "time horizon, seconds"),
+    "none": Method("none", float("-inf"), float("inf"), "linear", 12000.0, "unused",
+                   label="None", caut_short="unused"),
+    "potential": Method("potential", 0.0, 1.0, "linear", 32000.0, "repulsive force multiplier",
+                        label="Potential", caut_short="force multiplier"),
+    "gyro": Method("gyro", 0.0, 1.0, "linear", 32000.0, "steering force multiplier",
+                   label="Gyro", caut_short="force multiplier"),
+    "cbc": Method("cbc", 1e-5, 1e5, "log", 12000.0, "factor slowing the approach to the barrier",
+                  label="CBC", caut_short="barrier factor"),
+    "orca": Method("orca", 0.1, 10.0, "log", 12000.0, "time horizon, seconds",
+                   label="ORCA", caut_short="time horizon, s"),
 }
 
 
