@@ -398,3 +398,21 @@ def test_cli_exit_codes(grid_file, reference, tmp_path, capsys):
     assert code == 2 and len(err.strip().splitlines()) == 1
     code, _, err = _cli(["run", "--grid", grid_file, "--out", reference], capsys)
     assert code == 0  # complete already: nothing to do
+
+
+def test_progress_lines_in_a_log(grid_file, tmp_path):
+    """stderr not a terminal (a log, SLURM, nohup): a plain line at each task's end, with
+    done/total, rate and ETA, and more every TIRING_PROGRESS_SECONDS."""
+    import re
+
+    out = str(tmp_path / "p.zarr")
+    code = f"from tiring.cli import main; main(['run', '--grid', {grid_file!r}, '--out', {out!r}])"
+    rc, _, err = _run_sub(code, env={**ENV, "TIRING_PROGRESS_SECONDS": "0.5"})
+    assert rc == 0, err[-2000:]
+    pat = re.compile(r"^tiring: tiny: \w+ N=5: (\d+)/36 sims \(\d+\.\d%\), (--|[\d.,]+) sims/s, ETA (\S+)$")
+    found = [pat.match(l) for l in err.splitlines()]
+    done = [int(m.group(1)) for m in found if m]
+    assert len(done) >= 6, err  # 6 tasks
+    assert done == sorted(done) and done[-1] == 36
+    for v in (6, 12, 18, 24, 30):  # each task's end has its line (tasks of 6 simulations)
+        assert v in done, (v, done)

@@ -7,12 +7,12 @@ from __future__ import annotations
 
 import json
 import sys
-import time
 from typing import Annotated, Optional
 
 import typer
 
 from .errors import ConfigError, SimulationError
+from .progress import Progress
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Simulate thousands of ring swarms with collisions and collision avoidance.")
@@ -45,7 +45,7 @@ def _params(**kw):
     return Params(**kw)
 
 
-def parse_seeds(text: str) -> list[int]:
+def seeds_from_text(text: str) -> list[int]:
     """'0:8' (half-open range) or '0,3,5'."""
     text = text.strip()
     try:
@@ -61,34 +61,6 @@ def parse_seeds(text: str) -> list[int]:
         return seeds
     except ValueError:
         raise ConfigError(f"seeds: {text!r} is not a range like 0:8 or a list like 0,3,5 of seeds >= 0") from None
-
-
-class _Progress:
-    """A rich progress bar on stderr; simulated seconds per wall second."""
-
-    def __init__(self, label: str, sim_seconds_total: float):
-        from rich.console import Console
-        from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
-
-        self.total_s = sim_seconds_total
-        self.t0 = time.perf_counter()
-        self.bar = Progress(TextColumn(label), BarColumn(), TextColumn("{task.percentage:>5.1f}%"),
-                            TextColumn("{task.fields[rate]}"), TimeRemainingColumn(),
-                            console=Console(stderr=True), transient=False)
-        self.task = self.bar.add_task(label, total=1.0, rate="")
-
-    def __enter__(self):
-        self.bar.__enter__()
-        return self
-
-    def __exit__(self, *exc):
-        self.bar.__exit__(*exc)
-
-    def __call__(self, done: int, total: int):
-        frac = done / max(total, 1)
-        wall = time.perf_counter() - self.t0
-        rate = f"{frac * self.total_s / max(wall, 1e-9):,.0f} sim-s/s"
-        self.bar.update(self.task, completed=frac, rate=rate)
 
 
 def _table(res) -> str:
@@ -145,12 +117,13 @@ def run(
                      cautiousness=cautiousness, alpha=alpha, delay=delay, beta=beta, v0=v0,
                      a_max=a_max, t_end=t_end, window=window, dt=dt, sample_every=sample_every,
                      collisions=collisions, neighbours=neighbours, cbc_solver=cbc_solver)
-    seed_list = parse_seeds(seeds)
+    seed_list = seeds_from_text(seeds)
     from .engine import simulate
 
     label = f"{params.algorithm} N={params.n_agents} x{len(seed_list)} seeds"
-    with _Progress(label, params.t_end) as bar:
-        res = simulate(params, seed_list, arch=arch, precision=precision, progress=bar)
+    with Progress(label, params.t_end, unit="sim-s") as bar:
+        res = simulate(params, seed_list, arch=arch, precision=precision,
+                       progress=lambda done, total: bar.update(params.t_end * done / max(total, 1)))
     if as_json:
         print(json.dumps(res.to_dict()))
     else:

@@ -14,7 +14,6 @@ algorithm and N that the engine simulates in one batch.
 from __future__ import annotations
 
 import hashlib
-import importlib.util  # noqa: F401  (registry.available uses importlib.util)
 import json
 import math
 import os

@@ -49,7 +49,7 @@ def read_attrs(path: str) -> dict | None:
     return attrs if isinstance(attrs, dict) else {}
 
 
-def describe(path: str) -> str:
+def path_kind(path: str) -> str:
     """'missing', 'empty' (an empty folder), 'sweep' (a tiring sweep store), 'tiring-other'
     (another kind of tiring store), 'zarr' (a foreign zarr store) or 'foreign'."""
     if not os.path.lexists(path):
@@ -82,7 +82,7 @@ def _writable_parent(path: str) -> None:
         raise ConfigError(f"out: cannot create {path!r}: {probe!r} is not writable")
 
 
-def plan(path, grid, *, overwrite: bool = False, arch: str | None = None,
+def choose_action(path, grid, *, overwrite: bool = False, arch: str | None = None,
          precision: str | None = None) -> dict:
     """Decide what to do with ``path`` for ``grid`` without touching it.
 
@@ -95,7 +95,7 @@ def plan(path, grid, *, overwrite: bool = False, arch: str | None = None,
     path = os.fspath(path)
     if not path:
         raise ConfigError("out: empty path")
-    kind = describe(path)
+    kind = path_kind(path)
     if kind in ("foreign", "zarr", "tiring-other"):
         what = {"foreign": "is not a tiring sweep store (a file or a non-empty folder)",
                 "zarr": "is a zarr store that tiring did not make",
@@ -351,7 +351,7 @@ class Store:
 def check_store(path) -> dict:
     """The attributes of the tiring store at ``path``; ConfigError when it is not one."""
     path = os.fspath(path)
-    kind = describe(path)
+    kind = path_kind(path)
     if kind == "missing":
         raise ConfigError(f"store: {path!r} does not exist")
     if kind not in ("sweep", "tiring-other"):

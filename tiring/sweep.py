@@ -22,7 +22,6 @@ itself with SIGKILL right after writing the results of (or marking done) its K-t
 """
 from __future__ import annotations
 
-import math
 import os
 import signal
 import socket
@@ -34,6 +33,7 @@ import numpy as np
 from . import grid as grid_mod
 from . import store as store_mod
 from .errors import ConfigError, SimulationError
+from .progress import Progress, hms
 from .result import METRICS
 
 
@@ -85,57 +85,6 @@ def run_task(payload: dict, progress=None) -> dict:
         "host": socket.gethostname(),
         "pid": os.getpid(),
     }
-
-
-# ---------------------------------------------------------------- progress bar
-
-class _Bar:
-    """rich progress on stderr: simulations done/total, simulations per second, ETA."""
-
-    def __init__(self, total: int, done: int, label: str, enabled: bool):
-        self.enabled = enabled
-        self.total = total
-        self.base = done
-        self.finished = done
-        if not enabled:
-            return
-        from rich.console import Console
-        from rich.progress import (BarColumn, Progress, ProgressColumn, TextColumn,
-                                   TimeRemainingColumn)
-        from rich.text import Text
-
-        class Rate(ProgressColumn):
-            def render(self, task):
-                s = task.speed
-                return Text("-- sims/s" if s is None else f"{s:,.1f} sims/s")
-
-        self.progress = Progress(
-            TextColumn("[bold]{task.description}"), BarColumn(),
-            TextColumn("{task.completed:,.0f}/{task.total:,.0f} sims"), Rate(),
-            TextColumn("ETA"), TimeRemainingColumn(),
-            console=Console(stderr=True), speed_estimate_period=120.0, transient=False)
-        self.task = self.progress.add_task(label, total=total, completed=done)
-
-    def __enter__(self):
-        if self.enabled:
-            self.progress.__enter__()
-        return self
-
-    def __exit__(self, *exc):
-        if self.enabled:
-            self.progress.__exit__(*exc)
-
-    def set(self, completed: float, description: str | None = None):
-        if self.enabled:
-            kw = {"description": description} if description else {}
-            self.progress.update(self.task, completed=min(completed, self.total), **kw)
-
-    def finish_task(self, sims: int, description: str | None = None):
-        self.finished += sims
-        self.set(self.finished, description)
-
-    def partial(self, sims: int, frac: float):
-        self.set(self.finished + sims * frac)
 
 
 # ---------------------------------------------------------------- driver
@@ -212,13 +161,13 @@ def run_grid(grid_or_path, out, *, workers: int | None = None, scheduler: str | 
     g = grid_mod.load(grid_or_path)
     _check_options(workers, scheduler)
     out = os.fspath(out)
-    plan = store_mod.plan(out, g, overwrite=overwrite, arch=arch, precision=precision)
-    arch, precision = plan["arch"], plan["precision"]
+    action = store_mod.choose_action(out, g, overwrite=overwrite, arch=arch, precision=precision)
+    arch, precision = action["arch"], action["precision"]
     client, cluster = _connect(workers, scheduler)
     try:
-        if plan["action"] in ("create", "replace"):
+        if action["action"] in ("create", "replace"):
             store_mod.create(out, g, arch=arch, precision=precision,
-                             replace=plan["action"] == "replace")
+                             replace=action["action"] == "replace")
         st = store_mod.Store(out)
         return _drive(g, st, client, arch, precision, progress,
                       executor=("in-process" if client is None else
@@ -278,14 +227,16 @@ def _drive(g, st, client, arch, precision, progress, executor):
         summary["tasks_run"] += 1
         summary["simulations_run"] += t.simulations
 
-    with _Bar(total, total - remaining, g.name, progress and bool(tasks)) as bar:
+    finished = total - remaining  # simulations in finished cells, for the progress line
+    with Progress(g.name, total, done=finished, unit="sims", enabled=progress and bool(tasks)) as bar:
         if client is None:
             for t in tasks:
-                bar.set(bar.finished, label(t))
+                bar.update(finished, label(t))
                 res = run_task(task_payload(g, t, arch, precision),
-                               progress=lambda d, n, t=t: bar.partial(t.simulations, d / max(n, 1)))
+                               progress=lambda d, n, t=t: bar.update(finished + t.simulations * d / max(n, 1)))
                 finish(t, res)
-                bar.finish_task(t.simulations)
+                finished += t.simulations
+                bar.mark(finished)
         else:
             from distributed import as_completed
 
@@ -307,7 +258,8 @@ def _drive(g, st, client, arch, precision, progress, executor):
                 finally:
                     fut.release()
                 finish(t, res)
-                bar.finish_task(t.simulations, label(t))
+                finished += t.simulations
+                bar.mark(finished, label(t))
     elapsed = time.time() - started
     st.update_session(finished=time.time(), tasks_run=summary["tasks_run"],
                       simulations_run=summary["simulations_run"], failed=len(failures))
@@ -409,13 +361,6 @@ def status(store) -> dict:
     }
 
 
-def _hms(seconds) -> str:
-    if seconds is None or not math.isfinite(seconds):
-        return "unknown"
-    s = int(round(seconds))
-    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"
-
-
 def status_text(store) -> str:
     """``tiring status STORE``: completion per algorithm and the measured rate, as text."""
     s = status(store)
@@ -427,11 +372,11 @@ def status_text(store) -> str:
         pct = 100.0 * v["simulations_done"] / v["simulations"] if v["simulations"] else 100.0
         lines.append(f"{alg:<12}{v['cells_done']:>6,}/{v['cells']:<7,}"
                      f"{v['simulations_done']:>12,}/{v['simulations']:<11,}{pct:>8.1f}%"
-                     f"{_hms(v['seconds']):>12}")
+                     f"{hms(v['seconds']):>12}")
     pct = 100.0 * s["simulations_done"] / s["simulations"] if s["simulations"] else 100.0
     lines.append(f"{'total':<12}{s['cells_done']:>6,}/{s['cells']:<7,}"
                  f"{s['simulations_done']:>12,}/{s['simulations']:<11,}{pct:>8.1f}%"
-                 f"{_hms(s['compute_seconds']):>12}")
+                 f"{hms(s['compute_seconds']):>12}")
     if s["rate_wall"]:
         ex = (s["last_session"] or {}).get("executor", "")
         lines.append(f"rate: {s['rate_wall']:,.1f} simulations/s wall clock (last run, {ex})")
@@ -442,5 +387,5 @@ def status_text(store) -> str:
         lines.append("complete")
     else:
         lines.append(f"remaining: {s['simulations'] - s['simulations_done']:,} simulations, "
-                     f"ETA {_hms(s['eta_seconds'])} at the measured rates")
+                     f"ETA {hms(s['eta_seconds'])} at the measured rates")
     return "\n".join(lines)
