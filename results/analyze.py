@@ -1,117 +1,237 @@
-"""Numbers behind results/REPORT.md, from a quick sweep store (and optionally its tune store).
+"""Numbers and tables of results/REPORT.md, from sweep stores (the analysis is tiring.analysis).
 
-Run:  python results/analyze.py results/quick.zarr [results/quick-tune.zarr] > results/quick-numbers.json
-Every number is a mean over the store's seeds unless said otherwise; "best" is the best c_r of a
-cell by mean lambda over all seeds (Figure 4), averaged over l_r for Figure 5.
+    python results/analyze.py numbers results/paper-lite.zarr results/paper-lite-numbers.json
+    python results/analyze.py numbers results/quick.zarr results/quick-numbers.json
+    python results/analyze.py table NAME results/paper-lite-numbers.json [results/quick-numbers.json]
+    python results/analyze.py check results/REPORT.md
+
+``numbers`` writes every number the report quotes as JSON beside the report. ``table`` prints one
+of the report's markdown tables (TABLES) from such a JSON file; the tables that compare two run
+lengths take the quick numbers as the second file. ``check`` verifies that every table in the
+report that follows its ``table`` command is exactly what that command prints now. Intervals are 95% seed-bootstrap intervals (see
+tiring/analysis.py).
 """
+from __future__ import annotations
+
 import json
+from pathlib import Path
 import sys
 
-import numpy as np
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import tiring
+from tiring import analysis  # noqa: E402
 
-V0 = 0.12
+ORDER = ("orca", "cbc", "potential", "gyro")
 
 
-def main(path, tune_path=None):
-    ds = tiring.open_results(path)
-    out = {"store": path}
-    n20 = int(np.where(ds.n_agents.values == 20)[0][0])
-    lam = ds.lam.isel(n_agents=n20).load()  # [A, R, L, C, Z]
-    algs = [str(a) for a in ds.algorithm.values]
-    radius = ds.radius.values.tolist()
-    sensing = ds.sensing.values.tolist()
-    mean = lam.mean("seed")  # [A, R, L, C]
-    best = mean.max("caut_index")  # [A, R, L]
-    out["radius"], out["sensing"] = radius, sensing
-    # Claim 1: ORCA and CBC beat Potential and Gyro at their best c_r (cells with l_r > 0)
-    pos = [i for i, l in enumerate(sensing) if l > 0]
-    b = best.isel(sensing=pos)
-    out["best_lam_mean_over_cells"] = {a: float(b.sel(algorithm=a).mean()) for a in algs}
-    out["best_lam_vs_r"] = {a: [float(x) for x in b.sel(algorithm=a).mean("sensing").values] for a in algs}
-    wins = {}
-    for good in ("orca", "cbc"):
-        for weak in ("potential", "gyro"):
-            d = (b.sel(algorithm=good) - b.sel(algorithm=weak)).values
-            wins[f"{good}>{weak}"] = float(np.mean(d > 0))
-    out["share_of_cells_where_better"] = wins
-    # Claim 2: lambda falls with r for all four whatever c_r (averaged over l_r > 0)
-    m = mean.isel(sensing=pos).mean("sensing")  # [A, R, C]
-    falls = {}
-    for a in algs:
-        x = m.sel(algorithm=a).values  # [R, C]
-        nonincreasing = np.all(np.diff(x, axis=0) <= 0.01, axis=0)
-        falls[a] = {"share_of_c_r_nonincreasing_in_r": float(np.mean(nonincreasing)),
-                    "lam_r_first_vs_last_mean_over_c_r": [float(x[0].mean()), float(x[-1].mean())],
-                    "share_of_c_r_lower_at_largest_r": float(np.mean(x[-1] < x[0]))}
-    out["lambda_vs_r"] = falls
-    # Claim 3: CBC deadlocks at large r (agents nearly stop; brakes)
-    sp = ds.speed.isel(n_agents=n20).mean("seed").load()
-    br = ds.brakes.isel(n_agents=n20).mean("seed").load()
-    out["cbc_speed_over_v0_vs_r"] = [float(sp.sel(algorithm="cbc").isel(radius=i, sensing=pos).mean() / V0)
-                                     for i in range(len(radius))]
-    out["cbc_share_of_runs_slower_than_half_v0_vs_r"] = [
-        float((ds.speed.isel(n_agents=n20).sel(algorithm="cbc").isel(radius=i, sensing=pos) < 0.5 * V0).mean())
-        for i in range(len(radius))]
-    out["cbc_brakes_per_run_vs_r"] = [float(br.sel(algorithm="cbc").isel(radius=i, sensing=pos).mean())
-                                      for i in range(len(radius))]
-    out["orca_speed_over_v0_vs_r"] = [float(sp.sel(algorithm="orca").isel(radius=i, sensing=pos).mean() / V0)
-                                      for i in range(len(radius))]
-    # Claim 4: ORCA forms flocks at large r: agents keep moving (speed ~ v0) but not around a ring:
-    # tangentness high (velocities radial-ish w.r.t. the centre) with low lambda
-    tau = ds.tangentness.isel(n_agents=n20).sel(algorithm="orca").isel(sensing=pos).load()
-    spd = ds.speed.isel(n_agents=n20).sel(algorithm="orca").isel(sensing=pos).load()
-    lo = ds.lam.isel(n_agents=n20).sel(algorithm="orca").isel(sensing=pos).load()
-    flock = (tau > 0.4) & (spd > 0.8 * V0) & (lo < 0.5)
-    out["orca_share_of_runs_flock_like_vs_r"] = [float(flock.isel(radius=i).mean()) for i in range(len(radius))]
-    # Claim 5: for many c_r lambda first rises then falls with N (Figure 7 cells)
-    ri = int(np.argmin(np.abs(ds.radius.values - 0.15)))
-    li = int(np.argmin(np.abs(ds.sensing.values - 1.0)))
-    rise_fall = {}
-    for a in ("orca", "cbc"):
-        x = ds.lam.sel(algorithm=a).isel(radius=ri, sensing=li).mean("seed").values  # [M, C]
-        ok = ~np.isnan(x).any(axis=0)
-        peak = np.argmax(x, axis=0)
-        interior = (peak > 0) & (peak < x.shape[0] - 1)
-        rise_fall[a] = {"N": ds.n_agents.values.tolist(),
-                        "share_of_c_r_with_interior_peak": float(np.mean(interior[ok])) if ok.any() else None,
-                        "lam_vs_N_best_c_r": [float(v) for v in np.nanmax(x, axis=1)],
-                        "lam_vs_N_mean_over_c_r": [float(v) for v in np.nanmean(x, axis=1)]}
-    out["lambda_vs_N"] = rise_fall
-    out["collisions_per_run"] = {a: float(ds.collisions.isel(n_agents=n20).sel(algorithm=a)
-                                          .isel(sensing=pos).mean()) for a in algs}
-    out["fallbacks_per_cbc_run"] = float(ds.fallbacks.sel(algorithm="cbc").mean())
-    if tune_path:
-        out["tune"] = compare_tune(ds, tune_path)
+def iv(x, digits=2) -> str:
+    """'0.50 [0.47, 0.53]' from an interval dict."""
+    return f"{x['value']:.{digits}f} [{x['lo']:.{digits}f}, {x['hi']:.{digits}f}]"
+
+
+def _algs(n):
+    return [a for a in ORDER if a in n["labels"]]
+
+
+def _r_head(n, first="method"):
+    cols = [f"r = {r:g}" for r in n["radius"]]
+    return f"| {first} | " + " | ".join(cols) + " |\n|---|" + "---|" * len(cols) + "\n"
+
+
+def t_best(n, _=None) -> str:
+    """Figure 5: best lambda over c_r averaged over l_r, per r; the cell average; the held-out value."""
+    out = _r_head(n)[:-1].replace(" |\n|", " | all cells | held out, all cells |\n|", 1)
+    out = out.rstrip("\n") + "---|---|\n"
+    b = n["best_lambda"]
+    for a in _algs(n):
+        cells = " | ".join(iv(x) for x in b["vs_r"][a])
+        out += f"| {n['labels'][a]} | {cells} | {iv(b['average'][a])} | {iv(b['held_out_average'][a])} |\n"
     return out
 
 
-def compare_tune(ds, tune_path):
-    """Per cell: the tuner's full-seed lambda against the exhaustive best, and simulations used."""
-    import xarray as xr
+def t_beat(n, _=None) -> str:
+    c = n["claims"]["beat"]
+    out = ("| pair | difference, all cells | without r = 0 | held out, all cells | "
+           + " | ".join(f"r = {r:g}" for r in n["radius"]) + " |\n|---|---|---|---|"
+           + "---|" * len(n["radius"]) + "\n")
+    for k, v in c["pairs"].items():
+        g, w = k.split(">")
+        per_r = " | ".join(iv(x) for x in c["per_r"][k])
+        out += (f"| {n['labels'][g]} - {n['labels'][w]} | {iv(v)} | {iv(c['pairs_without_r0'][k])} | "
+                f"{iv(c['pairs_held_out'][k])} | {per_r} |\n")
+    return out
 
-    tu = xr.open_zarr(tune_path, consolidated=False)
-    ex_best = ds.lam.mean("seed").max("caut_index")
-    sel = tu.done.values & ds.selected.values
-    diff = (ex_best.values - tu.best_lam.values)[sel]
-    sims = float(tu.simulations.values[sel].sum())
-    exhaustive = float(sel.sum() * ds.sizes["caut_index"] * ds.sizes["seed"])
-    cells = np.argwhere(sel)
-    order = np.argsort(-diff)[:5]
-    worst = []
-    for k in order:
-        a, m, r, l = cells[k]
-        worst.append({"algorithm": str(ds.algorithm.values[a]), "n_agents": int(ds.n_agents.values[m]),
-                      "radius": float(ds.radius.values[r]), "sensing": float(ds.sensing.values[l]),
-                      "gap": float(diff[k]),
-                      "tuned_c_r": float(tu.best_cautiousness.values[a, m, r, l]),
-                      "exhaustive_c_r": float(ds.cautiousness.values[a, int(ds.lam.mean("seed").values[a, m, r, l].argmax())])})
-    return {"cells": int(sel.sum()), "share_within_0.02": float(np.mean(diff <= 0.02 + 1e-12)),
-            "gap_quantiles": {q: float(np.quantile(diff, q)) for q in (0.5, 0.9, 0.95, 0.99, 1.0)},
-            "simulations": sims, "exhaustive_simulations": exhaustive, "fraction": sims / exhaustive,
-            "worst": worst}
+
+def t_falls(n, _=None) -> str:
+    c = n["claims"]["falls_with_r"]["methods"]
+    steps = len(n["radius"]) - 1
+    out = (f"| method | change r = {n['radius'][0]:g} to {n['radius'][-1]:g} | steps rising / falling "
+           f"beyond the noise (of {steps}) | c_r falling / rising beyond the noise, r = {n['radius'][0]:g} "
+           f"to {n['radius'][-1]:g} | holds |\n|---|---|---|---|---|\n")
+    for a in _algs(n):
+        m = c[a]
+        out += (f"| {n['labels'][a]} | {iv(m['end_to_end'])} | {m['steps_rising_beyond_noise']} / "
+                f"{m['steps_falling_beyond_noise']} | {m['share_of_c_r_falling_beyond_noise']:.0%} / "
+                f"{m['share_of_c_r_rising_beyond_noise']:.0%} | {'yes' if m['holds'] else 'no'} |\n")
+    return out
+
+
+def _rows(n, rows):
+    out = _r_head(n, "quantity")
+    for name, vals, digits in rows:
+        out += f"| {name} | " + " | ".join(iv(x, digits) for x in vals) + " |\n"
+    return out
+
+
+def t_deadlock(n, _=None) -> str:
+    c = n["claims"]["cbc_deadlock"]
+    rows = [("CBC runs stalled (speed < v0/4), all c_r", c["stalled_vs_r"], 3),
+            ("CBC runs stalled at each cell's best c_r", c["stalled_at_best_c_r_vs_r"], 3),
+            ("CBC mean speed / v0, all c_r", c["speed_over_v0_vs_r"], 2),
+            ("CBC share of agent-steps braking (u = -v), all c_r", c["braking_share_of_agent_steps_vs_r"], 3)]
+    if "orca_stalled_vs_r" in c:
+        rows.append(("ORCA runs stalled, all c_r", c["orca_stalled_vs_r"], 3))
+    return _rows(n, rows)
+
+
+def t_flock(n, _=None) -> str:
+    c = n["claims"]["orca_flock"]
+    return _rows(n, [("ORCA flock-like runs, all c_r", c["flock_vs_r"], 3),
+                     ("ORCA flock-like runs at each cell's best c_r", c["flock_at_best_c_r_vs_r"], 3),
+                     ("ORCA mean speed / v0, all c_r", c["speed_over_v0_vs_r"], 2)])
+
+
+def t_scaling(n, _=None) -> str:
+    c = n["claims"]["rise_fall_with_n"]
+    out = ("| method | c_r rising then falling beyond the noise | point estimate | no interior peak "
+           "beyond the noise | best lambda over c_r, by N |\n|---|---|---|---|---|\n")
+    for a in _algs(n):
+        if a not in c["methods"]:
+            continue
+        m = c["methods"][a]
+        by_n = "; ".join(f"N = {k}: {iv(x)}" for k, x in zip(m["N"], m["best_lam_vs_N"]))
+        out += (f"| {n['labels'][a]} | {m['c_r_rise_then_fall_beyond_noise']} of {m['c_r_count']} | "
+                f"{m['c_r_rise_then_fall_point_estimate']} of {m['c_r_count']} | "
+                f"{m['c_r_no_interior_peak_beyond_noise']} of {m['c_r_count']} | {by_n} |\n")
+    return out
+
+
+def _summary(n):
+    """(claim, verdict, key number) of each claim."""
+    c = n["claims"]
+    beat = "; ".join(f"{n['labels'][k.split('>')[0]]}-{n['labels'][k.split('>')[1]]} {iv(v)}"
+                     for k, v in c["beat"]["pairs"].items())
+    falls = "; ".join(f"{n['labels'][a]} {iv(c['falls_with_r']['methods'][a]['end_to_end'])}" for a in _algs(n))
+    d = c["cbc_deadlock"]
+    dead = (f"stalled {iv(d['stalled_vs_r'][0], 3)} at r = {n['radius'][0]:g}, "
+            f"{iv(d['stalled_vs_r'][-1], 3)} at r = {n['radius'][-1]:g}")
+    f = c["orca_flock"]
+    flock = (f"flock-like {iv(f['flock_vs_r'][0], 3)} at r = {n['radius'][0]:g}, "
+             f"{iv(f['flock_vs_r'][-1], 3)} at r = {n['radius'][-1]:g}; speed {iv(f['speed_over_v0_vs_r'][-1])} v0")
+    s = c["rise_fall_with_n"]["methods"]
+    scal = "; ".join(f"{n['labels'][a]} {s[a]['c_r_rise_then_fall_beyond_noise']} of {s[a]['c_r_count']} c_r"
+                     for a in _algs(n) if a in s)
+    return [("ORCA and CBC beat Potential and Gyro", c["beat"]["verdict"], beat),
+            ("lambda falls with r for all four", c["falls_with_r"]["verdict"], falls),
+            ("CBC deadlocks at large r", d["verdict"], dead),
+            ("ORCA forms flocks at large r", f["verdict"], flock),
+            ("lambda rises then falls with N for many c_r", c["rise_fall_with_n"]["verdict"], scal)]
+
+
+def t_verdicts(n, _=None) -> str:
+    out = "| claim | verdict | numbers (95% seed-bootstrap interval) |\n|---|---|---|\n"
+    for claim, v, nums in _summary(n):
+        out += f"| {claim} | **{v}** | {nums} |\n"
+    return out
+
+
+def _grid_line(n):
+    lengths = ", ".join(f"{n['labels'][a]} {n['run_lengths'][a]['t_end']:g} s"
+                        for a in _algs(n))
+    window = sorted({v["window"] for v in n["run_lengths"].values()})
+    return (f"{lengths}; window {'/'.join(f'{w:g}' for w in window)} s; {n['seeds']} seeds, "
+            f"{n['c_r_values']} c_r, r {{{', '.join(f'{r:g}' for r in n['radius'])}}}, "
+            f"l_r {{{', '.join(f'{l:.3g}' for l in n['sensing'])}}}")
+
+
+def t_compare(n, quick) -> str:
+    """The same verdicts from quick (short runs) and from this store."""
+    out = (f"| claim | quick: verdict | quick: numbers | {n['grid']}: verdict | {n['grid']}: numbers |\n"
+           "|---|---|---|---|---|\n")
+    out += f"| grid | | {_grid_line(quick)} | | {_grid_line(n)} |\n"
+    for (claim, vq, nq), (_, vp, np_) in zip(_summary(quick), _summary(n)):
+        out += f"| {claim} | {vq} | {nq} | {vp} | {np_} |\n"
+    return out
+
+
+def t_common(n, quick) -> str:
+    """Best lambda at the cells both grids hold (same r, same l_r), quick against this store."""
+    def cells(m):
+        return {(a, c["radius"], round(c["sensing"], 6)): c for a in _algs(m) for c in m["best_lambda"]["cells"][a]}
+
+    cq, cp = cells(quick), cells(n)
+    keys = sorted(set(cq) & set(cp), key=lambda k: (ORDER.index(k[0]), k[1], k[2]))
+    out = (f"| method | r | l_r | quick: best lambda | quick: best c_r | {n['grid']}: best lambda | "
+           f"{n['grid']}: best c_r |\n|---|---|---|---|---|---|---|\n")
+    for k in keys:
+        q, p = cq[k], cp[k]
+        out += (f"| {n['labels'][k[0]]} | {k[1]:g} | {k[2]:g} | {iv(q)} | {q['best_c_r']:.3g} | {iv(p)} | "
+                f"{p['best_c_r']:.3g} |\n")
+    return out
+
+
+TABLES = {"verdicts": t_verdicts, "best": t_best, "beat": t_beat, "falls": t_falls,
+          "deadlock": t_deadlock, "flock": t_flock, "scaling": t_scaling, "compare": t_compare,
+          "common": t_common}
+
+
+def _load(path):
+    return json.loads(Path(path).read_text())
+
+
+def check(report) -> int:
+    """Every markdown table in the report that follows a line with a ``table`` command equals what
+    that command prints now; prints each table that differs and returns how many."""
+    import re
+
+    lines = Path(report).read_text().splitlines()
+    pattern = re.compile(r"python results/analyze\.py table (\w+) (\S+?\.json)(?: (\S+?\.json))?")
+    bad = checked = 0
+    for k, line in enumerate(lines):
+        m = pattern.search(line)
+        if not m or m.group(1) not in TABLES:
+            continue
+        j = k + 1
+        while j < len(lines) and not lines[j].startswith("|"):
+            j += 1
+        block = []
+        while j < len(lines) and lines[j].startswith("|"):
+            block.append(lines[j])
+            j += 1
+        other = _load(m.group(3)) if m.group(3) else None
+        want = TABLES[m.group(1)](_load(m.group(2)), other).rstrip("\n").splitlines()
+        checked += 1
+        if block != want:
+            bad += 1
+            print(f"line {k + 1}: the table after '{m.group(0)}' differs from its output")
+    print(f"{checked} tables checked, {bad} differ")
+    return bad
+
+
+def main(argv):
+    if len(argv) >= 3 and argv[0] == "numbers":
+        out = analysis.analyse(argv[1])
+        Path(argv[2]).write_text(json.dumps(out, indent=1) + "\n")
+        return 0
+    if len(argv) >= 3 and argv[0] == "table" and argv[1] in TABLES:
+        print(TABLES[argv[1]](_load(argv[2]), _load(argv[3]) if len(argv) > 3 else None), end="")
+        return 0
+    if len(argv) == 2 and argv[0] == "check":
+        return 1 if check(argv[1]) else 0
+    print(__doc__, file=sys.stderr)
+    print(f"tables: {', '.join(TABLES)}", file=sys.stderr)
+    return 2
 
 
 if __name__ == "__main__":
-    print(json.dumps(main(*sys.argv[1:]), indent=1))
+    sys.exit(main(sys.argv[1:]))

@@ -36,10 +36,11 @@ def _synthetic_lam(alg, n, r, l, c, seed_noise):
 
 def make_store(path, *, algorithms=("cbc", "orca", "potential", "gyro"), n_agents=(20,),
                radius=(0.0, 0.0625, 0.125, 0.1875, 0.25), sensing=(0.0, 1 / 3, 2 / 3, 1.0), C=6,
-               seeds=3, missing=0.0, rng=0, select=None):
+               seeds=3, missing=0.0, rng=0, select=None, lam=None):
     """A sweep store made by ``tiring.store.create`` and filled with made-up metrics through the
     driver's own writes; ``missing`` is the fraction of cells left unfinished (NaN, not done);
-    ``select`` the grid's ``[[select]]`` blocks (cells outside them are never written)."""
+    ``select`` the grid's ``[[select]]`` blocks (cells outside them are never written); ``lam``
+    replaces ``_synthetic_lam`` (same arguments)."""
     from tiring import grid as G, store as S
 
     g = G.parse({"name": "plots-test", "algorithms": list(algorithms), "n_agents": list(n_agents),
@@ -61,7 +62,7 @@ def make_store(path, *, algorithms=("cbc", "orca", "potential", "gyro"), n_agent
             vals = {name: rng.random((len(cells), C, seeds)) for name in METRICS}
             rr = np.array([radius[r] for r, _ in cells])[:, None, None]
             ll = np.array([sensing[l] for _, l in cells])[:, None, None]
-            vals["lam"] = _synthetic_lam(alg, n, rr, ll, caut[None, :, None],
+            vals["lam"] = (lam or _synthetic_lam)(alg, n, rr, ll, caut[None, :, None],
                                          rng.normal(0, 0.03, (len(cells), C, seeds)))
             st.write_results(a, m, cells, vals)
             st.mark_done(a, m, cells, [1.0] * len(cells), 0.0)
