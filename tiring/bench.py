@@ -6,18 +6,34 @@ compiles the kernel (compile time is excluded and reported separately). Anchors:
   orca: RVO2 through pyrvo stepping the same agents (swarms placed far apart);
   cbc:  the per-agent OSQP stage (``Params(cbc_solver="osqp")``) on fewer swarms, scaled.
 Ratios, not only absolute numbers: the machine is shared and noisy.
+
+``--workload paper`` (``run_paper``): the paper's own workloads, N = 20, r = 0.15, l_r = 1, 1024
+swarms, 300 simulated seconds, f64, every method at one c_r (potential 0.286, gyro 0.143, cbc 5.18,
+orca 2.68 s), from two starts: SPEC section 5's and a settled ring (``ring_start``). Each workload
+runs in a fresh process (``python tiring/bench.py --worker SPEC``, public API only, so the same
+worker also measures another checkout of tiring: benchmarks/paper_side_by_side.py), once with
+every thread and once with one; and with 64 swarms, where a batch is too small for Taichi's
+default splitting of the swarm loop. Per run: agent-steps per wall second and per CPU second,
+CPU seconds per wall second, and the thread balance (the CPU time of all threads over that of
+the busiest, over Taichi's worker threads: how many cores the launches would keep busy on an idle
+machine, whatever the load).
 """
 from __future__ import annotations
 
 import importlib.util
+import json
+import os
 import platform
 import subprocess
+import sys
 import time
+from typing import Sequence
 
 import numpy as np
 
-from . import registry
-from .params import Params
+if __package__:  # imported as tiring.bench (run as a script, it is only the worker: see the end)
+    from . import registry
+    from .params import Params
 
 WORKLOADS = {
     # name: (Params kwargs, B, N, steps, quick steps)
@@ -174,3 +190,180 @@ def format_report(rep: dict) -> str:
         if "vs_orca" in r:
             lines.append(f"{'':<18}cbc / orca = {r['vs_orca']:.2f}")
     return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------------------------
+# the paper's workloads (tiring bench --workload paper)
+
+PAPER_C_R = {"potential": 0.286, "gyro": 0.143, "cbc": 5.18, "orca": 2.68}
+PAPER_BASE = dict(n_agents=20, radius=0.15, sensing=1.0)
+PAPER_T_END = 300.0  # simulated seconds per workload
+PAPER_SWARMS = 1024
+SMALL_SWARMS = 64  # a batch under 1024 swarms ran on one thread before make_cpu_multithreading_loop
+RING = dict(radius=3.7158, speed=0.1205, jitter=0.01)  # the settled ring (SPEC section 3)
+STARTS = ("spec", "ring")
+
+
+def ring_start(n_swarms: int, n_agents: int, radius: float = RING["radius"],
+               speed: float = RING["speed"], jitter: float = RING["jitter"]):
+    """A settled ring: agents evenly spaced on a circle of ``radius`` (length units) about the
+    origin, angles jittered uniformly by +-``jitter`` rad (seed = swarm index), moving
+    counter-clockwise at ``speed`` (length/s). Returns positions, velocities [S, N, 2]."""
+    pos = np.empty((n_swarms, n_agents, 2))
+    vel = np.empty((n_swarms, n_agents, 2))
+    for s in range(n_swarms):
+        rng = np.random.default_rng(s)
+        theta = 2 * np.pi * np.arange(n_agents) / n_agents + rng.uniform(-jitter, jitter, n_agents)
+        c, z = np.cos(theta), np.sin(theta)
+        pos[s] = radius * np.stack([c, z], axis=1)
+        vel[s] = speed * np.stack([-z, c], axis=1)
+    return pos, vel
+
+
+def paper_spec(method: str, start: str, swarms: int = PAPER_SWARMS, t_end: float = PAPER_T_END,
+               window: float | None = None) -> dict:
+    """One workload as plain data (what the worker reads): Params fields, swarms, start."""
+    window = t_end / 4 if window is None else window
+    params = dict(PAPER_BASE, algorithm=method, cautiousness=PAPER_C_R[method], t_end=t_end,
+                  window=window)
+    return {"method": method, "start": start, "swarms": swarms, "params": params}
+
+
+def _thread_cpu() -> dict:
+    """CPU seconds (user + system) of each thread of this process, by thread id."""
+    tick = os.sysconf("SC_CLK_TCK")
+    out = {}
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            with open(f"/proc/self/task/{tid}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        out[tid] = (int(fields[11]) + int(fields[12])) / tick
+    return out
+
+
+def measure(spec: dict) -> dict:
+    """Run one workload in this process with whichever ``tiring`` is importable; compile and
+    allocation are done by a 2-step warm-up of the same batch shape and excluded."""
+    import resource
+
+    import tiring
+
+    p = tiring.Params(**spec["params"])
+    S, N = spec["swarms"], p.n_agents
+    init = {}
+    if spec["start"] == "ring":
+        init["initial_positions"], init["initial_velocities"] = ring_start(S, N)
+    dt = p.time_step
+    t0 = time.perf_counter()
+    tiring.simulate(p.replace(t_end=2 * dt, window=dt), range(S), precision="f64", **init)
+    warm = time.perf_counter() - t0
+    linux = os.path.isdir("/proc/self/task")
+    th0 = _thread_cpu() if linux else {}
+    r0 = resource.getrusage(resource.RUSAGE_SELF)
+    t0 = time.perf_counter()
+    res = tiring.simulate(p, range(S), precision="f64", **init)
+    wall = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_SELF)
+    cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+    out = {"method": spec["method"], "start": spec["start"], "swarms": S,
+           "threads": os.environ.get("TIRING_CPU_THREADS") or str(os.cpu_count()),
+           "agent_steps": S * N * p.n_steps, "wall_s": wall, "cpu_s": cpu, "warmup_s": warm,
+           "agent_steps_per_s": S * N * p.n_steps / wall,
+           "agent_steps_per_cpu_s": S * N * p.n_steps / max(cpu, 1e-9),
+           "cpu_per_wall": cpu / wall,
+           "lam_mean": float(np.mean(res.lam)), "collisions": int(np.sum(res.collisions))}
+    if linux:  # Taichi's worker threads (the main thread launches and waits)
+        th1 = _thread_cpu()
+        main = str(os.getpid())
+        used = sorted((th1[t] - th0.get(t, 0.0) for t in th1 if t != main), reverse=True)
+        out["main_thread_cpu_s"] = th1.get(main, 0.0) - th0.get(main, 0.0)
+        out["thread_balance"] = sum(used) / used[0] if used and used[0] > 0 else None
+    return out
+
+
+def run_worker(spec: dict, env: dict | None = None, python: str | None = None,
+               threads: int | None = None, prefix: Sequence[str] = ()) -> dict:
+    """``measure(spec)`` in a fresh process: ``env`` replaces variables (PYTHONPATH picks the
+    checkout), ``threads`` sets TIRING_CPU_THREADS, ``prefix`` wraps the command (taskset...)."""
+    e = dict(os.environ)
+    e.update(env or {})
+    if threads is not None:
+        e["TIRING_CPU_THREADS"] = str(threads)
+    else:
+        e.pop("TIRING_CPU_THREADS", None)
+    cmd = list(prefix) + [python or sys.executable, os.path.abspath(__file__), "--worker",
+                          json.dumps(spec)]
+    proc = subprocess.run(cmd, env=e, capture_output=True, text=True)
+    lines = [x for x in proc.stdout.splitlines() if x.startswith("{")]
+    if proc.returncode != 0 or not lines:
+        raise RuntimeError(f"bench worker failed ({proc.returncode}): {proc.stderr.strip()[-2000:]}")
+    return json.loads(lines[-1])
+
+
+def run_paper(quick: bool = False, algorithm: str | None = None, threads: int | None = None) -> dict:
+    """Every method x start at 1024 swarms (all threads, then 1 thread) and at 64 swarms (all
+    threads). ``quick``: 30 simulated seconds instead of 300."""
+    methods = [m for m in PAPER_C_R if m in registry.available()]
+    if algorithm is not None:
+        registry.get(algorithm)
+        methods = [m for m in methods if m == algorithm]
+    t_end = PAPER_T_END / 10 if quick else PAPER_T_END
+    rows = []
+    for method in methods:
+        for start in STARTS:
+            big = paper_spec(method, start, PAPER_SWARMS, t_end)
+            row = {"method": method, "start": start,
+                   "all": run_worker(big, threads=threads),
+                   "one": run_worker(big, threads=1),
+                   "small": run_worker(paper_spec(method, start, SMALL_SWARMS, t_end),
+                                       threads=threads)}
+            n = int(row["all"]["threads"])
+            row["parallel_efficiency"] = (row["all"]["agent_steps_per_s"]
+                                          / (n * row["one"]["agent_steps_per_s"]))
+            rows.append(row)
+    return {"date": time.strftime("%Y-%m-%d %H:%M"), "commit": _commit(),
+            "machine": f"{platform.machine()} cpus={os.cpu_count()}",
+            "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None,
+            "t_end": t_end, "rows": rows}
+
+
+def format_paper(rep: dict) -> str:
+    la = rep.get("load_average")
+    lines = [f"tiring bench --workload paper  {rep['date']}  commit {rep['commit']}  {rep['machine']}"
+             f"  f64  {rep['t_end']:g} s simulated" + (f"  load {la[0]:.1f}" if la else ""),
+             f"{'method':<10}{'start':<6}{'threads':>8}{'agent-steps/s':>15}{'1 thread':>10}"
+             f"{'par.eff':>8}{'CPU-s/s':>8}{'balance':>8}   {SMALL_SWARMS} swarms:"
+             f"{'steps/s':>9}{'CPU-s/s':>8}{'balance':>8}"]
+    for r in rep["rows"]:
+        a, o, s = r["all"], r["one"], r["small"]
+        lines.append(
+            f"{r['method']:<10}{r['start']:<6}{a['threads']:>8}{a['agent_steps_per_s']:>15.3g}"
+            f"{o['agent_steps_per_s']:>10.3g}{r['parallel_efficiency']:>8.2f}{a['cpu_per_wall']:>8.2f}"
+            f"{a.get('thread_balance') or float('nan'):>8.2f}   {'':>10}{s['agent_steps_per_s']:>9.3g}"
+            f"{s['cpu_per_wall']:>8.2f}{s.get('thread_balance') or float('nan'):>8.2f}")
+    lines.append("balance: CPU time of all threads / the busiest thread's (cores a launch keeps busy "
+                 "on an idle machine); CPU-s/s: as measured, under the machine's load")
+    return "\n".join(lines)
+
+
+def run_workload(workload: str, arch=None, precision="f32", algorithm=None, quick=False):
+    """(report, text) of ``tiring bench --workload``: 'anchors' (``run``) or 'paper' (``run_paper``,
+    f64 on CPU: the arch and precision options do not apply)."""
+    from .errors import ConfigError
+
+    if workload == "anchors":
+        rep = run(arch=arch, precision=precision, algorithm=algorithm, quick=quick)
+        return rep, format_report(rep)
+    if workload == "paper":
+        rep = run_paper(quick=quick, algorithm=algorithm)
+        return rep, format_paper(rep)
+    raise ConfigError(f"workload: {workload!r} is not one of anchors, paper")
+
+
+if __name__ == "__main__" and len(sys.argv) == 3 and sys.argv[1] == "--worker":
+    # run as a file by run_worker: the tiring on PYTHONPATH (any checkout) does the work
+    if sys.path and os.path.abspath(sys.path[0]) == os.path.dirname(os.path.abspath(__file__)):
+        sys.path.pop(0)  # this file's folder is tiring/ itself: never import its modules bare
+    print(json.dumps(measure(json.loads(sys.argv[2]))))

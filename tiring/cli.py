@@ -218,12 +218,15 @@ def bench(
     algorithm: Annotated[Optional[str], typer.Option(help="one method (default: all available)")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False,
     quick: Annotated[bool, typer.Option(help="shorter workloads (less stable figures)")] = False,
+    workload: Annotated[str, typer.Option(help="'anchors' (beside numpy, RVO2, OSQP) or 'paper' "
+                                              "(the paper's workloads, f64, threads)")] = "anchors",
 ):
     """Agent-steps per second per method, beside anchors measured in the same run."""
     from . import bench as b
 
-    report = b.run(arch=arch, precision=precision, algorithm=algorithm, quick=quick)
-    print(json.dumps(report, indent=1) if as_json else b.format_report(report))
+    report, text = b.run_workload(workload, arch=arch, precision=precision, algorithm=algorithm,
+                                  quick=quick)
+    print(json.dumps(report, indent=1) if as_json else text)
 
 
 def main(argv=None):

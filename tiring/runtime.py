@@ -4,10 +4,23 @@
 ``ti.reset``) only when a later call asks for another arch or precision. Importing tiring never
 starts Taichi. Precision is Taichi's ``default_fp``, so every ``float`` field and ``vec2`` in the
 kernels follows it.
+
+Threads. On CPU, Taichi's default splits a kernel's outermost range-for into
+``cpu_max_num_threads`` blocks of at least 512 iterations, so a batch of fewer than 1024 swarms ran
+on one thread. ``make_cpu_multithreading_loop=False`` hands out the iterations (swarms) one at a
+time instead: every thread stays busy from a few swarms per thread on, and swarms of unequal cost
+(CBC clumps, ORCA's linear program 3) balance themselves. ``TIRING_CPU_THREADS`` sets the thread
+count (default: every core Taichi sees).
+
+Offline cache. Taichi's kernel cache does not key on every compile setting (a kernel built with
+the multithreading pass was served to a run without it), so each combination of the settings
+that shape code gets its own cache directory under Taichi's cache path
+(``TI_OFFLINE_CACHE_FILE_PATH`` or ``~/.cache/taichi/ticache``): ``settings_key`` names it.
 """
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 import sys
 
@@ -46,11 +59,7 @@ def ensure(arch: str | None = None, precision: str | None = None):
         from .kernels import cache
 
         cache.clear()
-    fp = ti.f64 if precision == "f64" else ti.f32
-    kwargs = dict(default_fp=fp, default_ip=ti.i32, offline_cache=True, log_level=ti.WARN)
-    threads = os.environ.get("TIRING_CPU_THREADS")
-    if threads:
-        kwargs["cpu_max_num_threads"] = int(threads)
+    kwargs = init_kwargs(ti, arch, precision)
     if arch == "cpu":
         _init(ti, ti.cpu, kwargs)
     elif arch == "gpu":
@@ -66,10 +75,53 @@ def ensure(arch: str | None = None, precision: str | None = None):
     return ti
 
 
+def cpu_threads() -> int | None:
+    """The thread count asked for with TIRING_CPU_THREADS (None: Taichi's default, every core)."""
+    threads = os.environ.get("TIRING_CPU_THREADS")
+    if not threads:
+        return None
+    try:
+        n = int(threads)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise ConfigError(f"TIRING_CPU_THREADS: expected an integer >= 1, got {threads!r}")
+    return n
+
+
+def settings_key(arch: str, precision: str, kwargs: dict) -> str:
+    """A short name for the settings that shape compiled code (the offline cache's directory)."""
+    import taichi as ti
+
+    shaping = {k: v for k, v in kwargs.items() if k not in ("log_level", "offline_cache",
+                                                              "offline_cache_file_path")}
+    text = repr((ti.__version__, arch, precision, sorted((k, str(v)) for k, v in shaping.items())))
+    return f"{arch}-{precision}-" + hashlib.sha1(text.encode()).hexdigest()[:12]
+
+
+def init_kwargs(ti, arch: str, precision: str) -> dict:
+    """The ``ti.init`` keyword arguments for ``arch`` and ``precision`` (without ``arch``)."""
+    fp = ti.f64 if precision == "f64" else ti.f32
+    kwargs = dict(default_fp=fp, default_ip=ti.i32, offline_cache=True, log_level=ti.WARN,
+                  make_cpu_multithreading_loop=False)
+    threads = cpu_threads()
+    if threads:
+        kwargs["cpu_max_num_threads"] = threads
+    base = os.environ.get("TI_OFFLINE_CACHE_FILE_PATH") or ti.lang.impl.default_cfg().offline_cache_file_path
+    kwargs["offline_cache_file_path"] = os.path.join(base, settings_key(arch, precision, kwargs))
+    return kwargs
+
+
 def _init(ti, arch, kwargs):
-    # ti.init prints "[Taichi] Starting on arch=..." to stdout: send it to stderr
-    with contextlib.redirect_stdout(sys.stderr):
-        ti.init(arch=arch, **kwargs)
+    # the cache path is an argument here; Taichi warns when the variable it overrides is also set
+    saved = os.environ.pop("TI_OFFLINE_CACHE_FILE_PATH", None)
+    try:
+        # ti.init prints "[Taichi] Starting on arch=..." to stdout: send it to stderr
+        with contextlib.redirect_stdout(sys.stderr):
+            ti.init(arch=arch, **kwargs)
+    finally:
+        if saved is not None:
+            os.environ["TI_OFFLINE_CACHE_FILE_PATH"] = saved
 
 
 def current() -> tuple[str, str] | None:
