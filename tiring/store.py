@@ -49,9 +49,10 @@ def read_attrs(path: str) -> dict | None:
     return attrs if isinstance(attrs, dict) else {}
 
 
-def path_kind(path: str) -> str:
-    """'missing', 'empty' (an empty folder), 'sweep' (a tiring sweep store), 'tiring-other'
-    (another kind of tiring store), 'zarr' (a foreign zarr store) or 'foreign'."""
+def path_kind(path: str, kind: str = KIND) -> str:
+    """'missing', 'empty' (an empty folder), 'sweep' (a tiring store of ``kind``: a sweep store
+    unless told otherwise), 'tiring-other' (another kind of tiring store), 'zarr' (a foreign zarr
+    store) or 'foreign'."""
     if not os.path.lexists(path):
         return "missing"
     if not os.path.isdir(path):
@@ -63,7 +64,7 @@ def path_kind(path: str) -> str:
         return "zarr" if _is_zarr_dir(path) else "foreign"
     if "tiring_store" not in attrs:
         return "zarr"
-    return "sweep" if attrs.get("tiring_kind", KIND) == KIND else "tiring-other"
+    return "sweep" if attrs.get("tiring_kind", KIND) == kind else "tiring-other"
 
 
 def _writable_parent(path: str) -> None:
@@ -83,26 +84,27 @@ def _writable_parent(path: str) -> None:
 
 
 def choose_action(path, grid, *, overwrite: bool = False, arch: str | None = None,
-         precision: str | None = None) -> dict:
+                  precision: str | None = None, kind: str = KIND, metrics=METRICS) -> dict:
     """Decide what to do with ``path`` for ``grid`` without touching it.
 
     Returns {"action": "create" | "resume" | "replace", "arch", "precision"}. Raises ConfigError
     for a foreign path, another grid's store (unless ``overwrite``), an unwritable location, or an
-    arch or precision other than the store's when resuming.
+    arch or precision other than the store's when resuming. ``kind`` and ``metrics`` name the kind
+    of store and its per-simulation arrays (the sweep's unless told otherwise).
     """
     from . import runtime
 
     path = os.fspath(path)
     if not path:
         raise ConfigError("out: empty path")
-    kind = path_kind(path)
-    if kind in ("foreign", "zarr", "tiring-other"):
-        what = {"foreign": "is not a tiring sweep store (a file or a non-empty folder)",
+    found = path_kind(path, kind)
+    if found in ("foreign", "zarr", "tiring-other"):
+        what = {"foreign": f"is not a tiring {kind} store (a file or a non-empty folder)",
                 "zarr": "is a zarr store that tiring did not make",
-                "tiring-other": "is another kind of tiring store"}[kind]
+                "tiring-other": f"is another kind of tiring store, not a tiring {kind} store"}[found]
         raise ConfigError(f"out: {path!r} {what}; refusing to touch it")
-    if kind in ("missing", "empty"):
-        _writable_parent(path) if kind == "missing" else _check_writable_dir(path)
+    if found in ("missing", "empty"):
+        _writable_parent(path) if found == "missing" else _check_writable_dir(path)
         a, p = runtime.check(arch, precision)
         return {"action": "create", "arch": a, "precision": p}
     attrs = read_attrs(path)
@@ -131,7 +133,7 @@ def choose_action(path, grid, *, overwrite: bool = False, arch: str | None = Non
         raise ConfigError(f"arch: the store was computed with --arch {s_arch}; resuming with "
                           f"{arch} could change values (use --arch {s_arch} or --overwrite)")
     a, p = runtime.check(s_arch, s_prec)
-    _check_arrays(path, grid)
+    _check_arrays(path, grid, metrics)
     return {"action": "resume", "arch": a, "precision": p}
 
 
@@ -140,14 +142,14 @@ def _check_writable_dir(path: str) -> None:
         raise ConfigError(f"out: {path!r} is not writable")
 
 
-def _check_arrays(path: str, grid) -> None:
+def _check_arrays(path: str, grid, metrics=METRICS) -> None:
     """A store with the right fingerprint must also have every array in the right shape."""
     import zarr
 
     try:
         g = zarr.open_group(path, mode="r")
         shape = grid.shape
-        for name in METRICS:
+        for name in metrics:
             if tuple(g[name].shape) != shape:
                 raise ConfigError(f"out: {path!r}: array {name!r} has shape {g[name].shape}, "
                                   f"expected {shape}")
@@ -171,8 +173,16 @@ def chunk_codecs() -> list:
     return [ZstdCodec(level=0), Crc32cCodec()]
 
 
-def create(path, grid, *, arch: str, precision: str, replace: bool = False) -> None:
-    """Make the store for ``grid`` at ``path``: built beside it, then renamed into place."""
+def create(path, grid, *, arch: str, precision: str, replace: bool = False, kind: str = KIND,
+           metrics: dict | None = None, cell_arrays: dict | None = None,
+           attributes: dict | None = None) -> None:
+    """Make the store for ``grid`` at ``path``: built beside it, then renamed into place.
+
+    A store of another ``kind`` (the tuner's) names its own per-simulation arrays
+    [algorithm, n_agents, radius, sensing, caut_index, seed] in ``metrics`` {name: (units,
+    long_name)} (default: the sweep's metrics), adds per-cell arrays in ``cell_arrays`` {name:
+    (dtype, fill, attrs)} and group attributes in ``attributes``.
+    """
     import zarr
     from . import __version__
     from . import registry
@@ -186,7 +196,7 @@ def create(path, grid, *, arch: str, precision: str, replace: bool = False) -> N
         steps = grid.time_steps()
         attrs = {
             "tiring_store": STORE_FORMAT,
-            "tiring_kind": KIND,
+            "tiring_kind": kind,
             "grid": grid.spec(),
             "grid_name": grid.name,
             "grid_source": grid.source,
@@ -204,6 +214,7 @@ def create(path, grid, *, arch: str, precision: str, replace: bool = False) -> N
             "simulations": grid.total_simulations,
             "created": _now(),
             "sessions": [],
+            **(attributes or {}),
         }
         g = zarr.open_group(tmp, mode="w-", zarr_format=3, attributes=attrs)
         codecs = chunk_codecs()
@@ -241,8 +252,8 @@ def create(path, grid, *, arch: str, precision: str, replace: bool = False) -> N
         arr("window", np.array([steps[a]["window"] for a in grid.algorithms], dtype=np.float64),
             ["algorithm"], {"long_name": "metric window T", "units": "s"}, fill=np.nan)
 
-        for name in METRICS:
-            units, long_name = METRIC_INFO[name]
+        per_sim = metrics if metrics is not None else {m: METRIC_INFO[m] for m in METRICS}
+        for name, (units, long_name) in per_sim.items():
             g.create_array(name, shape=(A, M, R, L, C, Z), chunks=(1, 1, 1, 1, C, Z),
                            dtype="float64", fill_value=np.nan, dimension_names=list(DIMS), compressors=codecs,
                            attributes={"units": units, "long_name": long_name,
@@ -262,6 +273,9 @@ def create(path, grid, *, arch: str, precision: str, replace: bool = False) -> N
                        fill_value=np.nan, dimension_names=list(CELL_DIMS), compressors=codecs,
                        attributes={"long_name": "when the cell was marked done (Unix time)",
                                    "units": "seconds since 1970-01-01 00:00:00 UTC"})
+        for name, (dtype, fill, a) in (cell_arrays or {}).items():
+            g.create_array(name, shape=(A, M, R, L), chunks=cell_chunks, dtype=dtype, fill_value=fill,
+                           dimension_names=list(CELL_DIMS), compressors=codecs, attributes=a)
         import warnings
 
         with warnings.catch_warnings():  # "not part of the v3 specification": we know

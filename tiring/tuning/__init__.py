@@ -1,0 +1,12 @@
+"""``tiring tune``: each cell's best cautiousness with a fraction of the exhaustive simulations.
+
+- ``method``: the search (racing over c_r in every cell at once, candidates passed between
+  neighbouring cells), a pure function of the evaluations made so far;
+- ``driver``: the real run (the engine simulates what the method asks for) and the tune store;
+- ``yardstick``: the same method replayed against a complete exhaustive sweep store (lookups, no
+  simulation), scored on seeds it never saw.
+"""
+from .driver import open_tune, tune
+from .yardstick import format_replay, replay
+
+__all__ = ["tune", "open_tune", "replay", "format_replay"]

@@ -1,0 +1,214 @@
+"""The tune store and the real tuning run: the method's requests simulated by the engine.
+
+The tune store is a tiring store of kind "tune" (``tiring.store``: built beside its path and
+renamed into place, UTC stamps). Besides the grid's coordinates it holds ``lam_eval`` [algorithm,
+n_agents, radius, sensing, caut_index, seed] (lambda of every simulation the tuner ran, NaN
+elsewhere), the per-cell answer (``best_cautiousness``, ``best_caut_index``, ``best_lam``,
+``best_lam_std``, ``best_seeds``, ``simulations``) and ``done`` (the cell's answer is final).
+Every round's evaluations are written before the next round is planned, and the method is a pure
+function of them, so a tune killed at any moment resumes exactly.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ConfigError
+from . import method
+
+KIND = "tune"
+PER_SIM = {"lam_eval": ("1", "lambda of every simulation the tuner ran (NaN: not run)")}
+CELL_ARRAYS = {
+    "best_cautiousness": ("float64", np.nan, {"long_name": "best cautiousness c_r found",
+                                              "units": "per algorithm"}),
+    "best_caut_index": ("float64", np.nan, {"long_name": "index of the best c_r", "units": "1"}),
+    "best_lam": ("float64", np.nan, {"long_name": "mean lambda over the seeds run at the best c_r",
+                                     "units": "1"}),
+    "best_lam_std": ("float64", np.nan, {"long_name": "standard deviation over those seeds",
+                                         "units": "1"}),
+    "best_seeds": ("float64", np.nan, {"long_name": "seeds run at the best c_r", "units": "1"}),
+    "simulations": ("float64", np.nan, {"long_name": "simulations the tuner ran for the cell",
+                                        "units": "1"}),
+}
+
+
+@dataclass
+class Problem:
+    """One algorithm's share of a grid: its cells (grid index tuples (a, m, r, l)) and, per cell,
+    the cells one grid step away in N, r or l_r."""
+    algorithm: str
+    cells: list
+    nbrs: list
+
+
+def problems(g) -> list[Problem]:
+    """The grid's algorithms as separate tuning problems (c_r means something else in each)."""
+    out = []
+    for a, alg in enumerate(g.algorithms):
+        cells = [c for c in g.cells() if c[0] == a]
+        if cells:
+            out.append(Problem(alg, cells, method.neighbours(np.array([c[1:] for c in cells]))))
+    return out
+
+
+def check_budget(budget) -> float:
+    if isinstance(budget, bool) or not isinstance(budget, (int, float)) or not (0 < budget <= 1):
+        raise ConfigError(f"budget: must be in (0, 1], got {budget!r}")
+    return float(budget)
+
+
+def cap(problem: Problem, C: int, Z: int, budget: float) -> int:
+    """Simulations the method may spend on one algorithm: ``budget`` of its exhaustive count."""
+    return int(budget * len(problem.cells) * C * Z + 1e-9)
+
+
+def search(problem: Problem, ev: np.ndarray, evaluate, s: method.Setting, limit: int,
+           closed=None) -> np.ndarray:
+    """Drive the method on one algorithm to the end.
+
+    ev: [K, C, Z] lambda so far (NaN: not run), filled in place; evaluate(requests) -> values for
+    [(cell, c, seed)]; closed(open_) is called before each round with the cells still searched.
+    Returns each cell's answer (index of c_r) [K].
+    """
+    while True:
+        want, open_ = method.next_requests(ev, problem.nbrs, s, limit)
+        if closed is not None:
+            closed(open_)
+        if not want:
+            return method.answers(ev)
+        for q, v in zip(want, evaluate(want)):
+            ev[q] = v
+
+
+# ---------------------------------------------------------------- the real run
+
+class _Run:
+    """Simulates requests with the engine and keeps the tune store up to date."""
+
+    def __init__(self, g, grp, arch, precision, bar):
+        self.g, self.grp, self.arch, self.precision, self.bar = g, grp, arch, precision, bar
+        self.rounds = 0
+        self.ran = 0
+        self.crash_after = int(os.environ.get("TIRING_TUNE_CRASH", "0") or 0)  # test hook
+
+    def evaluate(self, problem: Problem, ev: np.ndarray, want: list) -> list:
+        from ..engine import run_batch
+
+        g = self.g
+        values = [np.nan] * len(want)
+        by_n = {}
+        for i, (k, c, z) in enumerate(want):
+            by_n.setdefault(problem.cells[k][1], []).append(i)
+        for m, idx in by_n.items():
+            plist, seeds = [], []
+            for i in idx:
+                k, c, z = want[i]
+                a, _, r, l = problem.cells[k]
+                plist.append(g.base_params(problem.algorithm, int(g.n_agents[m]), float(g.radius[r]),
+                                           float(g.sensing[l]), float(g.cautiousness[a, c])))
+                seeds.append(int(g.seeds[z]))
+            res = run_batch(plist, seeds, arch=self.arch, precision=self.precision)
+            for i, lam in zip(idx, res["lam"]):
+                values[i] = float(lam)
+        for (k, c, z), v in zip(want, values):
+            ev[k, c, z] = v
+        for k in sorted({q[0] for q in want}):  # one chunk per cell; this process is the only writer
+            self.grp["lam_eval"][problem.cells[k]] = ev[k]
+        self.ran += len(want)
+        self.rounds += 1
+        if self.bar is not None:
+            self.bar.update(self.bar.completed + len(want))
+        if self.crash_after and self.rounds >= self.crash_after:  # die like kill -9
+            os.kill(os.getpid(), signal.SIGKILL)
+        return values
+
+    def finish(self, problem: Problem, ev: np.ndarray, open_: np.ndarray) -> None:
+        """Write the answer of every cell the method has closed (``done`` last)."""
+        done = self.grp["done"]
+        for k in np.nonzero(~open_)[0]:
+            cell = problem.cells[k]
+            if done[cell]:
+                continue
+            write_answer(self.grp, self.g, cell, ev[k], int(method.answers(ev[k:k + 1])[0]))
+
+
+def write_answer(grp, g, cell, evk: np.ndarray, best: int) -> None:
+    """One cell's answer into the tune store; ``done`` is set last."""
+    lam = evk[best][~np.isnan(evk[best])]
+    grp["best_cautiousness"][cell] = g.cautiousness[cell[0], best]
+    grp["best_caut_index"][cell] = best
+    grp["best_lam"][cell] = float(np.mean(lam))
+    grp["best_lam_std"][cell] = float(np.std(lam))
+    grp["best_seeds"][cell] = len(lam)
+    grp["simulations"][cell] = float(np.sum(~np.isnan(evk)))
+    grp["finished_at"][cell] = time.time()
+    grp["done"][cell] = True
+
+
+def _open(out, g, budget, overwrite, arch, precision):
+    """The tune store at ``out`` for grid ``g`` (created, replaced or resumed) as an open zarr
+    group, and the (arch, precision) to run with. Checks everything before touching anything."""
+    import zarr
+
+    from .. import store
+
+    plan = store.choose_action(out, g, overwrite=overwrite, arch=arch, precision=precision, kind=KIND,
+                      metrics=PER_SIM)
+    C, Z = g.n_caut, len(g.seeds)
+    settings = {a: method.setting_for(C, Z, budget).as_dict() for a in g.algorithms}
+    if plan["action"] == "resume":
+        attrs = store.read_attrs(os.fspath(out))
+        if attrs.get("budget") != budget:
+            raise ConfigError(f"budget: the store was tuned with budget {attrs.get('budget')}; "
+                              f"resuming with {budget} would change its answers (use --budget "
+                              f"{attrs.get('budget')} or --overwrite)")
+        if attrs.get("settings") != settings:
+            raise ConfigError(f"out: {os.fspath(out)!r} was tuned by another version of the method; "
+                              f"use --overwrite")
+    else:
+        store.create(out, g, arch=plan["arch"], precision=plan["precision"],
+                     replace=plan["action"] == "replace", kind=KIND, metrics=PER_SIM,
+                     cell_arrays=CELL_ARRAYS, attributes={"budget": budget, "settings": settings})
+    return zarr.open_group(os.fspath(out), mode="r+"), plan["arch"], plan["precision"]
+
+
+def tune(grid_or_path, out, *, budget: float = 0.1, overwrite: bool = False, arch=None,
+         precision=None, progress: bool = True) -> dict:
+    """Tune every cell of a grid into the tune store ``out`` (resumable). Returns a summary."""
+    from .. import grid as grid_mod
+    from ..progress import Progress
+
+    g = grid_mod.load(grid_or_path)
+    budget = check_budget(budget)
+    if "none" in g.algorithms:
+        raise ConfigError("algorithms: 'none' has no cautiousness to tune")
+    if out is None or not os.fspath(out):
+        raise ConfigError("out: give the tune store's path (--out), or --replay STORE")
+    grp, arch, precision = _open(out, g, budget, overwrite, arch, precision)
+    C, Z = g.n_caut, len(g.seeds)
+    probs = problems(g)
+    lam_eval = grp["lam_eval"][...]
+    spent0 = int(np.sum(~np.isnan(lam_eval)))
+    total = sum(cap(p, C, Z, budget) for p in probs)  # at most
+    t0 = time.perf_counter()
+    with Progress(f"tune {g.name}", total, done=spent0, enabled=progress) as bar:
+        run = _Run(g, grp, arch, precision, bar)
+        for p in probs:
+            s = method.setting_for(C, Z, budget)
+            ev = np.stack([lam_eval[c] for c in p.cells])
+            search(p, ev, lambda want, p=p, ev=ev: run.evaluate(p, ev, want), s, cap(p, C, Z, budget),
+                   closed=lambda open_, p=p, ev=ev: run.finish(p, ev, open_))
+    return {"store": os.fspath(out), "grid": g.name, "cells": len(g.cells()), "simulations_run": run.ran,
+            "simulations": int(np.sum(~np.isnan(grp["lam_eval"][...]))), "seconds": time.perf_counter() - t0,
+            "exhaustive_simulations": len(g.cells()) * C * Z, "budget": budget}
+
+
+def open_tune(path):
+    """A tune store as an ``xarray.Dataset``."""
+    import xarray as xr
+
+    return xr.open_zarr(os.fspath(path), consolidated=False)
