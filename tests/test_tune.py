@@ -1,4 +1,6 @@
-"""The tuner: its planner on synthetic landscapes, its budget, its store, resume after kill -9."""
+"""The tuner: its method on synthetic landscapes, its budget, its store, resume after kill -9, and
+replay against an exhaustive sweep store agreeing with a real tuning run."""
+import json
 import os
 import subprocess
 import sys
@@ -7,61 +9,79 @@ import textwrap
 import numpy as np
 import pytest
 
-from tiring import tuner
+from tiring import tuning
 from tiring.errors import ConfigError
+from tiring.tuning import driver, method
 
 
-def run_planner(lam, setting):
-    """Drive the pure planner on a full table lam [C, Z]; return (best index, simulations used)."""
-    ev = np.full(lam.shape, np.nan)
-    while True:
-        kind, what = tuner.plan(ev, setting)
-        if kind == "done":
-            return what, int(np.sum(~np.isnan(ev)))
-        for c, z in what:
-            assert np.isnan(ev[c, z]), "the planner asked for a simulation twice"
-            ev[c, z] = lam[c, z]
-
-
-def landscape(rng, C, Z):
-    """A smooth, multi-modal lambda(c) with per-seed noise, like the paper's Figure 6."""
+def landscapes(rng, K, C, Z, flat=()):
+    """K neighbouring cells on a line whose lambda(c) is one or two bumps drifting with the cell,
+    plus per-seed noise; the cells in ``flat`` do not depend on c at all (every c gives the same
+    lambda on a seed, as at l_r = 0). Returns [K, C, Z]."""
     x = np.linspace(0, 1, C)
-    f = np.zeros(C)
-    for _ in range(rng.integers(1, 4)):
-        f += rng.uniform(0.2, 0.8) * np.exp(-((x - rng.uniform(0, 1)) / rng.uniform(0.05, 0.3)) ** 2)
-    f = np.clip(f, 0, 0.95)
-    noise = rng.normal(0, rng.uniform(0.02, 0.1), (C, Z))
-    return np.clip(f[:, None] + noise, 0, 1)
+    out = np.empty((K, C, Z))
+    centre, second = rng.uniform(0.2, 0.8), rng.uniform(0, 1)
+    for k in range(K):
+        c = centre + 0.03 * k
+        f = 0.8 * np.exp(-((x - c) / 0.15) ** 2) + 0.4 * np.exp(-((x - second) / 0.05) ** 2)
+        out[k] = np.clip(f[:, None] + rng.normal(0, 0.08, (C, Z)), 0, 1)
+        if k in flat:
+            out[k] = rng.uniform(0, 1, Z)[None, :]
+    return out
 
 
-@pytest.mark.parametrize("C,Z", [(100, 50), (40, 16), (24, 8)])
-def test_planner_finds_near_best_within_budget(C, Z):
-    rng = np.random.default_rng(C * 1000 + Z)
-    setting = tuner.choose_setting(C, Z, 0.1)
-    assert tuner.worst_cost(setting, C, Z) <= 0.1 * C * Z
-    gaps, used = [], []
-    for _ in range(200):
-        lam = landscape(rng, C, Z)
-        best, n = run_planner(lam, setting)
-        full = lam.mean(axis=1)
-        gaps.append(full.max() - full[best])
-        used.append(n)
-        assert n <= tuner.worst_cost(setting, C, Z)
-        assert not np.isnan(lam[best]).any()
+def drive(table, s, limit, nbrs):
+    """Run the method against a full table; every request is checked to be new."""
+    ev = np.full(table.shape, np.nan)
+    while True:
+        want, open_ = method.next_requests(ev, nbrs, s, limit)
+        if not want:
+            return method.answers(ev), ev
+        for q in want:
+            assert np.isnan(ev[q]), "the method asked for a simulation twice"
+            ev[q] = table[q]
+
+
+def test_method_within_budget_and_near_best():
+    rng = np.random.default_rng(1)
+    K, C, Z, budget = 8, 24, 5, 0.1
+    nbrs = method.neighbours(np.arange(K)[:, None])
+    assert nbrs[0] == [1] and nbrs[3] == [2, 4]
+    s = method.setting_for(C, Z, budget)
+    limit = int(budget * K * C * Z)
+    gaps = []
+    for _ in range(40):
+        table = landscapes(rng, K, C, Z, flat=(0,))
+        best, ev = drive(table, s, limit, nbrs)
+        used = int(np.sum(~np.isnan(ev)))
+        assert used <= limit
+        assert np.sum(~np.isnan(ev[0])) == s.screen  # a flat cell closes after its screen
+        # a candidate is always run on a prefix of the seeds (paired comparisons)
+        run = ~np.isnan(ev)
+        assert not np.any(run[:, :, 1:] & ~run[:, :, :-1])
+        mean = table.mean(axis=2)
+        gaps.extend(mean.max(axis=1)[1:] - mean[np.arange(K), best][1:])
     gaps = np.array(gaps)
-    # the answer is exact on all seeds; how often is it near the exhaustive best?
-    share = np.mean(gaps <= 0.02)
-    print(f"C={C} Z={Z} {setting}: within 0.02 in {share:.0%}, mean cost {np.mean(used) / (C * Z):.1%}")
-    assert share >= {100: 0.93, 40: 0.9}.get(C, 0.6)  # small C x Z leave the search little budget
+    print(f"within 0.05 of the best c_r (all seeds) in {np.mean(gaps <= 0.05):.0%}")
+    assert np.mean(gaps <= 0.05) >= 0.8  # a c_r picked at random: 7%; 20% of the budget: 100%
 
 
-def test_planner_is_a_pure_function_of_evaluations():
+def test_method_is_a_pure_function_of_evaluations():
+    """Replaying any partial table gives the same requests: what resume relies on."""
     rng = np.random.default_rng(5)
-    lam = landscape(rng, 40, 16)
-    s = tuner.choose_setting(40, 16, 0.1)
-    ev = np.full(lam.shape, np.nan)
-    kind, first = tuner.plan(ev, s)
-    assert tuner.plan(ev.copy(), s) == (kind, first)
+    table = landscapes(rng, 4, 16, 4)
+    nbrs = method.neighbours(np.arange(4)[:, None])
+    s = method.setting_for(16, 4, 0.25)
+    ev = np.full(table.shape, np.nan)
+    for _ in range(3):
+        want, _ = method.next_requests(ev, nbrs, s, 64)
+        assert method.next_requests(ev.copy(), nbrs, s, 64)[0] == want
+        for q in want[: len(want) // 2 + 1]:  # half a round: as if killed mid-round
+            ev[q] = table[q]
+        again, _ = method.next_requests(ev, nbrs, s, 64)
+        assert set(again) == {q for q in want if np.isnan(ev[q])}
+        for q in again:
+            ev[q] = table[q]
 
 
 GRID = textwrap.dedent("""
@@ -69,7 +89,7 @@ GRID = textwrap.dedent("""
     algorithms = ["potential"]
     radius = [0.05, 0.12]
     sensing = [0.5]
-    seeds = {range = [0, 4]}
+    seeds = {{range = [0, {seeds}]}}
     [cautiousness]
     count = 12
     [params]
@@ -78,11 +98,11 @@ GRID = textwrap.dedent("""
 """)
 
 
-def _tune_cli(tmp_path, out, env_extra=None):
-    grid = tmp_path / "g.toml"
-    grid.write_text(GRID)
+def _cli(tmp_path, *args, seeds=2, env_extra=None):
+    grid = tmp_path / f"g{seeds}.toml"
+    grid.write_text(GRID.format(seeds=seeds))
     env = dict(os.environ, **(env_extra or {}))
-    return subprocess.run([sys.executable, "-m", "tiring.cli", "tune", "--grid", str(grid), "--out", str(out)],
+    return subprocess.run([sys.executable, "-m", "tiring.cli", *args[:1], "--grid", str(grid), *args[1:]],
                           capture_output=True, text=True, env=env, timeout=600)
 
 
@@ -90,35 +110,85 @@ def test_tune_store_resumes_after_kill(tmp_path):
     import xarray as xr
 
     ref = tmp_path / "ref.zarr"
-    proc = _tune_cli(tmp_path, ref)
+    proc = _cli(tmp_path, "tune", "--out", str(ref), "--budget", "0.5")
     assert proc.returncode == 0, proc.stderr
     broken = tmp_path / "broken.zarr"
-    proc = _tune_cli(tmp_path, broken, {"TIRING_TUNE_CRASH": "2"})
+    proc = _cli(tmp_path, "tune", "--out", str(broken), "--budget", "0.5",
+                env_extra={"TIRING_TUNE_CRASH": "2"})
     assert proc.returncode == -9
-    proc = _tune_cli(tmp_path, broken)
+    proc = _cli(tmp_path, "tune", "--out", str(broken), "--budget", "0.5")
     assert proc.returncode == 0, proc.stderr
     a, b = xr.open_zarr(ref), xr.open_zarr(broken)
-    for name in ("best_cautiousness", "best_lam", "best_lam_std", "simulations", "lam_eval"):
+    for name in ("best_cautiousness", "best_caut_index", "best_lam", "best_lam_std", "simulations",
+                 "lam_eval"):
         np.testing.assert_array_equal(a[name].values, b[name].values)
     assert bool(a.done.all())
-    assert set(a.best_lam.dims) == {"algorithm", "n_agents", "radius", "sensing"}
-    # a grid this small cannot be tuned in 10%: the leanest setting is used, and never exceeded
-    lean = tuner.choose_setting(12, 4, 0.1)
-    assert float(a.simulations.max()) <= tuner.worst_cost(lean, 12, 4) < 12 * 4
-    # a finished store is not recomputed
-    proc = _tune_cli(tmp_path, ref)
+    assert a.attrs["tiring_kind"] == "tune" and a.attrs["created"].endswith("+00:00")
+    assert float(a.simulations.sum()) <= 0.5 * 2 * 12 * 2
+    # a finished store is not recomputed; another budget would change its answers
+    proc = _cli(tmp_path, "tune", "--out", str(ref), "--budget", "0.5")
     assert proc.returncode == 0 and "0 simulations run" in proc.stdout
+    proc = _cli(tmp_path, "tune", "--out", str(ref), "--budget", "0.3")
+    assert proc.returncode == 2 and "budget" in proc.stderr
+    # Figures 4 and 5 draw from the tune store
+    from tiring import plots
+
+    written = plots.plot(str(ref), "best", tmp_path / "best.png")
+    assert written and all(os.path.getsize(p) > 0 for p in written)
+
+
+def test_replay_agrees_with_a_real_tuning_run(tmp_path):
+    """The sweep of a 4-seed grid, replayed with 2 tuning seeds, asks for the same simulations,
+    sees the same values and gives the same answers as a real tune of the 2-seed grid."""
+    import xarray as xr
+
+    sweep = tmp_path / "sweep.zarr"
+    proc = _cli(tmp_path, "run", "--out", str(sweep), seeds=4)
+    assert proc.returncode == 0, proc.stderr
+    real = tmp_path / "tune.zarr"
+    proc = _cli(tmp_path, "tune", "--out", str(real), "--budget", "0.5", seeds=2)
+    assert proc.returncode == 0, proc.stderr
+    r = tuning.yardstick.replay_cells(str(tmp_path / "g4.toml"), sweep, budget=0.5, tuning_seeds=2)
+    t = xr.open_zarr(real)
+    for cell, ev in r["evaluations"].items():
+        np.testing.assert_array_equal(ev, t.lam_eval.values[cell])
+        assert r["tuner"][cell] == int(t.best_caut_index.values[cell])
+    proc = _cli(tmp_path, "tune", "--replay", str(sweep), "--budget", "0.5", "--tuning-seeds", "2",
+                "--json", seeds=4)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    assert summary["cells"] == 2 and summary["tuning_seeds"] == [0, 1]
+    assert summary["held_out_seeds"] == [2, 3]
+    assert summary["budget"] == float(t.simulations.sum()) / (2 * 12 * 2) <= 0.5
+    for key in ("within_0_02", "median_regret", "p95_regret"):
+        assert np.isfinite(summary[key])
+    # replay refuses another grid's store and an incomplete one
+    proc = _cli(tmp_path, "tune", "--replay", str(sweep), seeds=2)
+    assert proc.returncode == 2 and "not this grid" in proc.stderr
+    proc = _cli(tmp_path, "tune", "--replay", str(real), seeds=2)
+    assert proc.returncode == 2 and "not a sweep store" in proc.stderr
 
 
 def test_tune_bad_input(tmp_path):
+    small = {"algorithms": ["potential"], "radius": [0.1], "sensing": [0.5], "seeds": [0, 1],
+             "cautiousness": {"count": 4}}
     with pytest.raises(ConfigError, match="budget"):
-        tuner.tune({"algorithms": ["potential"], "radius": [0.1], "sensing": [0.5],
-                    "seeds": [0, 1], "cautiousness": {"count": 4}}, tmp_path / "x.zarr", budget=2.0)
+        tuning.tune(small, tmp_path / "x.zarr", budget=2.0)
     assert not (tmp_path / "x.zarr").exists()
     foreign = tmp_path / "foreign"
     foreign.mkdir()
     (foreign / "data.txt").write_text("mine")
     with pytest.raises(ConfigError, match="not a tiring tune store"):
-        tuner.tune({"algorithms": ["potential"], "radius": [0.1], "sensing": [0.5],
-                    "seeds": [0, 1], "cautiousness": {"count": 4}}, foreign)
+        tuning.tune(small, foreign)
     assert (foreign / "data.txt").read_text() == "mine"
+    with pytest.raises(ConfigError, match="tuning_seeds"):
+        tuning.yardstick.split_seeds(2, 2)
+    with pytest.raises(ConfigError, match="does not exist"):
+        tuning.replay(small, tmp_path / "nothing.zarr")
+    assert driver.cap(driver.problems(_grid(small))[0], 4, 2, 0.5) == 4  # 1 cell x 4 c_r x 2 seeds x 0.5
+
+
+def _grid(spec):
+    from tiring import grid
+
+    return grid.load(spec)

@@ -38,7 +38,7 @@ def run_batch(*args, **kwargs):
 
 def tune(*args, **kwargs):
     """Best cautiousness per grid cell with a fraction of the simulations; see ``tiring.tune``."""
-    from .tuner import tune as _tune
+    from .tuning import tune as _tune
 
     return _tune(*args, **kwargs)
 

@@ -198,14 +198,21 @@ def snapshots(out: Annotated[str, typer.Option(help="output directory")] = "resu
 @app.command()
 def tune(
     grid: Annotated[str, typer.Option(help="a preset name or a TOML grid file")],
-    out: Annotated[str, typer.Option(help="tune store (zarr directory)")],
-    budget: Annotated[float, typer.Option(help="fraction of the exhaustive simulations per cell")] = 0.1,
+    out: Annotated[Optional[str], typer.Option(help="tune store (zarr directory)")] = None,
+    budget: Annotated[float, typer.Option(help="fraction of the exhaustive simulations")] = 0.1,
     overwrite: Annotated[bool, typer.Option(help="replace a store made from another grid")] = False,
+    replay: Annotated[Optional[str], typer.Option(help="judge the tuner against this complete sweep store of the grid instead (lookups, no simulation)")] = None,
+    tuning_seeds: Annotated[Optional[int], typer.Option("--tuning-seeds", help="with --replay: the first K seeds tune, the rest are held out (default: half)")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="with --replay: print the summary as one JSON line")] = False,
     arch: Arch = None, precision: Precision = None,
 ):
     """Find each cell's best cautiousness with a fraction of the simulations (resumable)."""
-    from . import tuner as t
+    from . import tuning as t
 
+    if replay is not None:
+        summary = t.replay(grid, replay, budget=budget, tuning_seeds=tuning_seeds)
+        print(json.dumps(summary) if as_json else t.format_replay(summary))
+        return
     summary = t.tune(grid, out, budget=budget, overwrite=overwrite, arch=arch, precision=precision,
                      progress=True)
     print(f"{summary['store']}: {summary['cells']} cells, {summary['simulations_run']} simulations run "

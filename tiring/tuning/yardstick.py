@@ -1,0 +1,124 @@
+"""The tuner judged on seeds it never saw: its method replayed against a complete exhaustive store.
+
+Each cell's seeds are split: the first ``tuning_seeds`` are the tuning seeds (half of the grid's
+seeds unless told otherwise), the rest are held out. The tuner searches the tuning seeds only;
+since a tuner evaluation is bit-identical to the sweep's value for the same cell, c_r and seed,
+an evaluation is a lookup into the sweep store, and nothing is simulated. The exhaustive sweep's
+choice is the c_r with the best mean lambda over the same tuning seeds. Both choices are scored on
+the held-out seeds:
+
+    regret = (held-out mean lambda at the exhaustive choice) - (held-out mean lambda at the tuner's)
+
+(negative when the tuner's choice is better on the held-out seeds). ``within_0_02`` is the share
+of cells with regret <= 0.02; ``budget`` is the tuner's simulations over the exhaustive
+simulations on the tuning seeds (cells x C x tuning seeds).
+"""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from ..errors import ConfigError
+from . import driver, method
+
+
+def _sweep_lam(store_path, g) -> np.ndarray:
+    """lam [A, M, R, L, C, Z] of a complete sweep store of grid ``g``."""
+    import zarr
+
+    from .. import store
+
+    path = os.fspath(store_path)
+    attrs = store.check_store(path)
+    if attrs.get("tiring_kind", store.KIND) != store.KIND:
+        raise ConfigError(f"replay: {path!r} is a {attrs.get('tiring_kind')} store, not a sweep store")
+    if attrs.get("fingerprint") != g.fingerprint():
+        raise ConfigError(f"replay: {path!r} holds grid {attrs.get('grid_name')!r}, not this grid "
+                          f"({g.name!r}); give the grid the store was swept with")
+    grp = zarr.open_group(path, mode="r")
+    done = np.asarray(grp["done"][...], dtype=bool)
+    missing = sum(1 for c in g.cells() if not done[c])
+    if missing:
+        raise ConfigError(f"replay: {path!r} is not complete ({missing} of {len(g.cells())} cells "
+                          f"not done); replay needs every cell")
+    return np.asarray(grp["lam"][...], dtype=np.float64)
+
+
+def split_seeds(Z: int, tuning_seeds) -> int:
+    """The number of tuning seeds (the first ones); the rest are held out."""
+    k = Z // 2 if tuning_seeds is None else tuning_seeds
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not (1 <= k < Z):
+        raise ConfigError(f"tuning_seeds: must be an integer in [1, {Z - 1}] (the grid has {Z} "
+                          f"seeds; at least one is held out), got {tuning_seeds!r}")
+    return int(k)
+
+
+def replay_cells(grid_or_path, store_path, *, budget: float = 0.1, tuning_seeds=None) -> dict:
+    """The method replayed on every cell. Returns per-cell arrays in ``grid.cells()`` order:
+    ``tuner`` and ``exhaustive`` (chosen c_r indices), ``regret``, ``simulations``, plus
+    ``evaluations`` {cell: [C, k] lambda the tuner saw, NaN elsewhere} and the seed split."""
+    from .. import grid as grid_mod
+
+    g = grid_mod.load(grid_or_path)
+    budget = driver.check_budget(budget)
+    if "none" in g.algorithms:
+        raise ConfigError("algorithms: 'none' has no cautiousness to tune")
+    lam = _sweep_lam(store_path, g)
+    C, Z = g.n_caut, len(g.seeds)
+    k = split_seeds(Z, tuning_seeds)
+    s = method.setting_for(C, k, budget)
+    out = {"tuner": {}, "exhaustive": {}, "regret": {}, "evaluations": {}, "k": k, "C": C}
+    for p in driver.problems(g):
+        table = np.stack([lam[c][:, :k] for c in p.cells])  # [K, C, k]
+        held = np.stack([lam[c][:, k:].mean(axis=1) for c in p.cells])  # [K, C]
+        ev = np.full(table.shape, np.nan)
+        chosen = driver.search(p, ev, lambda want, t=table: [t[q] for q in want], s,
+                               driver.cap(p, C, k, budget))
+        exhaustive = np.argmax(table.mean(axis=2), axis=1)
+        for j, cell in enumerate(p.cells):
+            out["tuner"][cell], out["exhaustive"][cell] = int(chosen[j]), int(exhaustive[j])
+            out["regret"][cell] = float(held[j, exhaustive[j]] - held[j, chosen[j]])
+            out["evaluations"][cell] = ev[j]
+    out["grid"], out["seeds"] = g, [int(x) for x in g.seeds]
+    return out
+
+
+def replay(grid_or_path, store_path, *, budget: float = 0.1, tuning_seeds=None) -> dict:
+    """The held-out summary of the tuner on a complete exhaustive store (see the module text)."""
+    r = replay_cells(grid_or_path, store_path, budget=budget, tuning_seeds=tuning_seeds)
+    g, k, C = r["grid"], r["k"], r["C"]
+    cells = list(r["regret"])
+    regret = np.array([r["regret"][c] for c in cells])
+    sims = np.array([int(np.sum(~np.isnan(r["evaluations"][c]))) for c in cells])
+    per_alg = {}
+    for a, alg in enumerate(g.algorithms):
+        idx = [i for i, c in enumerate(cells) if c[0] == a]
+        if idx:
+            per_alg[alg] = {"cells": len(idx), "within_0_02": float(np.mean(regret[idx] <= 0.02)),
+                            "budget": float(sims[idx].sum() / (len(idx) * C * k)),
+                            "median_regret": float(np.median(regret[idx]))}
+    return {"grid": g.name, "store": os.fspath(store_path), "cells": len(cells),
+            "within_0_02": float(np.mean(regret <= 0.02)),
+            "budget": float(sims.sum() / (len(cells) * C * k)),
+            "median_regret": float(np.median(regret)),
+            "p95_regret": float(np.percentile(regret, 95)),
+            "max_regret": float(regret.max()), "mean_regret": float(regret.mean()),
+            "same_choice": float(np.mean([r["tuner"][c] == r["exhaustive"][c] for c in cells])),
+            "simulations": int(sims.sum()), "exhaustive_simulations": len(cells) * C * k,
+            "tuning_seeds": r["seeds"][:k], "held_out_seeds": r["seeds"][k:],
+            "budget_limit": budget, "per_algorithm": per_alg}
+
+
+def format_replay(s: dict) -> str:
+    """The replay summary as a few lines of text."""
+    lines = [f"{s['grid']} replayed on {s['store']}: {s['cells']} cells, tuning seeds "
+             f"{s['tuning_seeds']}, held-out seeds {s['held_out_seeds']}",
+             f"  within 0.02 of the exhaustive choice (held out): {s['within_0_02']:.1%}   "
+             f"budget: {s['budget']:.1%} ({s['simulations']} of {s['exhaustive_simulations']})",
+             f"  regret median {s['median_regret']:.3f}, 95% {s['p95_regret']:.3f}, "
+             f"max {s['max_regret']:.3f}; same c_r as the exhaustive choice in {s['same_choice']:.0%}"]
+    for alg, a in s["per_algorithm"].items():
+        lines.append(f"  {alg:>9}: {a['cells']:3d} cells, within 0.02 {a['within_0_02']:.0%}, "
+                     f"budget {a['budget']:.1%}, median regret {a['median_regret']:.3f}")
+    return "\n".join(lines)
