@@ -2,14 +2,17 @@
 
     python results/analyze.py numbers results/paper-lite.zarr results/paper-lite-numbers.json
     python results/analyze.py numbers results/quick.zarr results/quick-numbers.json
+    python results/analyze.py tune results/quick.zarr results/quick-tune.zarr results/quick-tune-numbers.json
     python results/analyze.py table NAME results/paper-lite-numbers.json [results/quick-numbers.json]
     python results/analyze.py check results/REPORT.md
+    python results/analyze.py fill results/REPORT.md
 
-``numbers`` writes every number the report quotes as JSON beside the report. ``table`` prints one
+``numbers`` writes every number the report quotes as JSON beside the report; ``tune`` the numbers
+of the tuner's section (a tune store against the exhaustive sweep of the same grid). ``table`` prints one
 of the report's markdown tables (TABLES) from such a JSON file; the tables that compare two run
 lengths take the quick numbers as the second file. ``check`` verifies that every table in the
-report that follows its ``table`` command is exactly what that command prints now. Intervals are 95% seed-bootstrap intervals (see
-tiring/analysis.py).
+report that follows its ``table`` command is exactly what that command prints now; ``fill`` writes
+those tables into the report. Intervals are 95% seed-bootstrap intervals (tiring/analysis.py).
 """
 from __future__ import annotations
 
@@ -109,6 +112,9 @@ def t_scaling(n, _=None) -> str:
         if a not in c["methods"]:
             continue
         m = c["methods"][a]
+        if not m["computed"]:
+            out += f"| {n['labels'][a]} | not computed yet | | | |\n"
+            continue
         by_n = "; ".join(f"N = {k}: {iv(x)}" for k, x in zip(m["N"], m["best_lam_vs_N"]))
         out += (f"| {n['labels'][a]} | {m['c_r_rise_then_fall_beyond_noise']} of {m['c_r_count']} | "
                 f"{m['c_r_rise_then_fall_point_estimate']} of {m['c_r_count']} | "
@@ -130,7 +136,7 @@ def _summary(n):
              f"{iv(f['flock_vs_r'][-1], 3)} at r = {n['radius'][-1]:g}; speed {iv(f['speed_over_v0_vs_r'][-1])} v0")
     s = c["rise_fall_with_n"]["methods"]
     scal = "; ".join(f"{n['labels'][a]} {s[a]['c_r_rise_then_fall_beyond_noise']} of {s[a]['c_r_count']} c_r"
-                     for a in _algs(n) if a in s)
+                     if s[a]["computed"] else f"{n['labels'][a]} not computed yet" for a in _algs(n) if a in s)
     return [("ORCA and CBC beat Potential and Gyro", c["beat"]["verdict"], beat),
             ("lambda falls with r for all four", c["falls_with_r"]["verdict"], falls),
             ("CBC deadlocks at large r", d["verdict"], dead),
@@ -189,33 +195,50 @@ def _load(path):
     return json.loads(Path(path).read_text())
 
 
-def check(report) -> int:
-    """Every markdown table in the report that follows a line with a ``table`` command equals what
-    that command prints now; prints each table that differs and returns how many."""
+def _table_commands(lines):
+    """(command match, first and end line of the table after it) for each table command in lines."""
     import re
 
-    lines = Path(report).read_text().splitlines()
     pattern = re.compile(r"python results/analyze\.py table (\w+) (\S+?\.json)(?: (\S+?\.json))?")
-    bad = checked = 0
     for k, line in enumerate(lines):
         m = pattern.search(line)
         if not m or m.group(1) not in TABLES:
             continue
         j = k + 1
-        while j < len(lines) and not lines[j].startswith("|"):
+        while j < len(lines) and lines[j].strip() == "":
             j += 1
-        block = []
-        while j < len(lines) and lines[j].startswith("|"):
-            block.append(lines[j])
-            j += 1
-        other = _load(m.group(3)) if m.group(3) else None
-        want = TABLES[m.group(1)](_load(m.group(2)), other).rstrip("\n").splitlines()
+        end = j
+        while end < len(lines) and lines[end].startswith("|"):
+            end += 1
+        yield k, m, j, end
+
+
+def _table_now(m) -> list[str]:
+    other = _load(m.group(3)) if m.group(3) else None
+    return TABLES[m.group(1)](_load(m.group(2)), other).rstrip("\n").splitlines()
+
+
+def check(report) -> int:
+    """Every markdown table in the report that follows a line with a ``table`` command equals what
+    that command prints now; prints each table that differs and returns how many."""
+    lines = Path(report).read_text().splitlines()
+    bad = checked = 0
+    for k, m, start, end in _table_commands(lines):
         checked += 1
-        if block != want:
+        if lines[start:end] != _table_now(m):
             bad += 1
             print(f"line {k + 1}: the table after '{m.group(0)}' differs from its output")
     print(f"{checked} tables checked, {bad} differ")
     return bad
+
+
+def fill(report) -> int:
+    """Replace every table that follows a ``table`` command in the report by that command's output."""
+    lines = Path(report).read_text().splitlines()
+    for k, m, start, end in reversed(list(_table_commands(lines))):
+        lines[start:end] = _table_now(m) + ([] if start < end else [""])
+    Path(report).write_text("\n".join(lines) + "\n")
+    return 0
 
 
 def main(argv):
@@ -223,11 +246,16 @@ def main(argv):
         out = analysis.analyse(argv[1])
         Path(argv[2]).write_text(json.dumps(out, indent=1) + "\n")
         return 0
+    if len(argv) == 4 and argv[0] == "tune":
+        Path(argv[3]).write_text(json.dumps(analysis.compare_tune(argv[1], argv[2]), indent=1) + "\n")
+        return 0
     if len(argv) >= 3 and argv[0] == "table" and argv[1] in TABLES:
         print(TABLES[argv[1]](_load(argv[2]), _load(argv[3]) if len(argv) > 3 else None), end="")
         return 0
     if len(argv) == 2 and argv[0] == "check":
         return 1 if check(argv[1]) else 0
+    if len(argv) == 2 and argv[0] == "fill":
+        return fill(argv[1])
     print(__doc__, file=sys.stderr)
     print(f"tables: {', '.join(TABLES)}", file=sys.stderr)
     return 2

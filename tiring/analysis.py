@@ -66,16 +66,29 @@ def sign(iv: dict) -> int:
     return 0
 
 
-def verdict(signs) -> str:
-    """The verdict over the parts of a claim, from each part's sign (+1 holds beyond the noise)."""
-    signs = list(signs)
-    if signs and all(s > 0 for s in signs):
-        return "supported"
-    if any(s > 0 for s in signs):
-        return "partly supported"
-    if any(s < 0 for s in signs):
-        return "not supported"
-    return "not resolved"
+def verdict(parts) -> str:
+    """The verdict over the parts of a claim. Each part is an interval (its sign counts; a NaN
+    interval is a part not computed yet), a sign (+1 holds beyond the noise), or None (not computed
+    yet). A verdict from some parts only says so."""
+    signs, missing = [], 0
+    for p in parts:
+        if isinstance(p, dict):
+            p = sign(p) if np.isfinite(p["lo"]) and np.isfinite(p["hi"]) else None
+        if p is None:
+            missing += 1
+        else:
+            signs.append(p)
+    if not signs:
+        return "not computed yet" if missing else "not resolved"
+    if all(s > 0 for s in signs):
+        v = "supported"
+    elif any(s > 0 for s in signs):
+        v = "partly supported"
+    elif any(s < 0 for s in signs):
+        v = "not supported"
+    else:
+        v = "not resolved"
+    return f"{v} (partial: {missing} of {missing + len(signs)} parts not computed yet)" if missing else v
 
 
 def _nanmean(x, axis):
@@ -216,13 +229,12 @@ def claim_beat(sl: Slice, best, held, w) -> dict:
             no_r0[key] = interval(_nanmean(d_p[pos], (0, 1)), _nanmean(d_b[:, pos], (1, 2)))
             h = held[a] - held[b]  # [R, L, Z]
             held_pairs[key] = interval(_nanmean(h.mean(-1), (0, 1)), _nanmean(resampled_mean(h, w), (1, 2)))
-    signs = [sign(iv) for iv in pairs.values()]
     return {"claim": "ORCA and CBC beat Potential and Gyro at their best c_r",
             "measure": "difference of the mean over (r, l_r > 0) cells of the best-over-c_r lambda",
             "pairs": pairs, "per_r": per_r, "pairs_without_r0": no_r0, "pairs_held_out": held_pairs,
-            "verdict": verdict(signs),
-            "verdict_held_out": verdict(sign(iv) for iv in held_pairs.values()),
-            "verdict_without_r0": verdict(sign(iv) for iv in no_r0.values())}
+            "verdict": verdict(pairs.values()),
+            "verdict_held_out": verdict(held_pairs.values()),
+            "verdict_without_r0": verdict(no_r0.values())}
 
 
 def claim_falls_with_r(sl: Slice, best, w) -> dict:
@@ -244,7 +256,7 @@ def claim_falls_with_r(sl: Slice, best, w) -> dict:
         e_b = _nanmean(rs[:, -1], 1) - _nanmean(rs[:, 0], 1)  # [B, C]
         falls = [sign(interval(e_p[c], e_b[:, c])) for c in range(len(e_p))]
         holds = sign(end) < 0 and not any(sign(s) > 0 for s in steps)
-        signs.append(1 if holds else (-1 if sign(end) > 0 else 0))
+        signs.append(None if not np.isfinite(end["lo"]) else (1 if holds else (-1 if sign(end) > 0 else 0)))
         out["methods"][alg] = {
             "end_to_end": end, "steps": steps,
             "steps_rising_beyond_noise": int(sum(sign(s) > 0 for s in steps)),
@@ -301,8 +313,8 @@ def claim_cbc_deadlock(sl: Slice, w) -> dict:
         p, b = _by_r(np.where(np.isfinite(so), (so < STALL * sl.v0).astype(float), np.nan), w)
         out["orca_stalled_vs_r"] = [interval(p[r], b[:, r]) for r in range(len(p))]
     change = out["stalled_change_largest_minus_smallest_r"]
-    out["verdict"] = verdict([sign(change)])
-    out["verdict_at_best_c_r"] = verdict([sign(t["stalled_at_best_c_r_change_largest_minus_smallest_r"])])
+    out["verdict"] = verdict([change])
+    out["verdict_at_best_c_r"] = verdict([t["stalled_at_best_c_r_change_largest_minus_smallest_r"]])
     return out
 
 
@@ -323,9 +335,9 @@ def claim_orca_flock(sl: Slice, w) -> dict:
     p, b = _by_r(speed / sl.v0, w)
     out["speed_over_v0_vs_r"] = [interval(p[r], b[:, r]) for r in range(len(p))]
     moving = out["speed_over_v0_vs_r"][-1]
-    out["verdict"] = verdict([sign(out["flock_change_largest_minus_smallest_r"]),
-                              1 if moving["lo"] > FLOCK["speed"] else 0])
-    out["verdict_at_best_c_r"] = verdict([sign(t["flock_at_best_c_r_change_largest_minus_smallest_r"])])
+    keeps_moving = None if not np.isfinite(moving["lo"]) else (1 if moving["lo"] > FLOCK["speed"] else 0)
+    out["verdict"] = verdict([out["flock_change_largest_minus_smallest_r"], keeps_moving])
+    out["verdict_at_best_c_r"] = verdict([t["flock_at_best_c_r_change_largest_minus_smallest_r"]])
     return out
 
 
@@ -351,6 +363,10 @@ def claim_rise_fall_with_n(ds, w, radius=0.15, sensing=1.0) -> dict:
         missing, outside = plots.cell_state(ds, alg, ("n_agents",), radius=ri, sensing=li)
         keep = ~(missing | outside)
         ns = np.asarray(ds["n_agents"].values, int)[keep]
+        if keep.sum() < 3:  # an interior N needs three computed N
+            out["methods"][alg] = {"N": ns.tolist(), "computed": False}
+            signs.append(None)
+            continue
         lam = ds["lam"].sel(algorithm=alg).isel(radius=ri, sensing=li)
         a = np.array(lam.transpose("caut_index", "n_agents", "seed").values, float)[:, keep]  # [C, M, Z]
         p, b = rise_then_fall(a.mean(-1)), rise_then_fall(resampled_mean(a, w))  # [C], [B, C]
@@ -361,7 +377,7 @@ def claim_rise_fall_with_n(ds, w, radius=0.15, sensing=1.0) -> dict:
         n_no = int(sum(sign(iv) < 0 for iv in ivs))
         signs.append(1 if n_yes >= MANY * len(p) else (-1 if n_no > (1 - MANY) * len(p) else 0))
         out["methods"][alg] = {
-            "N": ns.tolist(), "c_r": [float(c) for c in ds["cautiousness"].sel(algorithm=alg).values],
+            "N": ns.tolist(), "computed": True, "c_r": [float(c) for c in ds["cautiousness"].sel(algorithm=alg).values],
             "rise_fall_per_c_r": ivs, "c_r_rise_then_fall_beyond_noise": n_yes,
             "c_r_no_interior_peak_beyond_noise": n_no,
             "c_r_rise_then_fall_point_estimate": int((p > 0).sum()), "c_r_count": len(p),
@@ -426,3 +442,31 @@ def analyse(store, *, boot: int = 2000, seed: int = 0) -> dict:
         out["fallbacks_per_cbc_run"] = float(_nanmean(sl.metric("fallbacks")[sl.algs.index("cbc")], None))
     out["labels"] = {a: METHODS[a].label for a in sl.algs if a in METHODS}
     return out
+
+
+def compare_tune(store, tune_store) -> dict:
+    """The tuner against the exhaustive sweep, per cell both selected and tuned: the gap between the
+    sweep's best full-seed lambda and the tuner's, and the simulations each used."""
+    import xarray as xr
+
+    ds = plots.open_store(store)
+    tu = xr.open_zarr(tune_store, consolidated=False)
+    mean = ds["lam"].mean("seed")
+    ex_best = mean.max("caut_index")
+    sel = np.asarray(tu["done"].values, bool) & np.asarray(ds["selected"].values, bool)
+    diff = (ex_best.values - tu["best_lam"].values)[sel]
+    sims = float(tu["simulations"].values[sel].sum())
+    exhaustive = float(sel.sum() * ds.sizes["caut_index"] * ds.sizes["seed"])
+    cells = np.argwhere(sel)
+    worst = []
+    for k in np.argsort(-diff)[:5]:
+        a, m, r, l = cells[k]
+        worst.append({"algorithm": str(ds["algorithm"].values[a]), "n_agents": int(ds["n_agents"].values[m]),
+                      "radius": float(ds["radius"].values[r]), "sensing": float(ds["sensing"].values[l]),
+                      "gap": float(diff[k]), "tuned_c_r": float(tu["best_cautiousness"].values[a, m, r, l]),
+                      "exhaustive_c_r": float(ds["cautiousness"].values[a, int(mean.values[a, m, r, l].argmax())])})
+    return {"cells": int(sel.sum()), "share_within_0.02": float(np.mean(diff <= 0.02 + 1e-12)),
+            "gap_quantiles": {q: float(np.quantile(diff, q)) for q in (0.5, 0.9, 0.95, 0.99, 1.0)},
+            "simulations": sims, "exhaustive_simulations": exhaustive, "fraction": sims / exhaustive,
+            "worst": worst}
+

@@ -294,6 +294,15 @@ def _heat(ax, x, y, z, *, outside=None, xlog=False, ylog=False, cmap=LAM_CMAP, n
     return m
 
 
+def _value_ticks(ax, x=None, y=None, most=8):
+    """Ticks at the grid's own values (at most ``most`` of them) on a linear axis."""
+    for values, setter, scale in ((x, ax.set_xticks, ax.get_xscale()), (y, ax.set_yticks, ax.get_yscale())):
+        if values is not None and len(values) <= most and scale == "linear":
+            setter(np.asarray(values, float), [f"{v:.3g}" for v in values])
+            if setter == ax.set_xticks and len(values) > 4:
+                ax.tick_params(axis="x", labelsize=7)
+
+
 def _missing_note(n_missing, n_outside, n_total) -> str:
     """A suptitle suffix for partial stores and for grids that select part of their axes."""
     parts = []
@@ -421,6 +430,7 @@ def fig_best(ds, *, n_agents=None, argmax=True, **_):
         if argmax:
             _argmax_panel(fig, axes[1, k], ds, b, alg, out)
         axes[-1, k].set_xlabel(_r_label(ds))
+    _value_ticks(axes[0, 0], radius, sensing)  # the axes are shared
     for row in axes:
         row[0].set_ylabel(_l_label(ds))
     fig.colorbar(m, ax=axes[0, :].tolist(), label=LAM_LABEL, shrink=0.9)
@@ -487,6 +497,7 @@ def fig_tuning(ds, *, radius=None, n_agents=None, **_):
         axes[k].set_xlabel(xlabel)
         axes[k].set_title(label(alg), fontsize=10)
     axes[0].set_ylabel(_l_label(ds))
+    _value_ticks(axes[0], y=sensing)
     fig.colorbar(m, ax=axes.tolist(), label=LAM_LABEL, shrink=0.9)
     fig.suptitle(rf"How $c_r$ and $\ell_r$ affect $\lambda$ at $r = {radii[ri]:.4g}$ "
                  rf"(grid radius nearest {target:g}; N = {n}; mean over seeds)"
@@ -538,7 +549,7 @@ def fig_scaling(ds, *, radius=None, sensing=None, **_):
             axes[k].set_title(label(alg), fontsize=10)
     finally:
         ctx.__exit__(None, None, None)
-    axes[0].set_yticks(ns)
+    axes[0].set_yticks(ns, [str(v) for v in ns])
     axes[0].set_ylabel(r"number of agents $N$")
     fig.colorbar(m, ax=axes.tolist(), label=LAM_LABEL, shrink=0.9)
     r, l_r = ds["radius"].values[ri], ds["sensing"].values[li]
