@@ -97,6 +97,13 @@ def t_deadlock(n, _=None) -> str:
     return _rows(n, rows)
 
 
+def t_stall_c(n, _=None) -> str:
+    """CBC's stalled share against c_r (all r and l_r)."""
+    c = n["claims"]["cbc_deadlock"]
+    out = "| CBC c_r | " + " | ".join(f"{v:.2g}" for v in c["c_r"]) + " |\n|---|" + "---|" * len(c["c_r"]) + "\n"
+    return out + "| runs stalled | " + " | ".join(f"{x['value']:.2f}" for x in c["stalled_vs_c_r"]) + " |\n"
+
+
 def t_flock(n, _=None) -> str:
     c = n["claims"]["orca_flock"]
     return _rows(n, [("ORCA flock-like runs, all c_r", c["flock_vs_r"], 3),
@@ -187,7 +194,7 @@ def t_common(n, quick) -> str:
 
 
 TABLES = {"verdicts": t_verdicts, "best": t_best, "beat": t_beat, "falls": t_falls,
-          "deadlock": t_deadlock, "flock": t_flock, "scaling": t_scaling, "compare": t_compare,
+          "deadlock": t_deadlock, "stall_c": t_stall_c, "flock": t_flock, "scaling": t_scaling, "compare": t_compare,
           "common": t_common}
 
 

@@ -84,3 +84,31 @@ def test_analyse_partial_store(tmp_path):
     assert out["sensing"] == [1.0]  # l_r = 0 cells are left out
     done = {a: len(rows) for a, rows in out["best_lambda"]["cells"].items()}
     assert 0 < sum(done.values()) < 4 * 3
+
+
+def test_report_tables_fill_and_check(tmp_path, monkeypatch):
+    """results/analyze.py writes the numbers, fills a report's tables from them, and its check
+    notices a table edited by hand."""
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location("analyze", Path(__file__).resolve().parents[1] / "results" / "analyze.py")
+    analyze = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(analyze)
+    store = make_store(tmp_path / "s.zarr", n_agents=(5, 20, 40), radius=(0.0, 0.1, 0.2), sensing=(0.5, 1.0),
+                       C=3, seeds=4, lam=_known_lam)
+    monkeypatch.chdir(tmp_path)
+    assert analyze.main(["numbers", "s.zarr", "n.json"]) == 0
+    numbers = json.loads(Path("n.json").read_text())
+    assert numbers["claims"]["beat"]["verdict"] == "supported"
+    report = Path("R.md")
+    report.write_text("# r\n\n`python results/analyze.py table verdicts n.json`\n\ntext\n\n"
+                      "`python results/analyze.py table compare n.json n.json`\n\n| old | table |\n|---|---|\n\nend\n")
+    analyze.fill(report)
+    text = report.read_text()
+    assert "| ORCA and CBC beat Potential and Gyro | **supported** |" in text and "| old |" not in text
+    assert text.endswith("end\n") and "\n\ntext\n" in text
+    assert analyze.check(report) == 0
+    report.write_text(text.replace("**supported**", "**not resolved**", 1))
+    assert analyze.check(report) == 1

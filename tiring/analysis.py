@@ -303,6 +303,9 @@ def claim_cbc_deadlock(sl: Slice, w) -> dict:
     out.update(t)
     p, b = _by_r(speed / sl.v0, w)
     out["speed_over_v0_vs_r"] = [interval(p[r], b[:, r]) for r in range(len(p))]
+    by_c_p, by_c_b = _nanmean(stalled.mean(-1), (0, 1)), _nanmean(resampled_mean(stalled, w), (1, 2))  # [C]
+    out["c_r"] = [float(c) for c in sl.caut[a]]
+    out["stalled_vs_c_r"] = [interval(by_c_p[c], by_c_b[:, c]) for c in range(len(by_c_p))]
     dt = np.asarray(sl.ds["dt"].sel(algorithm="cbc").values, float)  # [R]
     agent_steps = sl.n * np.round(float(sl.ds["t_end"].sel(algorithm="cbc")) / dt)
     p, b = _by_r(brakes / agent_steps[:, None, None, None], w)
