@@ -42,7 +42,7 @@ import time
 import numpy as np
 
 from .errors import SimulationError
-from .params import Params, cbc_safety_bound
+from .params import Params, cbc_safety_bound, safety_distance
 
 # the in-kernel check's tolerance relative to a_max, by precision; a negative value sends every
 # QP to OSQP (tests use that to exercise the fallback path)
@@ -86,7 +86,7 @@ def constraints(pos, vel, mask, radius, caut, a_max):
     dp = pos[:, :, None, :] - pos[:, None, :, :]
     dv = vel[:, :, None, :] - vel[:, None, :, :]
     d = np.sqrt(np.sum(dp * dp, axis=-1))
-    d_s = (2.1 * np.asarray(radius, np.float64))[:, None, None]
+    d_s = safety_distance(np.asarray(radius, np.float64))[:, None, None]
     a = np.asarray(a_max, np.float64)[:, None, None]
     c = np.asarray(caut, np.float64)[:, None, None]
     brake = np.any(mask & (d <= d_s), axis=2)
@@ -292,11 +292,11 @@ class OSQPStage:
 def _make_kernels(mode: str, force: bool):
     import taichi as ti
 
-    from .kernels import step
+    from .kernels import neighbours, step
     from .kernels.common import clip, desired_inputs, vec2
     from .kernels.avoid import cbc
 
-    build_neighbours = step.neighbour_func(mode)
+    build_neighbours = neighbours.for_mode(mode)
     move = step.make_advance(mode)  # integrate, collisions, history, metrics, records
 
     @ti.kernel
@@ -394,7 +394,7 @@ def skip_thresholds(plist):
     D1 = D_s + S1^2 / (4 a_max) (see tiring/kernels/avoid/cbc.py)."""
     a = np.array([p.a_max for p in plist], dtype=np.float64)
     c = np.array([p.cautiousness for p in plist], dtype=np.float64)
-    d_s = 2.1 * np.array([p.radius for p in plist], dtype=np.float64)
+    d_s = safety_distance(np.array([p.radius for p in plist], dtype=np.float64))
     s1 = np.cbrt(4.571 * a * c)
     d1 = d_s + s1 * s1 / (4.0 * a)
     return d1 * d1, (s1 / 4.0) ** 2

@@ -1,8 +1,8 @@
 """Test helpers: run one neighbour search and one collision pass of the engine on given positions.
 
 ``check`` (and its parts ``neighbour_lists``, ``collision_pass``) runs the very Taichi functions a
-simulation uses (``tiring.kernels.neighbours.all_pairs`` and ``step.collisions_all_pairs``, or
-``tiring.kernels.spatial_hash``) on B swarms that share ``params`` and returns numpy arrays.
+simulation uses (``tiring.kernels.neighbours.for_mode`` and ``tiring.kernels.collisions.for_mode``:
+all pairs or the spatial hash) on B swarms that share ``params`` and returns numpy arrays.
 ``brute_force`` (and its parts ``brute_neighbours``, ``brute_collisions``) is the numpy reference
 (SPEC 2.1 and 2.5 written out directly over every pair).
 
@@ -34,22 +34,22 @@ def _prepare(params: Params, positions, K, precision, velocities=None):
 
 def _kernel(kind: str, mode: str):
     import taichi as ti
-    from .kernels import cache, step
+    from .kernels import cache, collisions, neighbours
 
     def build():
-        neighbours = step.neighbour_func(mode)
-        collisions = step.collision_func(mode)
+        build_neighbours = neighbours.for_mode(mode)
+        collide = collisions.for_mode(mode)
 
         if kind == "neighbours":
             @ti.kernel
             def run(sw: ti.template()):
                 for s in range(sw.S):
-                    neighbours(sw, s)
+                    build_neighbours(sw, s)
         else:
             @ti.kernel
             def run(sw: ti.template()):
                 for s in range(sw.S):
-                    collisions(sw, s, 0)
+                    collide(sw, s, 0)
 
         return run
 

@@ -14,6 +14,13 @@ from . import registry
 
 NEIGHBOUR_MODES = ("auto", "all_pairs", "hash")
 CBC_SOLVERS = ("kernel", "osqp")
+SAFETY_FACTOR = 2.1  # D_s / r
+
+
+def safety_distance(radius):
+    """D_s = 2.1 r, the distance ORCA and CBC keep between agent centres (a float or a numpy
+    array of radii; the kernels' ``tiring.kernels.common.safety_distance`` uses the same factor)."""
+    return SAFETY_FACTOR * radius
 
 
 def _finite(name: str, value, *, minimum=None, maximum=None, integer=False, strict_min=False):
@@ -104,8 +111,8 @@ class Params:
     # ---- derived quantities (SPEC section 1) ----
     @property
     def safety_distance(self) -> float:
-        """D_s = 2.1 r, the distance ORCA and CBC keep between agent centres."""
-        return 2.1 * self.radius
+        """D_s, the distance ORCA and CBC keep between agent centres (``safety_distance``)."""
+        return safety_distance(self.radius)
 
     @property
     def v_max(self) -> float:
@@ -152,6 +159,6 @@ class Params:
 def cbc_safety_bound(sensing: float, radius: float, cautiousness: float, a_max: float = 0.6,
                      v0: float = 0.12) -> bool:
     """The paper's CBC safety condition l_r >= D_s + (cbrt(4 c_r a_max) + 2 v_max)^2 / (4 a_max)."""
-    d_s = 2.1 * radius
+    d_s = safety_distance(radius)
     v_max = 2.0 * v0
     return sensing >= d_s + (math.pow(4.0 * cautiousness * a_max, 1.0 / 3.0) + 2.0 * v_max) ** 2 / (4.0 * a_max)

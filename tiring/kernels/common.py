@@ -1,6 +1,8 @@
-"""Small Taichi functions shared by every method: clip, the desired input, finiteness."""
+"""Small Taichi functions shared by every method: clip, the desired input, finiteness, D_s."""
 
 import taichi as ti
+
+from ..params import SAFETY_FACTOR
 
 vec2 = ti.math.vec2
 
@@ -13,6 +15,12 @@ def clip(x, a):
     if n2 > a * a:
         out = x * (a / ti.sqrt(n2))
     return out
+
+
+@ti.func
+def safety_distance(sw: ti.template(), s):
+    """D_s of swarm s (``tiring.params.safety_distance``): the distance ORCA and CBC keep."""
+    return SAFETY_FACTOR * sw.radius[s]
 
 
 @ti.func

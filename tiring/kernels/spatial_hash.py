@@ -1,4 +1,7 @@
-"""Spatial-hash neighbour sets (SPEC 2.1) and collision pass (SPEC 2.5): O(N) per swarm and step.
+"""The spatial hash: a grid per swarm, its cell walk, and neighbour sets (SPEC 2.1) through it.
+
+O(N) per swarm and step; ``tiring.kernels.collisions.hash_pass`` is the collision pass (SPEC 2.5)
+through the same grid.
 
 One thread per swarm, as everywhere in the engine. Per swarm and step the agents are binned into a
 uniform grid that follows the swarm:
@@ -18,22 +21,28 @@ uniform grid that follows the swarm:
   no per-cell capacity to overflow: a dense clump just makes its buckets long (the search degrades
   towards all-pairs, results stay exact).
 
-Neighbour sets: agents are visited in bucket order; agent i scans the 3x3 cells around its own
-(three row ranges), keeps j != i with |p_i - p_j|^2 <= l_r^2 (the very test of
+The cell walk (``walk_part``, ``in_walk``), written once for every scan: the full walk covers the
+3x3 cells around a cell (three row ranges), the half walk the own cell, the next one in its row and
+the three cells of the next row, so that walking it from every agent meets each pair of agents in
+neighbouring cells once.
+
+Neighbour sets: agents are visited in bucket order; agent i walks the 3x3 cells around its own,
+keeps j != i with |p_i - p_j|^2 <= l_r^2 (the very test of
 ``neighbours.all_pairs``, on a copy of the same positions) and insertion-sorts them into
 ``sw.nbr[s, i, :]`` ascending, so every method sees the same list as with all pairs, in the same
 order. The count beyond capacity K is recorded in ``sw.nbr_need[s]``; the engine grows K and redoes
 the batch (or stops with an error when the lists would pass TIRING_MAX_NEIGHBOUR_MB).
 
-Collisions: one pass in bucket order visits each pair of agents in neighbouring cells once (own
-cell and the next in the row, and the three cells of the next row), on the positions after the
-move. It tracks the minimum distance and collects the pairs closer than 2r (up to
+Collisions (``tiring.kernels.collisions``): one pass in bucket order along the half walk, on the
+positions after the move. It tracks the minimum distance and collects the pairs closer than 2r (up to
 ``grid_pairs_cap``). Those are sorted by (i, j) and handled as SPEC 2.5 says: a pair is skipped if
 either agent already respawned in this step, else both respawn. The positions of agents that have
 not respawned have not moved, so the pairs collected beforehand are exactly the ones all-pairs
 would meet. If more pairs collide than the buffer holds, an ordered scan through the grid (for i
 ascending, the first j > i with neither respawned and d^2 < 4 r^2) does the same. Respawns use
-``step.respawn_pair`` and ``step.lower_left`` unchanged, so r_safe covers all agents.
+the all-pairs pass's ``respawn_pair`` and ``lower_left``, so r_safe covers all agents. The pass also
+builds the next step's neighbour lists from the pairs it meets (``start_pair_lists``, ``add_pair``,
+``finish_pair_lists``).
 
 min_distance: all-pairs records, at every step, the closest pair after the move and before any
 respawn. The hash records the same minimum over the pairs it is guaranteed to see, those with
@@ -52,11 +61,11 @@ step's neighbour search then reuses its grid (the positions have not changed in 
 
 import taichi as ti
 
-from .common import vec2
-from .step import respawn_pair, lower_left
 
 MARGIN = 1.0 + 1.0 / 64.0
 MAX_CELLS = 30000  # cells per axis at most (keys cx + cy * gx stay below 2^31)
+FULL_WALK = 6  # parts of the walk over the 3x3 cells around a cell (``walk_part``)
+HALF_WALK = 4  # parts of the walk over the own cell, the next in its row and the next row
 
 
 @ti.func
@@ -153,6 +162,46 @@ def row_keys(cx, cy, dy, gx, gy):
 
 
 @ti.func
+def cell_xy(sw: ti.template(), s, key):
+    """The cell (cx, cy) of cell key ``key`` (key = cx + cy * gx)."""
+    gx = sw.grid_gx[s]
+    return ti.math.ivec2(key % gx, key // gx)
+
+
+@ti.func
+def walk_part(sw: ti.template(), s, key, cell, c, half: ti.template()):
+    """Part c of the cell walk around the cell ``cell`` = (cx, cy) with key ``key``: ivec4(lo, hi,
+    klo, khi), the index range [lo, hi) of the bucket-ordered arrays and the cell keys [klo, khi]
+    it covers (entries of other cells in the range fail ``in_walk``).
+
+    The full walk (half = False, parts 0 .. FULL_WALK - 1) covers the 3x3 cells: rows cy - 1, cy,
+    cy + 1, two parts per row (the second is the piece after the buckets wrap around T, usually
+    empty). The half walk (half = True, parts 0 .. HALF_WALK - 1) covers the own cell and the next
+    one in its row, then the three cells of the next row: with ``in_walk`` it meets every pair of
+    agents in neighbouring cells once."""
+    dy = c // 2 - 1
+    if ti.static(half):
+        dy = c // 2
+    keys = row_keys(cell[0], cell[1], dy, sw.grid_gx[s], sw.grid_gy[s])
+    if ti.static(half):
+        if c < 2:
+            keys[0] = key
+    rng = key_range(sw, s, keys[0], keys[1], c % 2)
+    return ti.math.ivec4(rng[0], rng[1], keys[0], keys[1])
+
+
+@ti.func
+def in_walk(part, key, a, kj, idx, half: ti.template()):
+    """Whether the bucket-ordered entry idx (cell key kj) is in the walk's ``part``: its cell is
+    one the part covers and, in the half walk from entry a (cell key ``key``), the pair (a, idx)
+    is not the one also met from idx's side."""
+    ok = kj >= part[2] and kj <= part[3]
+    if ti.static(half):
+        ok = ok and (kj != key or idx > a)
+    return ok
+
+
+@ti.func
 def insert_sorted(sw: ti.template(), s, i, count, j):
     """Insert j into the ascending list sw.nbr[s, i, :count] (count < K)."""
     m = count
@@ -184,23 +233,18 @@ def neighbours(sw: ti.template(), s):
         if sw.grid_tag[s] != k + 1:
             build_grid(sw, s)
         sw.grid_tag[s] = 0
-        gx = sw.grid_gx[s]
-        gy = sw.grid_gy[s]
         for a in range(N):
             i = sw.grid_sorted[s, a]
             p = sw.grid_pos[s, a]
             key = sw.grid_bucket[s, a]
-            cx = key % gx
-            cy = key // gx
+            cell = cell_xy(sw, s, key)
             count = 0
-            for c in range(6):
-                keys = row_keys(cx, cy, c // 2 - 1, gx, gy)
-                rng = key_range(sw, s, keys[0], keys[1], c % 2)
-                for idx in range(rng[0], rng[1]):
+            for c in range(FULL_WALK):
+                part = walk_part(sw, s, key, cell, c, False)
+                for idx in range(part[0], part[1]):
                     dp = p - sw.grid_pos[s, idx]
                     if dp.dot(dp) <= l_r2:
-                        kj = sw.grid_bucket[s, idx]
-                        if kj >= keys[0] and kj <= keys[1] and idx != a:
+                        if in_walk(part, key, a, sw.grid_bucket[s, idx], idx, False) and idx != a:
                             if count < K:
                                 insert_sorted(sw, s, i, count, sw.grid_sorted[s, idx])
                             count += 1
@@ -213,6 +257,18 @@ def neighbours(sw: ti.template(), s):
 
 
 @ti.func
+def start_pair_lists(sw: ti.template(), s, k):
+    """Whether the collision pass of step k builds the next step's neighbour lists (the search ran
+    in this step); if so, empties them. The pass then calls ``add_pair`` for every pair it meets
+    within l_r and ``finish_pair_lists`` at its end."""
+    lists = sw.sensing[s] > 0 and sw.grid_nbr_want[s] == k + 1
+    if lists:
+        for i in range(ti.static(sw.N)):
+            sw.nbr_count[s, i] = 0
+    return lists
+
+
+@ti.func
 def add_neighbour(sw: ti.template(), s, i, j):
     """Put j in agent i's ascending list; sw.nbr_count holds the raw count meanwhile."""
     c = sw.nbr_count[s, i]
@@ -222,147 +278,23 @@ def add_neighbour(sw: ti.template(), s, i, j):
 
 
 @ti.func
-def respawn_in_order(sw: ti.template(), s, k, n_pairs):
-    """SPEC 2.5 on the colliding pairs of the step: sort them by (i, j), then respawn each pair
-    whose agents have not respawned yet (the positions of those have not changed)."""
-    for a in range(1, n_pairs):  # insertion sort, lexicographic (i, j)
-        x = sw.grid_pairs[s, a]
-        m = a
-        while m > 0:
-            y = sw.grid_pairs[s, m - 1]
-            if y[0] < x[0] or (y[0] == x[0] and y[1] < x[1]):
-                break
-            sw.grid_pairs[s, m] = y
-            m -= 1
-        sw.grid_pairs[s, m] = x
-    r_safe = lower_left(sw, s)
-    for a in range(n_pairs):
-        ij = sw.grid_pairs[s, a]
-        if sw.respawned[s, ij[0]] == 0 and sw.respawned[s, ij[1]] == 0:
-            r_safe = respawn_pair(sw, s, ij[0], ij[1], k, r_safe)
+def add_pair(sw: ti.template(), s, i, j):
+    """i and j are within l_r of each other: each goes into the other's list."""
+    add_neighbour(sw, s, i, j)
+    add_neighbour(sw, s, j, i)
 
 
 @ti.func
-def respawn_scan(sw: ti.template(), s, k):
-    """SPEC 2.5 when the pair buffer overflowed: for i ascending, the first j > i (in index order)
-    with neither respawned and d^2 < 4 r^2, found through the grid."""
-    N = ti.static(sw.N)
-    limit2 = 4.0 * sw.radius[s] * sw.radius[s]
-    r_safe = lower_left(sw, s)
-    gx = sw.grid_gx[s]
-    gy = sw.grid_gy[s]
-    for i in range(N):
-        if sw.respawned[s, i] == 0:
-            p = sw.pos[s, i]
-            key = sw.grid_key[s, i]
-            cx = key % gx
-            cy = key // gx
-            jc = N
-            for c in range(6):
-                keys = row_keys(cx, cy, c // 2 - 1, gx, gy)
-                rng = key_range(sw, s, keys[0], keys[1], c % 2)
-                for idx in range(rng[0], rng[1]):
-                    j = sw.grid_sorted[s, idx]
-                    kj = sw.grid_bucket[s, idx]
-                    if j > i and j < jc and kj >= keys[0] and kj <= keys[1]:
-                        if sw.respawned[s, j] == 0:
-                            dp = p - sw.grid_pos[s, idx]
-                            if dp.dot(dp) < limit2:
-                                jc = j
-            if jc < N:
-                r_safe = respawn_pair(sw, s, i, jc, k, r_safe)
-
-
-@ti.func
-def collisions(sw: ti.template(), s, k):
-    """SPEC 2.5 through the grid, and the smallest distance over the pairs closer than
-    max(l_r, 2r) after the move and before any respawn (as ``step.collisions_all_pairs``, whose
-    scan sees every pair).
-
-    One pass over the agents in bucket order visits every pair of neighbouring cells once (the
-    agent's own cell and the next one in its row, and the three cells of the next row), keeps the
-    minimum and stores the pairs closer than 2r. Those are then handled in (i, j) order with the
-    skip rule; if there were more than the buffer holds, an ordered scan through the grid finds
-    them again (exact either way).
-
-    As in ``step.collisions_all_pairs`` the pass is skipped while it provably cannot change
-    anything (``scan_d`` = the closest pair at the last scan, or max(l_r, 2r) if none was closer,
-    less twice the farthest any agent moved since, still above both 2r and the smallest distance
-    seen); then the next neighbour search bins the agents itself."""
-    N = ti.static(sw.N)
-    CAP = ti.static(sw.grid_pairs_cap)
-    r = sw.radius[s]
-    bound = sw.scan_d[s] - 2.0 * sw.travel[s]
-    seen = ti.sqrt(sw.min_d2[s])
-    if r > 0 and bound <= ti.max(2.0 * r, seen) * (1.0 + 1e-6) + 1e-12:
-        build_grid(sw, s)
-        limit2 = 4.0 * r * r
-        base = base_cell(sw, s)
-        base2 = base * base
-        closest = base2  # the closest pair of the step if closer than max(l_r, 2r)
-        n_pairs = 0
-        gx = sw.grid_gx[s]
-        gy = sw.grid_gy[s]
-        # the neighbour lists of the next step come with the same pairs (if this step used them)
-        l_r = sw.sensing[s]
-        l_r2 = l_r * l_r
-        lists = l_r > 0 and sw.grid_nbr_want[s] == k + 1
-        for i in range(N):
-            sw.respawned[s, i] = 0
-        if lists:
-            for i in range(N):
-                sw.nbr_count[s, i] = 0
-        for a in range(N):
-            p = sw.grid_pos[s, a]
-            key = sw.grid_bucket[s, a]
-            cx = key % gx
-            cy = key // gx
-            for c in range(4):
-                # c = 0, 1: this row from the own cell on; c = 2, 3: the next row
-                keys = row_keys(cx, cy, c // 2, gx, gy)
-                if c < 2:
-                    keys[0] = key
-                rng = key_range(sw, s, keys[0], keys[1], c % 2)
-                for idx in range(rng[0], rng[1]):
-                    kj = sw.grid_bucket[s, idx]
-                    if kj >= keys[0] and kj <= keys[1] and (kj != key or idx > a):
-                        dp = p - sw.grid_pos[s, idx]
-                        d2 = dp.dot(dp)
-                        if lists and d2 <= l_r2:
-                            # d2 is the same number from either side: a - b = -(b - a) exactly
-                            i = sw.grid_sorted[s, a]
-                            j = sw.grid_sorted[s, idx]
-                            add_neighbour(sw, s, i, j)
-                            add_neighbour(sw, s, j, i)
-                        if d2 < base2:
-                            closest = ti.min(closest, d2)
-                            if d2 < limit2:
-                                if n_pairs < CAP:
-                                    i = sw.grid_sorted[s, a]
-                                    j = sw.grid_sorted[s, idx]
-                                    sw.grid_pairs[s, n_pairs] = ti.math.ivec2(ti.min(i, j),
-                                                                              ti.max(i, j))
-                                n_pairs += 1
-        if closest < base2:
-            sw.min_d2[s] = ti.min(sw.min_d2[s], closest)
-        # every pair is at least this far apart (pairs closer than max(l_r, 2r) were all seen)
-        sw.scan_d[s] = ti.sqrt(closest)
-        sw.travel[s] = 0.0
-        respawns = n_pairs > 0 and sw.collide[s] != 0
-        if lists:
-            need = 0
-            for i in range(N):
-                c = sw.nbr_count[s, i]
-                need = ti.max(need, c)
-                sw.nbr_count[s, i] = ti.min(c, ti.static(sw.K))
-            if not respawns:  # else the lists are stale and the next step builds them again
-                sw.nbr_need[s] = ti.max(sw.nbr_need[s], need)
-        sw.grid_nbr_tag[s] = k + 2 if lists and not respawns else 0
-        if respawns:
-            if n_pairs <= CAP:
-                respawn_in_order(sw, s, k, n_pairs)
-            else:
-                respawn_scan(sw, s, k)
-            sw.scan_d[s] = 0.0  # agents jumped: scan again next step
-        # without respawns the grid still bins the state the next step starts from
-        sw.grid_tag[s] = 0 if respawns else k + 2
+def finish_pair_lists(sw: ti.template(), s, k, lists, respawns):
+    """End of the collision pass of step k: cap the counts at K and, unless agents respawned (then
+    the lists are stale and the next step builds them again), count the need and mark the lists
+    valid for step k + 1."""
+    if lists:
+        need = 0
+        for i in range(ti.static(sw.N)):
+            c = sw.nbr_count[s, i]
+            need = ti.max(need, c)
+            sw.nbr_count[s, i] = ti.min(c, ti.static(sw.K))
+        if not respawns:
+            sw.nbr_need[s] = ti.max(sw.nbr_need[s], need)
+    sw.grid_nbr_tag[s] = k + 2 if lists and not respawns else 0

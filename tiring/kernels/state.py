@@ -17,6 +17,10 @@ Every array has the swarm dimension first. Shapes and units:
                    min_d2 ([S] float, squared length units)
   collision scan:  scan_d (closest pair at the last scan), travel (farthest move since) ([S] float)
   rec_pos, rec_vel: [S, R, N] vec2, recorded states of the current chunk (R = 1 when unused)
+  respawned:       [S, N] i32, 1 for the agents that respawned in the current collision pass
+Then the fields only one part of the engine uses, each group commented where it is made: ORCA's
+neighbour order and scratch lines, CBC's flags and thresholds, the spatial hash's grid and its
+collision pass's buffers.
 """
 
 import taichi as ti
@@ -51,22 +55,34 @@ class SwarmState:
             setattr(self, name, ti.field(ti.i32, shape=S))
         for name in ("sum_phi", "sum_tau", "sum_radius", "sum_speed"):
             setattr(self, name, ti.field(ti.f64, shape=S))
-        # ORCA (issue 4): LP3's projected lines [S, L] vec4 (scratch); each agent's neighbours in
-        # RVO2's order, ascending (squared distance, index): orca_order [S, N, K] i32 and
-        # orca_count [S, N] i32 persist between steps (the last order seeds the next sort; any
-        # start gives the same order); orca_dist2 [S, K] float and orca_mark [S, N] i32 (all 0
-        # between agents) are scratch
+        # ORCA's scratch and order (tiring/kernels/avoid/orca.py): LP3's projected lines [S, L]
+        # vec4; each agent's neighbours in RVO2's order, ascending (squared distance, index):
+        # orca_order [S, N, K] i32 and orca_count [S, N] i32 persist between steps (the last order
+        # seeds the next sort; any start gives the same order); orca_dist2 [S, K] float and
+        # orca_mark [S, N] i32 (all 0 between agents) are scratch
         self.proj_lines = ti.Vector.field(4, float, shape=(S, self.L))
         self.orca_order = ti.field(ti.i32, shape=(S, N, max(K, 1)))
         self.orca_count = ti.field(ti.i32, shape=(S, N))
         self.orca_dist2 = ti.field(float, shape=(S, max(K, 1)))
         self.orca_mark = ti.field(ti.i32, shape=(S, N))
-        # spatial hash (issue 3, tiring/kernels/spatial_hash.py): T buckets per swarm (a power of
-        # two >= 2N); grid_start [S, T+1] bucket b lists grid_sorted[s, grid_start[b]:grid_start[b+1]]
-        # (agent indices, ascending); grid_key [S, N] each agent's cell key cx + cy*gx (its bucket
-        # is key mod T), grid_bucket [S, N] the keys in bucket order; per swarm the grid's corner,
-        # 1/cell, size gx, gy, direct (1: no two cells share a bucket) and tag (k+1: the grid is
-        # valid for the state at the start of step k; 0: stale)
+        # CBC's in-kernel solver and its OSQP stage (tiring/kernels/avoid/cbc.py): cbc_flag [S, N]
+        # i32 each agent's outcome in the last step (0 QP solved in kernel, 1 left to the OSQP
+        # stage, 2 brake), cbc_hold [S] i32 (1: the swarm stopped before moving, waiting for the
+        # OSQP stage), cbc_tol [S] float the check tolerance relative to a_max (< 0 sends every QP
+        # to OSQP); the fast path: a neighbour with d^2 >= cbc_skip_d2[s] whose dp.dv >= 0 or
+        # (dp.dv)^2 <= cbc_skip_q2[s] d^2 provably cannot bind
+        self.cbc_flag = ti.field(ti.i32, shape=(S, N))
+        self.cbc_hold = ti.field(ti.i32, shape=S)
+        self.cbc_tol = ti.field(float, shape=S)
+        self.cbc_skip_d2 = ti.field(float, shape=S)
+        self.cbc_skip_q2 = ti.field(float, shape=S)
+        # the spatial hash's grid (tiring/kernels/spatial_hash.py): T buckets per swarm (a power
+        # of two >= 2N); bucket b lists grid_sorted[s, grid_start[s, b]:grid_start[s, b+1]] (agent
+        # indices, ascending; grid_start [S, T+1]); grid_key [S, N] each agent's cell key
+        # cx + cy*gx (its bucket is key mod T); in bucket order, grid_bucket [S, N] the keys and
+        # grid_pos [S, N] vec2 the positions as binned (after the move, before any respawn of the
+        # step); per swarm the grid's corner, 1/cell, size gx, gy, direct (1: no two cells share a
+        # bucket) and tag (k+1: the grid is valid for the state at the start of step k; 0: stale)
         T = hash_table_size if hash_table_size is not None else 1 << max(4, (2 * N - 1).bit_length())
         if T & (T - 1):
             raise ValueError(f"hash_table_size: must be a power of two, got {T}")
@@ -75,34 +91,20 @@ class SwarmState:
         self.grid_sorted = ti.field(ti.i32, shape=(S, N))
         self.grid_key = ti.field(ti.i32, shape=(S, N))
         self.grid_bucket = ti.field(ti.i32, shape=(S, N))
+        self.grid_pos = v2.field(shape=(S, N))
         self.grid_corner = v2.field(shape=S)
         self.grid_inv = ti.field(float, shape=S)
         for name in ("grid_gx", "grid_gy", "grid_direct", "grid_tag"):
             setattr(self, name, ti.field(ti.i32, shape=S))
-        # CBC (issue 5, tiring/kernels/avoid/cbc.py, tiring/cbc_osqp.py): cbc_flag [S, N] i32 each
-        # agent's outcome in the last step (0 QP solved in kernel, 1 left to the OSQP stage, 2 brake),
-        # cbc_hold [S] i32 (1: the swarm stopped before moving, waiting for the OSQP stage),
-        # cbc_tol [S] float the check tolerance relative to a_max (< 0 sends every QP to OSQP)
-        self.cbc_flag = ti.field(ti.i32, shape=(S, N))
-        self.cbc_hold = ti.field(ti.i32, shape=S)
-        self.cbc_tol = ti.field(float, shape=S)
-        # CBC fast path: a neighbour with d^2 >= cbc_skip_d2[s] whose dp.dv >= 0 or
-        # (dp.dv)^2 <= cbc_skip_q2[s] d^2 provably cannot bind (see avoid/cbc.py)
-        self.cbc_skip_d2 = ti.field(float, shape=S)
-        self.cbc_skip_q2 = ti.field(float, shape=S)
-        # spatial hash (issue 3): positions in bucket order, grid_pos[s, a] = pos[s, grid_sorted[s, a]]
-        # as binned (after the move, before any respawn of the step)
-        self.grid_pos = v2.field(shape=(S, N))
-        # and the colliding pairs (i, j) of the step, in the order found (at most grid_pairs_cap)
+        # the hash's collision pass (tiring/kernels/collisions.py): the colliding pairs (i, j) of
+        # the step in the order found (at most grid_pairs_cap), and the neighbour lists it builds
+        # for the next step: grid_nbr_want[s] = k+1 when the neighbour search ran in step k,
+        # grid_nbr_tag[s] = k+1 when sw.nbr holds the lists of the state at the start of step k
+        # (0: no)
         self.grid_pairs_cap = 64
         self.grid_pairs = ti.Vector.field(2, ti.i32, shape=(S, self.grid_pairs_cap))
-        # neighbour lists built by the collision pass for the next step: grid_nbr_want[s] = k+1 when
-        # the neighbour search ran in step k, grid_nbr_tag[s] = k+1 when sw.nbr holds the lists of
-        # the state at the start of step k (0: no)
         self.grid_nbr_want = ti.field(ti.i32, shape=S)
         self.grid_nbr_tag = ti.field(ti.i32, shape=S)
 
-    PER_SWARM_FLOAT = ("radius", "sensing", "caut", "dt", "alpha", "beta", "v0", "a_max")
-    PER_SWARM_INT = ("delay_steps", "n_steps", "win_first", "sample_every", "collide")
     COUNTERS = ("step", "collisions", "collisions_window", "brakes", "lp3", "fallbacks",
                 "n_samples")

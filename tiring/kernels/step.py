@@ -1,112 +1,15 @@
-"""One Euler step of every swarm (SPEC section 2), and the kernels built from it.
+"""One Euler step of every swarm (SPEC section 2), composed, and the kernels built from it.
 
-The step is split as in RVO2: first every agent's new input from the same state (neighbour sets,
-desired input, avoidance, clip), then every agent moves; then collisions, the delay buffer and the
+The step is split as in RVO2: first every agent's new input from the same state (neighbour sets
+from ``neighbours``, desired input, avoidance from the method's ``avoid`` module, clip), then every
+agent moves (``integrate``); then the collision pass (``collisions``), the delay buffer and the
 metrics. One thread advances one swarm through many steps inside a single kernel launch.
 """
 
 import taichi as ti
 
 from .common import vec2, clip, nonfinite, delay_slot, desired_inputs
-from . import neighbours as nb
-
-
-def neighbour_func(mode: str):
-    """The neighbour-set builder for ``mode`` ('all_pairs' or 'hash')."""
-    if mode == "hash":
-        from . import spatial_hash
-
-        return spatial_hash.neighbours
-    return nb.all_pairs
-
-
-def collision_func(mode: str):
-    if mode == "hash":
-        from . import spatial_hash
-
-        return spatial_hash.collisions
-    return collisions_all_pairs
-
-
-@ti.func
-def respawn_pair(sw: ti.template(), s, i, j, k, r_safe):
-    """C1: p_i = r_safe - 4(r, r), p_j = r_safe - 8(r, r), both at rest. Returns the new r_safe."""
-    r = sw.radius[s]
-    sw.pos[s, i] = r_safe - 4.0 * vec2(r, r)
-    sw.pos[s, j] = r_safe - 8.0 * vec2(r, r)
-    sw.vel[s, i] = vec2(0.0, 0.0)
-    sw.vel[s, j] = vec2(0.0, 0.0)
-    sw.respawned[s, i] = 1
-    sw.respawned[s, j] = 1
-    sw.collisions[s] += 1
-    if k + 1 >= sw.win_first[s]:
-        sw.collisions_window[s] += 1
-    # the new lower-left corner: both respawned agents lie below and left of every other agent
-    return r_safe - 8.0 * vec2(r, r)
-
-
-@ti.func
-def lower_left(sw: ti.template(), s):
-    N = ti.static(sw.N)
-    corner = sw.pos[s, 0]
-    for i in range(1, N):
-        corner = ti.min(corner, sw.pos[s, i])
-    return corner
-
-
-@ti.func
-def closest_pair_d2(sw: ti.template(), s):
-    """The smallest squared distance over all pairs of swarm s (before any respawn of the step)."""
-    N = ti.static(sw.N)
-    best = sw.min_d2[s] * 0.0 + (1e300 if ti.static(sw.is64) else 1e38)
-    for i in range(N):
-        p = sw.pos[s, i]
-        for j in range(i + 1, N):
-            dp = p - sw.pos[s, j]
-            best = ti.min(best, dp.dot(dp))
-    return best
-
-
-@ti.func
-def respawn_ordered(sw: ti.template(), s, k):
-    """SPEC 2.5: pairs closer than 2r in (i, j) order, i < j ascending, skipping a pair when either
-    agent already respawned in this step; r_safe covers every agent as it is now."""
-    N = ti.static(sw.N)
-    r = sw.radius[s]
-    limit2 = 4.0 * r * r
-    r_safe = lower_left(sw, s)
-    for i in range(N):
-        sw.respawned[s, i] = 0
-    for i in range(N):
-        for j in range(i + 1, N):
-            if sw.respawned[s, i] == 0 and sw.respawned[s, j] == 0:
-                dp = sw.pos[s, i] - sw.pos[s, j]
-                if dp.dot(dp) < limit2:
-                    r_safe = respawn_pair(sw, s, i, j, k, r_safe)
-
-
-@ti.func
-def collisions_all_pairs(sw: ti.template(), s, k):
-    """Collision pass over all pairs: a closest-pair scan (which also tracks the smallest distance
-    seen), and the exact ordered respawn pass only when some pair is closer than 2r.
-
-    The scan is skipped while it provably cannot change anything: no pair was closer than
-    ``scan_d`` at the last scan and, since then, agents moved at most ``travel`` each, so every pair
-    is at least scan_d - 2 travel apart; while that bound stays above both 2r and the smallest
-    distance seen, there is no collision and min_distance is unchanged (exact, not an estimate).
-    """
-    r = sw.radius[s]
-    if r > 0:
-        bound = sw.scan_d[s] - 2.0 * sw.travel[s]
-        seen = ti.sqrt(sw.min_d2[s])
-        if bound <= ti.max(2.0 * r, seen) * (1.0 + 1e-6) + 1e-12:
-            closest = closest_pair_d2(sw, s)
-            sw.min_d2[s] = ti.min(sw.min_d2[s], closest)
-            sw.scan_d[s] = ti.sqrt(closest)
-            sw.travel[s] = 0.0
-            if closest < 4.0 * r * r and sw.collide[s] != 0:
-                respawn_ordered(sw, s, k)
-                sw.scan_d[s] = 0.0  # agents jumped: scan again next step
+from . import collisions, neighbours
 
 
 @ti.func
@@ -180,7 +83,7 @@ def sample_metrics(sw: ti.template(), s, k):
 def make_advance(mode: str):
     """The second pass of a step, ``advance(sw, s, k, record_every, record_base)``: integrate the
     inputs in ``sw.u``, collisions, the delay buffer, metrics, records, and the step counter."""
-    collide = collision_func(mode)
+    collide = collisions.for_mode(mode)
 
     @ti.func
     def advance(sw: ti.template(), s, k, record_every, record_base):
@@ -208,7 +111,7 @@ def make_run_kernel(algorithm: str, mode: str):
     module = registry.get(algorithm).module()
     avoid = module.avoid
     needs_neighbours = module.NEEDS_NEIGHBOURS
-    build_neighbours = neighbour_func(mode)
+    build_neighbours = neighbours.for_mode(mode)
     advance = make_advance(mode)
 
     @ti.kernel
@@ -235,7 +138,7 @@ def make_control_kernel(algorithm: str, mode: str):
 
     module = registry.get(algorithm).module()
     avoid = module.avoid
-    build_neighbours = neighbour_func(mode)
+    build_neighbours = neighbours.for_mode(mode)
 
     @ti.kernel
     def control(sw: ti.template()):

@@ -46,7 +46,7 @@ for a checked solution and 2 for a brake. With `sw.cbc_tol[s] < 0` every QP is l
 """
 import taichi as ti
 
-from ..common import vec2, cross
+from ..common import vec2, cross, safety_distance
 from ..halfplane import box_lines, check_capacity, linear_program2
 
 NEEDS_NEIGHBOURS = True
@@ -156,7 +156,7 @@ def avoid(sw: ti.template(), s, i, u_star):
     check_capacity(sw.lines, K + 4)
     a = sw.a_max[s]
     tol = sw.cbc_tol[s] * a
-    d_s = 2.1 * sw.radius[s]
+    d_s = safety_distance(sw, s)
     inv_c = 1.0 / sw.caut[s]
     skip = 1.4142135623730951 * a  # bn >= skip: the half-plane contains the whole box
     p = sw.pos[s, i]

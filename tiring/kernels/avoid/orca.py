@@ -22,7 +22,7 @@ as the `potential` method does; RVO2 would return NaN.
 """
 import taichi as ti
 
-from ..common import vec2
+from ..common import vec2, safety_distance
 from ..halfplane import (det, check_capacity, store_line, linear_program2, linear_program3)
 
 NEEDS_NEIGHBOURS = True
@@ -141,7 +141,7 @@ def avoid(sw: ti.template(), s, i, u_star):
     velocity = sw.vel[s, i]
     pref_velocity = velocity + dt * u_star
     max_speed = sw.v0[s]
-    combined_radius = 2.1 * sw.radius[s]
+    combined_radius = safety_distance(sw, s)
     inv_time_horizon = 1.0 / sw.caut[s]
     inv_time_step = 1.0 / dt
     sort_neighbours(sw, s, i, count)

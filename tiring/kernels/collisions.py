@@ -1,0 +1,239 @@
+"""Collisions (SPEC 2.5): the respawn rule and the two collision passes that apply it.
+
+A pair closer than 2r collides. Pairs are handled in (i, j) order, i < j ascending; a pair is
+skipped when either agent already respawned in this step; otherwise both respawn at rest below
+and left of every agent (``respawn_pair``), and the corner r_safe moves with them.
+
+``all_pairs_pass`` scans every pair (the engine's choice for small N); ``hash_pass`` finds the
+same pairs through the spatial hash's grid (``tiring.kernels.spatial_hash``) and builds the next
+step's neighbour lists on the way. Both track the smallest distance between agents after the move and
+before any respawn (``sw.min_d2``; the hash sees only pairs closer than max(l_r, 2r), see
+spatial_hash's docstring), and both skip the scan while it provably cannot change anything
+(``scan_due``). ``for_mode`` picks one.
+"""
+
+import taichi as ti
+
+from .common import vec2
+from . import spatial_hash as grid
+
+
+def for_mode(mode: str):
+    """The collision pass ``collide(sw, s, k)`` for neighbour mode 'all_pairs' or 'hash'."""
+    return hash_pass if mode == "hash" else all_pairs_pass
+
+
+@ti.func
+def respawn_pair(sw: ti.template(), s, i, j, k, r_safe):
+    """C1: p_i = r_safe - 4(r, r), p_j = r_safe - 8(r, r), both at rest. Returns the new r_safe."""
+    r = sw.radius[s]
+    sw.pos[s, i] = r_safe - 4.0 * vec2(r, r)
+    sw.pos[s, j] = r_safe - 8.0 * vec2(r, r)
+    sw.vel[s, i] = vec2(0.0, 0.0)
+    sw.vel[s, j] = vec2(0.0, 0.0)
+    sw.respawned[s, i] = 1
+    sw.respawned[s, j] = 1
+    sw.collisions[s] += 1
+    if k + 1 >= sw.win_first[s]:
+        sw.collisions_window[s] += 1
+    # the new lower-left corner: both respawned agents lie below and left of every other agent
+    return r_safe - 8.0 * vec2(r, r)
+
+
+@ti.func
+def lower_left(sw: ti.template(), s):
+    """The componentwise minimum of swarm s's positions (the first r_safe of a step)."""
+    N = ti.static(sw.N)
+    corner = sw.pos[s, 0]
+    for i in range(1, N):
+        corner = ti.min(corner, sw.pos[s, i])
+    return corner
+
+
+@ti.func
+def clear_respawned(sw: ti.template(), s):
+    for i in range(ti.static(sw.N)):
+        sw.respawned[s, i] = 0
+
+
+@ti.func
+def scan_due(sw: ti.template(), s):
+    """Whether this step's collision scan can change anything.
+
+    No pair was closer than ``scan_d`` at the last scan and, since then, agents moved at most
+    ``travel`` each, so every pair is at least scan_d - 2 travel apart; while that bound stays
+    above both 2r and the smallest distance seen, there is no collision and min_distance is
+    unchanged (exact, not an estimate)."""
+    bound = sw.scan_d[s] - 2.0 * sw.travel[s]
+    seen = ti.sqrt(sw.min_d2[s])
+    return bound <= ti.max(2.0 * sw.radius[s], seen) * (1.0 + 1e-6) + 1e-12
+
+
+# ---- all pairs ----
+
+
+@ti.func
+def closest_pair_d2(sw: ti.template(), s):
+    """The smallest squared distance over all pairs of swarm s (before any respawn of the step)."""
+    N = ti.static(sw.N)
+    best = sw.min_d2[s] * 0.0 + (1e300 if ti.static(sw.is64) else 1e38)
+    for i in range(N):
+        p = sw.pos[s, i]
+        for j in range(i + 1, N):
+            dp = p - sw.pos[s, j]
+            best = ti.min(best, dp.dot(dp))
+    return best
+
+
+@ti.func
+def respawn_ordered(sw: ti.template(), s, k):
+    """The respawn rule over all pairs in (i, j) order; r_safe covers every agent as it is now."""
+    N = ti.static(sw.N)
+    r = sw.radius[s]
+    limit2 = 4.0 * r * r
+    r_safe = lower_left(sw, s)
+    clear_respawned(sw, s)
+    for i in range(N):
+        for j in range(i + 1, N):
+            if sw.respawned[s, i] == 0 and sw.respawned[s, j] == 0:
+                dp = sw.pos[s, i] - sw.pos[s, j]
+                if dp.dot(dp) < limit2:
+                    r_safe = respawn_pair(sw, s, i, j, k, r_safe)
+
+
+@ti.func
+def all_pairs_pass(sw: ti.template(), s, k):
+    """Collision pass over all pairs: a closest-pair scan (which also tracks the smallest distance
+    seen), and the ordered respawn pass only when some pair is closer than 2r."""
+    r = sw.radius[s]
+    if r > 0:
+        if scan_due(sw, s):
+            closest = closest_pair_d2(sw, s)
+            sw.min_d2[s] = ti.min(sw.min_d2[s], closest)
+            sw.scan_d[s] = ti.sqrt(closest)
+            sw.travel[s] = 0.0
+            if closest < 4.0 * r * r and sw.collide[s] != 0:
+                respawn_ordered(sw, s, k)
+                sw.scan_d[s] = 0.0  # agents jumped: scan again next step
+
+
+# ---- through the spatial hash ----
+
+
+@ti.func
+def scan_grid(sw: ti.template(), s, lists):
+    """One pass over the agents in bucket order along the half walk, which meets every pair of
+    agents in neighbouring cells once: keeps the minimum distance (into ``min_d2``, ``scan_d``),
+    stores the pairs closer than 2r in ``grid_pairs`` (up to ``grid_pairs_cap``) and, with
+    ``lists``, adds the pairs within l_r to the next step's neighbour lists. Returns the number
+    of colliding pairs met (it may pass the cap)."""
+    N = ti.static(sw.N)
+    CAP = ti.static(sw.grid_pairs_cap)
+    r = sw.radius[s]
+    limit2 = 4.0 * r * r
+    base = grid.base_cell(sw, s)
+    base2 = base * base
+    closest = base2  # the closest pair of the step if closer than max(l_r, 2r)
+    n_pairs = 0
+    l_r = sw.sensing[s]
+    l_r2 = l_r * l_r
+    for a in range(N):
+        p = sw.grid_pos[s, a]
+        key = sw.grid_bucket[s, a]
+        cell = grid.cell_xy(sw, s, key)
+        for c in range(grid.HALF_WALK):
+            part = grid.walk_part(sw, s, key, cell, c, True)
+            for idx in range(part[0], part[1]):
+                if grid.in_walk(part, key, a, sw.grid_bucket[s, idx], idx, True):
+                    dp = p - sw.grid_pos[s, idx]
+                    d2 = dp.dot(dp)
+                    if lists and d2 <= l_r2:
+                        # d2 is the same number from either side: a - b = -(b - a) exactly
+                        grid.add_pair(sw, s, sw.grid_sorted[s, a], sw.grid_sorted[s, idx])
+                    if d2 < base2:
+                        closest = ti.min(closest, d2)
+                        if d2 < limit2:
+                            if n_pairs < CAP:
+                                i = sw.grid_sorted[s, a]
+                                j = sw.grid_sorted[s, idx]
+                                sw.grid_pairs[s, n_pairs] = ti.math.ivec2(ti.min(i, j),
+                                                                          ti.max(i, j))
+                            n_pairs += 1
+    if closest < base2:
+        sw.min_d2[s] = ti.min(sw.min_d2[s], closest)
+    # every pair is at least this far apart (pairs closer than max(l_r, 2r) were all seen)
+    sw.scan_d[s] = ti.sqrt(closest)
+    sw.travel[s] = 0.0
+    return n_pairs
+
+
+@ti.func
+def respawn_in_order(sw: ti.template(), s, k, n_pairs):
+    """The respawn rule on the colliding pairs of the step: sort them by (i, j), then respawn each
+    pair whose agents have not respawned yet (the positions of those have not changed, so these
+    are exactly the pairs the all-pairs pass would meet)."""
+    for a in range(1, n_pairs):  # insertion sort, lexicographic (i, j)
+        x = sw.grid_pairs[s, a]
+        m = a
+        while m > 0:
+            y = sw.grid_pairs[s, m - 1]
+            if y[0] < x[0] or (y[0] == x[0] and y[1] < x[1]):
+                break
+            sw.grid_pairs[s, m] = y
+            m -= 1
+        sw.grid_pairs[s, m] = x
+    r_safe = lower_left(sw, s)
+    for a in range(n_pairs):
+        ij = sw.grid_pairs[s, a]
+        if sw.respawned[s, ij[0]] == 0 and sw.respawned[s, ij[1]] == 0:
+            r_safe = respawn_pair(sw, s, ij[0], ij[1], k, r_safe)
+
+
+@ti.func
+def respawn_scan(sw: ti.template(), s, k):
+    """The respawn rule when the pair buffer overflowed: for i ascending, the first j > i (in
+    index order) with neither respawned and d^2 < 4 r^2, found through the grid."""
+    N = ti.static(sw.N)
+    limit2 = 4.0 * sw.radius[s] * sw.radius[s]
+    r_safe = lower_left(sw, s)
+    for i in range(N):
+        if sw.respawned[s, i] == 0:
+            p = sw.pos[s, i]
+            key = sw.grid_key[s, i]
+            cell = grid.cell_xy(sw, s, key)
+            jc = N
+            for c in range(grid.FULL_WALK):
+                part = grid.walk_part(sw, s, key, cell, c, False)
+                for idx in range(part[0], part[1]):
+                    j = sw.grid_sorted[s, idx]
+                    if j > i and j < jc and grid.in_walk(part, key, -1, sw.grid_bucket[s, idx],
+                                                         idx, False):
+                        if sw.respawned[s, j] == 0:
+                            dp = p - sw.grid_pos[s, idx]
+                            if dp.dot(dp) < limit2:
+                                jc = j
+            if jc < N:
+                r_safe = respawn_pair(sw, s, i, jc, k, r_safe)
+
+
+@ti.func
+def hash_pass(sw: ti.template(), s, k):
+    """Collision pass through the grid (``scan_grid``), then the respawn rule on the pairs it
+    found, in (i, j) order; if there were more than the buffer holds, an ordered scan through the
+    grid finds them again (exact either way). When the scan is not due the next neighbour search
+    bins the agents itself; without respawns the grid still bins the state the next step starts
+    from (``grid_tag``)."""
+    if sw.radius[s] > 0 and scan_due(sw, s):
+        grid.build_grid(sw, s)
+        clear_respawned(sw, s)
+        lists = grid.start_pair_lists(sw, s, k)
+        n_pairs = scan_grid(sw, s, lists)
+        respawns = n_pairs > 0 and sw.collide[s] != 0
+        grid.finish_pair_lists(sw, s, k, lists, respawns)
+        if respawns:
+            if n_pairs <= ti.static(sw.grid_pairs_cap):
+                respawn_in_order(sw, s, k, n_pairs)
+            else:
+                respawn_scan(sw, s, k)
+            sw.scan_d[s] = 0.0  # agents jumped: scan again next step
+        sw.grid_tag[s] = 0 if respawns else k + 2
