@@ -135,11 +135,12 @@ def run(
 
 
 @app.command()
-def status(store: str):
-    """Completion per algorithm of a sweep store and its measured rate."""
+def status(store: str,
+           verify: Annotated[bool, typer.Option("--verify/--no-verify", help="read every chunk back and name the damaged cells (about 1 s per 30 000 chunks)")] = True):
+    """Completion per algorithm of a sweep store, its measured rate and any damaged cells."""
     from . import sweep
 
-    print(sweep.status_text(store))
+    print(sweep.status_text(store, verify=verify))
 
 
 @app.command()

@@ -7,3 +7,8 @@ class ConfigError(ValueError):
 
 class SimulationError(RuntimeError):
     """A failure while running (a non-finite state, a buffer that cannot grow, ...)."""
+
+
+class DamagedStoreError(ConfigError):
+    """A store whose chunks fail their checksum (or cannot be decoded). The message names the
+    array and the cell; rerunning the sweep recomputes what was lost."""

@@ -81,6 +81,12 @@ def _writable_parent(path: str) -> None:
         raise ConfigError(f"out: cannot create {path!r}: {probe!r} is not a folder")
     if not os.access(probe, os.W_OK | os.X_OK):
         raise ConfigError(f"out: cannot create {path!r}: {probe!r} is not writable")
+    trial = os.path.join(probe, f".tiring-probe-{uuid.uuid4().hex[:8]}")
+    try:  # permissions alone do not tell (/proc, read-only mounts, quotas)
+        os.mkdir(trial)
+        os.rmdir(trial)
+    except OSError as e:
+        raise ConfigError(f"out: cannot create {path!r} in {probe!r}: {e.strerror or e}") from None
 
 
 def choose_action(path, grid, *, overwrite: bool = False, arch: str | None = None,
@@ -173,141 +179,197 @@ def chunk_codecs() -> list:
     return [ZstdCodec(level=0), Crc32cCodec()]
 
 
+def _attributes(grid, arch: str, precision: str, kind: str) -> dict:
+    """The group attributes of a new store (docs/STORE_LAYOUT.md)."""
+    from . import __version__
+    from . import registry
+
+    steps = grid.time_steps()
+    return {
+        "tiring_store": STORE_FORMAT,
+        "tiring_kind": kind,
+        "grid": grid.spec(),
+        "grid_name": grid.name,
+        "grid_source": grid.source,
+        "fingerprint": grid.fingerprint(),
+        "tiring_version": __version__,
+        "precision": precision,
+        "arch": arch,
+        "backend": None,
+        "dt": {a: steps[a]["dt"] for a in grid.algorithms},
+        "delay_steps": {a: steps[a]["delay_steps"] for a in grid.algorithms},
+        "effective_delay": {a: steps[a]["effective_delay"] for a in grid.algorithms},
+        "params": {a: grid.resolved_params(a) for a in grid.algorithms},
+        "cautiousness_scale": {a: registry.get(a).caut_scale for a in grid.algorithms},
+        "cautiousness_meaning": {a: registry.get(a).caut_meaning for a in grid.algorithms},
+        "simulations": grid.total_simulations,
+        "created": _now(),
+        "sessions": [],
+    }
+
+
+def coordinates(grid) -> dict:
+    """{name: (values, dims, attrs, fill)} of every coordinate array: pure functions of the grid
+    (so a damaged one can be rewritten)."""
+    steps = grid.time_steps()
+    algs = grid.algorithms
+
+    def per_alg(key, dtype=np.float64):
+        return np.array([steps[a][key] for a in algs], dtype=dtype)
+
+    return {
+        "algorithm": (np.array(algs, dtype=str), ["algorithm"],
+                      {"long_name": "collision-avoidance method F"}, None),
+        "n_agents": (grid.n_agents.astype(np.int64), ["n_agents"],
+                     {"long_name": "agents per swarm N", "units": "1"}, None),
+        "radius": (grid.radius, ["radius"], {"long_name": "agent radius r", "units": "length"}, None),
+        "sensing": (grid.sensing, ["sensing"],
+                    {"long_name": "sensing (neighbour) radius l_r", "units": "length"}, None),
+        "caut_index": (np.arange(grid.n_caut, dtype=np.int64), ["caut_index"],
+                       {"long_name": "index of the cautiousness value within its algorithm's range",
+                        "units": "1"}, None),
+        "seed": (grid.seeds.astype(np.int64), ["seed"],
+                 {"long_name": "random seed of the initial headings", "units": "1"}, None),
+        "cautiousness": (grid.cautiousness, ["algorithm", "caut_index"],
+                         {"long_name": "cautiousness c_r (meaning and units per algorithm; NaN for none)",
+                          "units": "per algorithm (orca: s; others: 1)"}, np.nan),
+        "dt": (per_alg("dt"), ["algorithm", "radius"], {"long_name": "Euler step dt", "units": "s"},
+               np.nan),
+        "delay_steps": (per_alg("delay_steps", np.int64), ["algorithm", "radius"],
+                        {"long_name": "communication delay in steps D", "units": "1"}, None),
+        "effective_delay": (per_alg("effective_delay"), ["algorithm", "radius"],
+                            {"long_name": "effective delay D*dt", "units": "s"}, np.nan),
+        "t_end": (per_alg("t_end"), ["algorithm"], {"long_name": "simulated time t_end", "units": "s"},
+                  np.nan),
+        "window": (per_alg("window"), ["algorithm"], {"long_name": "metric window T", "units": "s"},
+                   np.nan),
+    }
+
+
+# the per-cell arrays [algorithm, n_agents, radius, sensing]: dtype, fill, attributes
+CELL_ARRAYS = {
+    "selected": ("bool", False, {"long_name": "cell is part of the grid ([[select]])"}),
+    "done": ("bool", False, {"long_name": "cell finished (all its cautiousness values and seeds)"}),
+    "task_seconds": ("float64", np.nan, {
+        "long_name": "engine wall time spent on the cell (its share of its task)", "units": "s"}),
+    "finished_at": ("float64", np.nan, {
+        "long_name": "when the cell was marked done (Unix time)",
+        "units": "seconds since 1970-01-01 00:00:00 UTC"}),
+}
+
+
+def _create_arrays(g, grid, metrics: dict, cell_arrays: dict) -> None:
+    """Every array of a new store in the (empty) group ``g``: the coordinates, ``metrics``
+    {name: (units, long_name)} per simulation, and ``cell_arrays`` {name: (dtype, fill, attrs)}
+    per cell after the standard ones."""
+    A, M, R, L, C, Z = grid.shape
+    codecs = chunk_codecs()
+    for name, (data, dims, attrs, fill) in coordinates(grid).items():
+        data = np.asarray(data)
+        g.create_array(name, shape=data.shape, dtype=data.dtype if data.dtype.kind != "U" else str,
+                       dimension_names=list(dims), attributes=attrs, compressors=codecs,
+                       fill_value=fill)[...] = data
+    for name, (units, long_name) in metrics.items():
+        g.create_array(name, shape=(A, M, R, L, C, Z), chunks=(1, 1, 1, 1, C, Z),
+                       dtype="float64", fill_value=np.nan, dimension_names=list(DIMS), compressors=codecs,
+                       attributes={"units": units, "long_name": long_name,
+                                   "coordinates": COORDS_OF_METRICS})
+    for name, (dtype, fill, attrs) in {**CELL_ARRAYS, **cell_arrays}.items():
+        g.create_array(name, shape=(A, M, R, L), chunks=(1, M, R, L), dtype=dtype, fill_value=fill,
+                       dimension_names=list(CELL_DIMS), compressors=codecs, attributes=attrs)
+    g["selected"][...] = grid.selected
+
+
 def create(path, grid, *, arch: str, precision: str, replace: bool = False, kind: str = KIND,
            metrics: dict | None = None, cell_arrays: dict | None = None,
-           attributes: dict | None = None) -> None:
+           attributes: dict | None = None) -> str:
     """Make the store for ``grid`` at ``path``: built beside it, then renamed into place.
 
     A store of another ``kind`` (the tuner's) names its own per-simulation arrays
     [algorithm, n_agents, radius, sensing, caut_index, seed] in ``metrics`` {name: (units,
     long_name)} (default: the sweep's metrics), adds per-cell arrays in ``cell_arrays`` {name:
     (dtype, fill, attrs)} and group attributes in ``attributes``.
+
+    Returns "created", or "exists" when another process created the same grid's store at
+    ``path`` meanwhile (then this one simply resumes it). Raises ConfigError when the path cannot
+    be created or another grid's store appeared there.
     """
+    import warnings
+
     import zarr
-    from . import __version__
-    from . import registry
 
     path = os.path.abspath(os.fspath(path))
     parent = os.path.dirname(path)
-    os.makedirs(parent, exist_ok=True)
     tmp = os.path.join(parent, f".{os.path.basename(path)}.creating-{uuid.uuid4().hex[:8]}")
     try:
-        A, M, R, L, C, Z = grid.shape
-        steps = grid.time_steps()
-        attrs = {
-            "tiring_store": STORE_FORMAT,
-            "tiring_kind": kind,
-            "grid": grid.spec(),
-            "grid_name": grid.name,
-            "grid_source": grid.source,
-            "fingerprint": grid.fingerprint(),
-            "tiring_version": __version__,
-            "precision": precision,
-            "arch": arch,
-            "backend": None,
-            "dt": {a: steps[a]["dt"] for a in grid.algorithms},
-            "delay_steps": {a: steps[a]["delay_steps"] for a in grid.algorithms},
-            "effective_delay": {a: steps[a]["effective_delay"] for a in grid.algorithms},
-            "params": {a: grid.resolved_params(a) for a in grid.algorithms},
-            "cautiousness_scale": {a: registry.get(a).caut_scale for a in grid.algorithms},
-            "cautiousness_meaning": {a: registry.get(a).caut_meaning for a in grid.algorithms},
-            "simulations": grid.total_simulations,
-            "created": _now(),
-            "sessions": [],
-            **(attributes or {}),
-        }
-        g = zarr.open_group(tmp, mode="w-", zarr_format=3, attributes=attrs)
-        codecs = chunk_codecs()
-
-        def arr(name, data, dims, attrs, fill=None):
-            data = np.asarray(data)
-            a = g.create_array(name, shape=data.shape, dtype=data.dtype if data.dtype.kind != "U" else str,
-                               dimension_names=list(dims), attributes=attrs, compressors=codecs,
-                               fill_value=fill)
-            a[...] = data
-            return a
-
-        arr("algorithm", np.array(grid.algorithms, dtype=str), ["algorithm"],
-            {"long_name": "collision-avoidance method F"})
-        arr("n_agents", grid.n_agents.astype(np.int64), ["n_agents"],
-            {"long_name": "agents per swarm N", "units": "1"})
-        arr("radius", grid.radius, ["radius"], {"long_name": "agent radius r", "units": "length"})
-        arr("sensing", grid.sensing, ["sensing"],
-            {"long_name": "sensing (neighbour) radius l_r", "units": "length"})
-        arr("caut_index", np.arange(C, dtype=np.int64), ["caut_index"],
-            {"long_name": "index of the cautiousness value within its algorithm's range", "units": "1"})
-        arr("seed", grid.seeds.astype(np.int64), ["seed"],
-            {"long_name": "random seed of the initial headings", "units": "1"})
-        arr("cautiousness", grid.cautiousness, ["algorithm", "caut_index"],
-            {"long_name": "cautiousness c_r (meaning and units per algorithm; NaN for none)",
-             "units": "per algorithm (orca: s; others: 1)"}, fill=np.nan)
-        dt = np.array([steps[a]["dt"] for a in grid.algorithms])
-        arr("dt", dt, ["algorithm", "radius"], {"long_name": "Euler step dt", "units": "s"}, fill=np.nan)
-        arr("delay_steps", np.array([steps[a]["delay_steps"] for a in grid.algorithms], dtype=np.int64),
-            ["algorithm", "radius"], {"long_name": "communication delay in steps D", "units": "1"})
-        arr("effective_delay", np.array([steps[a]["effective_delay"] for a in grid.algorithms]),
-            ["algorithm", "radius"], {"long_name": "effective delay D*dt", "units": "s"}, fill=np.nan)
-        arr("t_end", np.array([steps[a]["t_end"] for a in grid.algorithms], dtype=np.float64),
-            ["algorithm"], {"long_name": "simulated time t_end", "units": "s"}, fill=np.nan)
-        arr("window", np.array([steps[a]["window"] for a in grid.algorithms], dtype=np.float64),
-            ["algorithm"], {"long_name": "metric window T", "units": "s"}, fill=np.nan)
-
-        per_sim = metrics if metrics is not None else {m: METRIC_INFO[m] for m in METRICS}
-        for name, (units, long_name) in per_sim.items():
-            g.create_array(name, shape=(A, M, R, L, C, Z), chunks=(1, 1, 1, 1, C, Z),
-                           dtype="float64", fill_value=np.nan, dimension_names=list(DIMS), compressors=codecs,
-                           attributes={"units": units, "long_name": long_name,
-                                       "coordinates": COORDS_OF_METRICS})
-        cell_chunks = (1, M, R, L)
-        g.create_array("selected", shape=(A, M, R, L), chunks=cell_chunks, dtype="bool",
-                       fill_value=False, dimension_names=list(CELL_DIMS), compressors=codecs,
-                       attributes={"long_name": "cell is part of the grid ([[select]])"})[...] = grid.selected
-        g.create_array("done", shape=(A, M, R, L), chunks=cell_chunks, dtype="bool",
-                       fill_value=False, dimension_names=list(CELL_DIMS), compressors=codecs,
-                       attributes={"long_name": "cell finished (all its cautiousness values and seeds)"})
-        g.create_array("task_seconds", shape=(A, M, R, L), chunks=cell_chunks, dtype="float64",
-                       fill_value=np.nan, dimension_names=list(CELL_DIMS), compressors=codecs,
-                       attributes={"long_name": "engine wall time spent on the cell (its share of its task)",
-                                   "units": "s"})
-        g.create_array("finished_at", shape=(A, M, R, L), chunks=cell_chunks, dtype="float64",
-                       fill_value=np.nan, dimension_names=list(CELL_DIMS), compressors=codecs,
-                       attributes={"long_name": "when the cell was marked done (Unix time)",
-                                   "units": "seconds since 1970-01-01 00:00:00 UTC"})
-        for name, (dtype, fill, a) in (cell_arrays or {}).items():
-            g.create_array(name, shape=(A, M, R, L), chunks=cell_chunks, dtype=dtype, fill_value=fill,
-                           dimension_names=list(CELL_DIMS), compressors=codecs, attributes=a)
-        import warnings
-
+        try:
+            os.makedirs(parent, exist_ok=True)
+            g = zarr.open_group(tmp, mode="w-", zarr_format=3,
+                                attributes={**_attributes(grid, arch, precision, kind),
+                                            **(attributes or {})})
+        except OSError as e:
+            raise ConfigError(f"out: cannot create {path!r}: {e.strerror or e}") from None
+        _create_arrays(g, grid, metrics if metrics is not None else {m: METRIC_INFO[m] for m in METRICS},
+                       cell_arrays or {})
         with warnings.catch_warnings():  # "not part of the v3 specification": we know
             warnings.simplefilter("ignore")
             zarr.consolidate_metadata(tmp)  # array metadata never changes after this
-        if replace and os.path.lexists(path):
-            trash = os.path.join(parent, f".{os.path.basename(path)}.old-{uuid.uuid4().hex[:8]}")
-            os.rename(path, trash)
-            os.rename(tmp, path)
-            shutil.rmtree(trash, ignore_errors=True)
-        else:
-            os.replace(tmp, path)  # onto a missing path or an empty folder
+        return _move_into_place(tmp, path, grid, replace, kind)
     finally:
         if os.path.lexists(tmp):
             shutil.rmtree(tmp, ignore_errors=True)
 
 
+def _move_into_place(tmp: str, path: str, grid, replace: bool, kind: str) -> str:
+    parent, base = os.path.dirname(path), os.path.basename(path)
+    if replace and os.path.lexists(path):
+        trash = os.path.join(parent, f".{base}.old-{uuid.uuid4().hex[:8]}")
+        os.rename(path, trash)
+        os.rename(tmp, path)
+        shutil.rmtree(trash, ignore_errors=True)
+        return "created"
+    try:
+        os.replace(tmp, path)  # onto a missing path or an empty folder
+        return "created"
+    except OSError:
+        # another writer renamed its store into place first (two runs started together)
+        if path_kind(path, kind) == "sweep" and (read_attrs(path) or {}).get("fingerprint") == grid.fingerprint():
+            return "exists"
+        raise ConfigError(f"out: {path!r} appeared while this store was being made, and it is "
+                          f"not this grid's store; refusing to touch it") from None
+
+
 # ---------------------------------------------------------------- the driver's writes
 
 class Store:
-    """An open sweep store for the driver: reads ``done``, writes results and marks cells done."""
+    """An open sweep store for a writer: reads ``done``, writes results and marks cells done.
+
+    Several writers may share one store (``tiring.claims``): each writes only the metric chunks of
+    the tasks it claimed, and the updates that touch chunks or attributes shared by all writers
+    (``done`` and the timings of an algorithm are one chunk each; the group attributes) are
+    read-modify-writes under the store's lock.
+    """
 
     def __init__(self, path):
         import zarr
 
+        from .claims import StoreLock
+
         self.path = os.fspath(path)
         self.group = zarr.open_group(self.path, mode="r+")
         self._arrays = {name: self.group[name] for name in METRICS}
+        self.lock = StoreLock(self.path)
 
     @property
     def attrs(self) -> dict:
-        return dict(self.group.attrs)
+        return dict(self._fresh().attrs)
+
+    def _fresh(self):
+        """The group with its attributes as they are on disk now (another writer may have
+        changed them since this one opened it)."""
+        import zarr
+
+        return zarr.open_group(self.path, mode="r+")
 
     def done(self) -> np.ndarray:
         return np.asarray(self.group["done"][...], dtype=bool)
@@ -329,35 +391,35 @@ class Store:
 
     def mark_done(self, a: int, m: int, cells, seconds, finished_at: float) -> None:
         """Mark cells done (after their results are written), with their share of wall time."""
-        done = self.group["done"]
-        secs = self.group["task_seconds"]
-        fin = self.group["finished_at"]
         rs = np.array([c[0] for c in cells])
         ls = np.array([c[1] for c in cells])
-        # timings first: a cell is done only once everything about it is in the store
-        blk = np.asarray(secs[a, m])
-        blk[rs, ls] = seconds
-        secs[a, m] = blk
-        blk = np.asarray(fin[a, m])
-        blk[rs, ls] = finished_at
-        fin[a, m] = blk
-        blk = np.asarray(done[a, m], dtype=bool)
-        blk[rs, ls] = True
-        done[a, m] = blk
+        with self.lock:
+            # timings first: a cell is done only once everything about it is in the store
+            for name, value in (("task_seconds", seconds), ("finished_at", finished_at),
+                                ("done", True)):
+                arr = self.group[name]
+                blk = np.asarray(arr[a, m])
+                blk[rs, ls] = value
+                arr[a, m] = blk
 
     def update_attrs(self, **kw) -> None:
-        self.group.attrs.update(kw)
+        with self.lock:
+            self._fresh().attrs.update(kw)
 
     def add_session(self, info: dict) -> None:
-        sessions = list(self.group.attrs.get("sessions", []))
-        sessions.append(info)
-        self.group.attrs["sessions"] = sessions
+        """Append this writer's session record (``info`` has a unique "id")."""
+        with self.lock:
+            g = self._fresh()
+            g.attrs["sessions"] = list(g.attrs.get("sessions", [])) + [info]
 
-    def update_session(self, **kw) -> None:
-        sessions = list(self.group.attrs.get("sessions", []))
-        if sessions:
-            sessions[-1] = {**sessions[-1], **kw}
-            self.group.attrs["sessions"] = sessions
+    def update_session(self, session_id: str, **kw) -> None:
+        with self.lock:
+            g = self._fresh()
+            sessions = list(g.attrs.get("sessions", []))
+            for k, s in enumerate(sessions):
+                if s.get("id") == session_id:
+                    sessions[k] = {**s, **kw}
+            g.attrs["sessions"] = sessions
 
 
 # ---------------------------------------------------------------- readers
@@ -378,18 +440,63 @@ def open_results(path):
 
     Dimensions algorithm, n_agents, radius, sensing, caut_index, seed; the 2-D coordinate
     ``cautiousness`` [algorithm, caut_index]; every metric NaN where not yet computed; ``done``
-    [algorithm, n_agents, radius, sensing] marks finished cells.
+    [algorithm, n_agents, radius, sensing] marks finished cells. Reading a damaged chunk (at open
+    for a coordinate, on load for a variable) raises ``DamagedStoreError`` naming the array and
+    the cell.
     """
     import warnings
 
     import xarray as xr
+    import zarr
+
+    from . import integrity
 
     check_store(path)
+    group = zarr.open_group(os.fspath(path), mode="r")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", category=RuntimeWarning)
-        ds = xr.open_zarr(os.fspath(path), chunks=None)
+        try:
+            ds = xr.open_zarr(os.fspath(path), chunks=None)
+        except Exception as e:  # noqa: BLE001 - which array is unreadable? (opening reads the
+            # coordinates and the first and last finished_at, to decode its times)
+            for name in integrity.COORDINATE_NAMES + integrity.CELL_ARRAY_NAMES:
+                if name in group and not integrity._reads(group[name]):
+                    integrity.raise_damaged(path, group, name, e)
+            raise
+    for name in ds.data_vars:
+        _guard(ds[name].variable, lambda e, name=name: integrity.raise_damaged(path, group, name, e))
     if "algorithm" in ds.coords:
         names = [str(a) for a in ds["algorithm"].values]
         ds = ds.assign_coords(algorithm=np.array(names, dtype=f"<U{max(map(len, names))}"))
         ds["algorithm"].attrs["long_name"] = "collision-avoidance method F"
     return ds
+
+
+def _guard(variable, on_error) -> None:
+    """Make reading ``variable``'s zarr array call ``on_error(exception)`` when it fails: the
+    innermost backend array of xarray's lazy wrappers is wrapped in one that catches."""
+    from xarray.backends import BackendArray
+    from xarray.backends.zarr import ZarrArrayWrapper
+
+    class Guarded(BackendArray):
+        def __init__(self, inner):
+            self.inner, self.shape, self.dtype = inner, inner.shape, inner.dtype
+
+        def __getitem__(self, key):
+            try:
+                return self.inner[key]
+            except ConfigError:
+                raise
+            except Exception as e:  # noqa: BLE001 - a checksum or decoding failure
+                on_error(e)
+                raise
+
+    holder = variable._data
+    for _ in range(16):  # MemoryCachedArray -> CopyOnWriteArray -> (decoders) -> Lazily... -> Zarr
+        inner = getattr(holder, "array", None)
+        if inner is None:
+            return
+        if isinstance(inner, ZarrArrayWrapper):
+            holder.array = Guarded(inner)
+            return
+        holder = inner

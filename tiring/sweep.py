@@ -27,6 +27,7 @@ import signal
 import socket
 import sys
 import time
+import uuid
 
 import numpy as np
 
@@ -180,8 +181,9 @@ def run_grid(grid_or_path, out, *, workers: int | None = None, scheduler: str | 
             cluster.close()
 
 
-def _pending(g, st):
-    done = st.done()
+def _pending(g, st, done=None):
+    """The tasks with cells not yet done, each restricted to those cells."""
+    done = st.done() if done is None else done
     pending = []
     for task in g.tasks():
         cells = [(r, l) for r, l in task.cells if not done[task.a, task.m, r, l]]
@@ -191,93 +193,190 @@ def _pending(g, st):
     return pending
 
 
-def _drive(g, st, client, arch, precision, progress, executor):
-    tasks = _pending(g, st)
-    total = g.total_simulations
-    remaining = sum(t.simulations for t in tasks)
-    started = time.time()
-    st.add_session({"started": started, "executor": executor, "host": socket.gethostname(),
-                    "pid": os.getpid(), "tasks": len(tasks), "simulations": remaining})
-    crash = _crash_hook()
-    written = 0
-    failures = []
-    summary = {"store": st.path, "grid": g.name, "fingerprint": g.fingerprint(),
-               "tasks_run": 0, "simulations_run": 0, "tasks_failed": 0}
-    backend_known = st.attrs.get("backend") is not None
+def _done_simulations(g, done) -> int:
+    counts = (done & g.selected).sum(axis=(1, 2, 3))
+    return int(sum(int(counts[a]) * g.cell_simulations(a) for a in range(len(g.algorithms))))
 
-    def label(t):
-        return f"{g.name}: {t.algorithm} N={int(g.n_agents[t.m])}"
 
-    def finish(t, res):
-        nonlocal written, backend_known
+class _Writer:
+    """This process's share of filling a store: claims tasks, writes their results, marks them
+    done, releases them, and counts what it did."""
+
+    def __init__(self, g, st, claims, bar):
+        self.g, self.st, self.claims, self.bar = g, st, claims, bar
+        self.crash = _crash_hook()
+        self.written = 0
+        self.tasks_run = self.simulations_run = 0
+        self.failures = []
+        self.backend_known = st.attrs.get("backend") is not None
+
+    def label(self, t) -> str:
+        return f"{self.g.name}: {t.algorithm} N={int(self.g.n_agents[t.m])}"
+
+    def claim(self, t):
+        """``t`` restricted to its cells still not done, claimed; None when another writer holds
+        it or nothing is left of it."""
+        if not self.claims.try_claim(t.index):
+            return None
+        mine = [u for u in _pending(self.g, self.st) if u.index == t.index]
+        if not mine:  # finished by another writer before this one claimed it
+            self.claims.release(t.index)
+            return None
+        return mine[0]
+
+    def finish(self, t, res) -> None:
+        g, st = self.g, self.st
         vals = res["values"]
         if t.algorithm == "none":  # 'none' ignores c_r: the same values at every index
             vals = {k: np.broadcast_to(v, (v.shape[0], g.n_caut, v.shape[2])) for k, v in vals.items()}
         st.write_results(t.a, t.m, t.cells, vals)
-        written += 1
-        if crash and crash[0] == "written" and written >= crash[1]:
-            os.kill(os.getpid(), signal.SIGKILL)
-        share = res["seconds"] / len(t.cells)
-        st.mark_done(t.a, t.m, t.cells, share, time.time())
-        if crash and crash[0] == "done" and written >= crash[1]:
-            os.kill(os.getpid(), signal.SIGKILL)
-        if not backend_known and res.get("backend"):
+        self.written += 1
+        self._maybe_crash("written")
+        st.mark_done(t.a, t.m, t.cells, res["seconds"] / len(t.cells), time.time())
+        self._maybe_crash("done")
+        self.claims.release(t.index)
+        if not self.backend_known and res.get("backend"):
             st.update_attrs(backend=res["backend"])
-            backend_known = True
-        summary["tasks_run"] += 1
-        summary["simulations_run"] += t.simulations
+            self.backend_known = True
+        self.tasks_run += 1
+        self.simulations_run += t.simulations
+        self.bar.mark(_done_simulations(g, st.done()), self.label(t))
 
-    finished = total - remaining  # simulations in finished cells, for the progress line
-    with Progress(g.name, total, done=finished, unit="sims", enabled=progress and bool(tasks)) as bar:
+    def fail(self, t, error) -> None:
+        self.failures.append((t, error))
+        self.claims.release(t.index)
+
+    def _maybe_crash(self, where: str) -> None:
+        if self.crash and self.crash[0] == where and self.written >= self.crash[1]:
+            os.kill(os.getpid(), signal.SIGKILL)
+
+
+def _run_in_process(w, tasks, arch, precision) -> int:
+    """Claim and run ``tasks`` one at a time in this process; returns how many it ran."""
+    ran = 0
+    for t in tasks:
+        t = w.claim(t)
+        if t is None:
+            continue
+        base = _done_simulations(w.g, w.st.done())
+        w.bar.update(base, w.label(t))
+        try:
+            res = run_task(task_payload(w.g, t, arch, precision),
+                           progress=lambda d, n, t=t: w.bar.update(base + t.simulations * d / max(n, 1)))
+        except BaseException:
+            w.claims.release(t.index)
+            raise
+        w.finish(t, res)
+        ran += 1
+    return ran
+
+
+def _run_on_dask(w, tasks, client, arch, precision) -> int:
+    """Claim ``tasks`` (those no other writer holds), run them on the Dask cluster; returns how
+    many it claimed."""
+    from distributed import as_completed
+
+    fp = w.g.fingerprint()[:12]
+    by_key = {}
+    for t in tasks:
+        t = w.claim(t)
+        if t is None:
+            continue
+        fut = client.submit(run_task, task_payload(w.g, t, arch, precision),
+                            key=f"tiring-{fp}-{t.index}-{uuid.uuid4().hex[:6]}", pure=False,
+                            priority=-t.index)
+        by_key[fut.key] = (fut, t)
+    for fut in as_completed([f for f, _ in by_key.values()]):
+        t = by_key[fut.key][1]
+        try:
+            res = fut.result()
+        except Exception as e:  # a task that failed (or whose workers kept dying)
+            w.fail(t, e)
+            continue
+        finally:
+            fut.release()
+        w.finish(t, res)
+    return len(by_key)
+
+
+def _fill(w, client, arch, precision) -> None:
+    """Run every task not yet done. Tasks that other writers hold are waited for (and taken
+    over when their writer is gone), so that on return every cell is done or failed here."""
+    failed: set[int] = set()
+    while True:
+        tasks = [t for t in _pending(w.g, w.st) if t.index not in failed]
+        if not tasks:
+            return
         if client is None:
-            for t in tasks:
-                bar.update(finished, label(t))
-                res = run_task(task_payload(g, t, arch, precision),
-                               progress=lambda d, n, t=t: bar.update(finished + t.simulations * d / max(n, 1)))
-                finish(t, res)
-                finished += t.simulations
-                bar.mark(finished)
+            ran = _run_in_process(w, tasks, arch, precision)
         else:
-            from distributed import as_completed
+            ran = _run_on_dask(w, tasks, client, arch, precision)
+        failed |= {t.index for t, _ in w.failures}
+        if ran == 0:  # everything left is being computed by other writers
+            time.sleep(min(2.0, w.claims.ttl / 10))
 
-            fp = g.fingerprint()[:12]
-            futures = {}
-            for t in tasks:
-                fut = client.submit(run_task, task_payload(g, t, arch, precision),
-                                    key=f"tiring-{fp}-{t.index}",
-                                    pure=False, priority=-t.index)
-                futures[fut.key] = (fut, t)
-            by_key = {k: t for k, (f, t) in futures.items()}
-            for fut in as_completed([f for f, _ in futures.values()]):
-                t = by_key[fut.key]
-                try:
-                    res = fut.result()
-                except Exception as e:  # a task that failed (or whose workers kept dying)
-                    failures.append((t, e))
-                    continue
-                finally:
-                    fut.release()
-                finish(t, res)
-                finished += t.simulations
-                bar.mark(finished, label(t))
-    elapsed = time.time() - started
-    st.update_session(finished=time.time(), tasks_run=summary["tasks_run"],
-                      simulations_run=summary["simulations_run"], failed=len(failures))
+
+def _repair(g, st, progress: bool) -> int:
+    """Find damaged chunks; make the cells they lost not done (and rewrite what the grid
+    determines). Returns how many done cells were lost."""
+    from . import integrity
+
+    dmg = integrity.scan(st.group)
+    if not dmg:
+        return 0
+    with st.lock:
+        dmg = integrity.scan(st.group)  # again, now that no other writer is marking cells
+        lost = integrity.repair(st.group, g, dmg) if dmg else 0
+    if progress and dmg:
+        print(f"{st.path}: damaged chunks found; {lost} cells will be recomputed:", file=sys.stderr)
+        for line in integrity.describe_damage(st.group, dmg):
+            print(f"  {line}", file=sys.stderr)
+    return lost
+
+
+def _drive(g, st, client, arch, precision, progress, executor):
+    from .claims import Claims
+
+    started = time.time()
+    repaired = _repair(g, st, progress)
+    done0 = st.done()
+    tasks = _pending(g, st, done0)
+    session = uuid.uuid4().hex
+    st.add_session({"id": session, "started": started, "executor": executor,
+                    "host": socket.gethostname(), "pid": os.getpid(), "tasks": len(tasks),
+                    "simulations": sum(t.simulations for t in tasks), "repaired_cells": repaired})
+    claims = Claims(st.path, session)
+    bar = Progress(g.name, g.total_simulations, done=_done_simulations(g, done0), unit="sims",
+                   enabled=progress and bool(tasks))
+    w = _Writer(g, st, claims, bar)
+    try:
+        with bar:
+            _fill(w, client, arch, precision)
+    finally:
+        claims.close()
+        st.update_session(session, finished=time.time(), tasks_run=w.tasks_run,
+                          simulations_run=w.simulations_run, failed=len(w.failures))
+    return _summary(g, st, w, tasks, time.time() - started, progress)
+
+
+def _summary(g, st, w, tasks, elapsed, progress) -> dict:
     done = st.done()
-    summary.update(seconds=elapsed, complete=bool(np.all(done[g.selected])),
-                   tasks_failed=len(failures))
+    summary = {"store": st.path, "grid": g.name, "fingerprint": g.fingerprint(),
+               "tasks_run": w.tasks_run, "simulations_run": w.simulations_run,
+               "tasks_failed": len(w.failures), "seconds": elapsed,
+               "complete": bool(np.all(done[g.selected]))}
     if progress:
         n_sel = int(g.selected.sum())
         state = "complete" if summary["complete"] else f"{int(done[g.selected].sum())}/{n_sel} cells done"
-        if tasks:
-            print(f"{st.path}: {summary['simulations_run']:,} simulations in {elapsed:.1f} s ({state})",
+        if w.tasks_run or w.failures:
+            print(f"{st.path}: {w.simulations_run:,} simulations in {elapsed:.1f} s ({state})",
                   file=sys.stderr)
         else:
             print(f"{st.path}: nothing to do ({state})", file=sys.stderr)
-    if failures:
-        t, e = failures[0]
+    if w.failures:
+        t, e = w.failures[0]
         raise SimulationError(
-            f"{len(failures)} of {len(tasks)} tasks failed (first: {t.algorithm} "
+            f"{len(w.failures)} of {len(tasks)} tasks failed (first: {t.algorithm} "
             f"N={int(g.n_agents[t.m])} r={g.radius[t.cells[0][0]]:g}: {type(e).__name__}: {e}); "
             f"the store keeps every finished task: rerun to retry the rest")
     return summary
@@ -285,22 +384,58 @@ def _drive(g, st, client, arch, precision, progress, executor):
 
 # ---------------------------------------------------------------- status
 
-def status(store) -> dict:
-    """Completion per algorithm and the measured rates of a sweep store (never starts Taichi)."""
+def _read_cell_array(zg, name: str, dtype, fill):
+    """A per-cell array read algorithm by algorithm: (values, algorithms whose chunk is damaged,
+    read as ``fill``)."""
+    arr = zg[name]
+    out = np.full(arr.shape, fill, dtype=dtype)
+    bad = []
+    for a in range(arr.shape[0]):
+        try:
+            out[a] = np.asarray(arr[a], dtype=dtype)
+        except Exception:  # noqa: BLE001 - a damaged chunk (checksum or decoding)
+            bad.append(a)
+    return out, bad
+
+
+def status(store, *, verify: bool = True) -> dict:
+    """Completion per algorithm, the measured rates and (``verify``: every chunk read) the damaged
+    cells of a sweep store. Never starts Taichi; damaged cells count as not done."""
     import zarr
+
+    from . import integrity
 
     attrs = store_mod.check_store(store)
     if attrs.get("tiring_kind", store_mod.KIND) != store_mod.KIND:
         raise ConfigError(f"store: {os.fspath(store)!r} is a tiring {attrs.get('tiring_kind')} store, "
                           f"not a sweep")
     zg = zarr.open_group(os.fspath(store), mode="r")
-    algs = [str(a) for a in np.asarray(zg["algorithm"][...])]
+    dmg = integrity.scan(zg) if verify else integrity.Damage()
+    sel, bad_sel = _read_cell_array(zg, "selected", bool, True)
+    done, bad_done = _read_cell_array(zg, "done", bool, False)
+    secs, bad_secs = _read_cell_array(zg, "task_seconds", np.float64, np.nan)
+    fin, bad_fin = _read_cell_array(zg, "finished_at", np.float64, np.nan)
+    for name, bad in (("selected", bad_sel), ("done", bad_done), ("task_seconds", bad_secs),
+                      ("finished_at", bad_fin)):
+        if bad:
+            dmg.cell_blocks[name] = sorted(set(dmg.cell_blocks.get(name, [])) | set(bad))
+    done &= sel
+    for cell in dmg.cells:
+        done[cell] = False
+    try:
+        algs = [str(a) for a in np.asarray(zg["algorithm"][...])]
+    except Exception:  # noqa: BLE001 - damaged: the grid in the attributes names them
+        algs = list(attrs["grid"]["algorithms"])
+    out = _completion(zg, algs, sel, done, secs, fin, attrs)
+    out.update(store=os.fspath(store), verified=verify,
+               damaged=integrity.describe_damage(zg, dmg) if dmg else [],
+               damaged_cells=len(dmg.cells), checksums=integrity.has_checksums(zg))
+    return out
+
+
+def _completion(zg, algs, sel, done, secs, fin, attrs) -> dict:
     C = int(zg["caut_index"].shape[0])
     Z = int(zg["seed"].shape[0])
-    sel = np.asarray(zg["selected"][...], dtype=bool)
-    done = np.asarray(zg["done"][...], dtype=bool) & sel
-    secs = np.asarray(zg["task_seconds"][...], dtype=np.float64)
-    fin = np.asarray(zg["finished_at"][...], dtype=np.float64)
     per_alg = {}
     sims_cell = np.zeros(sel.shape)
     for a, alg in enumerate(algs):
@@ -324,23 +459,7 @@ def status(store) -> dict:
             rate_wall = n / span if span > 0 else None
             session = s
             break
-    remaining = total - sims_done
-    # ETA: each algorithm's remaining simulations at its own measured engine seconds per
-    # simulation (methods differ a lot in cost), sped up by the parallelism of the last run
-    eta = None
-    if remaining == 0:
-        eta = 0.0
-    elif rate_compute:
-        parallel = (rate_wall / rate_compute) if rate_wall else 1.0
-        need = 0.0
-        for v in per_alg.values():
-            left = v["simulations"] - v["simulations_done"]
-            per_sim = (v["seconds"] / v["simulations_done"]) if v["simulations_done"] and v["seconds"] > 0 \
-                else 1.0 / rate_compute
-            need += left * per_sim
-        eta = need / max(parallel, 1e-9)
     return {
-        "store": os.fspath(store),
         "grid": attrs.get("grid_name"),
         "fingerprint": attrs.get("fingerprint"),
         "tiring_version": attrs.get("tiring_version"),
@@ -352,18 +471,36 @@ def status(store) -> dict:
         "cells_done": int(done.sum()),
         "simulations": total,
         "simulations_done": sims_done,
-        "complete": remaining == 0,
+        "complete": total == sims_done,
         "compute_seconds": compute,
         "rate_per_compute_second": rate_compute,
         "rate_wall": rate_wall,
         "last_session": session,
-        "eta_seconds": eta,
+        "eta_seconds": _eta(per_alg, total - sims_done, rate_compute, rate_wall),
     }
 
 
-def status_text(store) -> str:
-    """``tiring status STORE``: completion per algorithm and the measured rate, as text."""
-    s = status(store)
+def _eta(per_alg, remaining, rate_compute, rate_wall):
+    """Each algorithm's remaining simulations at its own measured engine seconds per simulation
+    (methods differ a lot in cost), sped up by the parallelism of the last run."""
+    if remaining == 0:
+        return 0.0
+    if not rate_compute:
+        return None
+    parallel = (rate_wall / rate_compute) if rate_wall else 1.0
+    need = 0.0
+    for v in per_alg.values():
+        left = v["simulations"] - v["simulations_done"]
+        per_sim = (v["seconds"] / v["simulations_done"]) if v["simulations_done"] and v["seconds"] > 0 \
+            else 1.0 / rate_compute
+        need += left * per_sim
+    return need / max(parallel, 1e-9)
+
+
+def status_text(store, *, verify: bool = True) -> str:
+    """``tiring status STORE``: completion per algorithm, the measured rate and any damaged
+    cells, as text."""
+    s = status(store, verify=verify)
     lines = [f"{s['store']}: grid {s['grid']!r} (fingerprint {str(s['fingerprint'])[:12]}), "
              f"{s['precision']}, arch {s['arch']}"
              + (f" ({s['backend']})" if s.get("backend") else "") + f", tiring {s['tiring_version']}",
@@ -383,6 +520,12 @@ def status_text(store) -> str:
     if s["rate_per_compute_second"]:
         lines.append(f"      {s['rate_per_compute_second']:,.1f} simulations per engine second "
                      f"(one executor)")
+    if s["damaged"]:
+        lines.append(f"DAMAGED ({s['damaged_cells']} cells; rerun the sweep to recompute them):")
+        lines.extend(f"  {line}" for line in s["damaged"])
+    elif s["verified"]:
+        lines.append("every chunk read back intact" + ("" if s["checksums"] else
+                     " (this store has no checksums: only chunks zstd cannot decode show as damaged)"))
     if s["complete"]:
         lines.append("complete")
     else:
