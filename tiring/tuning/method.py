@@ -9,9 +9,9 @@ prefix of the seeds (seed 0, then 1, ...), so two candidates are compared on the
 
 One round, for every cell still open (``round_requests``):
 
-1. *screen* (round 0): ``screen`` values spread evenly over the index range, on seed 0. When every
-   screened value gives exactly the same lambda the cell is flat (c_r has no effect there, e.g.
-   l_r = 0 or a swarm that never rings) and it is closed at once.
+1. *screen* (round 0): ``screen`` values spread evenly over the index range, on seed 0. When the
+   screened values span at most ``flat_tol`` (0: exactly the same lambda) the cell is flat (c_r
+   has no effect there, e.g. l_r = 0 or a swarm that never rings) and it is closed at once.
 2. *propose*: new candidates on seed 0: the leaders of the neighbouring cells (one grid step away
    in N, r or l_r; what the tuner learns in one cell seeds the search in the next), and the
    midpoints around the cell's ``leaders`` best values, the gap halving every round down to one
@@ -24,8 +24,9 @@ One round, for every cell still open (``round_requests``):
 
 A cell closes when the race has one survivor and nothing new is proposed, or when all survivors
 have every seed. Its answer is the leader. The whole algorithm's spending is capped at ``cap``
-simulations: a round that would overrun it is cut (racing requests of the closest contests
-first) and the remaining cells close on what they have.
+simulations: a round that would overrun it is cut evenly across cells (every cell's first
+request, then every cell's second, ...; a cell's racing requests before its new candidates) and
+the remaining cells close on what they have.
 
 Everything here is a pure function of ``ev``: ``next_requests`` replays the rounds from an empty
 table, each round seeing only the evaluations requested before it, so an interrupted tune resumes
@@ -47,6 +48,8 @@ class Setting:
     sd_prior: float = 0.15  # standard deviation of a paired difference before any is measured
     prior_weight: float = 4.0  # pseudo-observations of the pooled spread in a cell's estimate
     neighbours: bool = True  # propose the neighbouring cells' leaders
+    flat_tol: float = 0.0  # a cell whose screened values on seed 0 span at most this is flat
+    min_gap: float = 1.0  # refinement stops below this gap (index steps)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -103,7 +106,7 @@ def _pooled_var(ev: np.ndarray, states) -> float | None:
     return ss / dof if dof else None
 
 
-def _state(evk: np.ndarray) -> CellState:
+def _state(evk: np.ndarray, tol: float = 0.0) -> CellState:
     depth = _depth(evk)
     run = np.nonzero(depth > 0)[0]
     mean = np.full(len(depth), np.nan)
@@ -113,7 +116,7 @@ def _state(evk: np.ndarray) -> CellState:
     deepest = [int(c) for c in run if depth[c] == top]
     leader = max(deepest, key=lambda c: (mean[c], -c))
     first = evk[run, 0]
-    return CellState(depth, mean, leader, [leader], bool(len(run) > 1 and np.all(first == first[0])))
+    return CellState(depth, mean, leader, [leader], bool(len(run) > 1 and np.ptp(first) <= tol))
 
 
 def _race(evk: np.ndarray, st: CellState, var_pool: float, s: Setting) -> list[int]:
@@ -142,7 +145,7 @@ def _proposals(st: CellState, leaders_nearby, C: int, gap: float, s: Setting) ->
     new = set()
     if s.neighbours:
         new.update(int(c) for c in leaders_nearby)
-    if gap >= 1:
+    if gap >= s.min_gap:
         step = max(1, int(round(gap)))
         for c in st.alive[: s.leaders]:
             new.update((c - step, c + step))
@@ -169,7 +172,7 @@ def round_requests(ev: np.ndarray, nbrs, s: Setting, rnd: int, open_: np.ndarray
     if rnd == 0:
         screen = sorted({int(round(x)) for x in np.linspace(0, C - 1, min(s.screen, C))})
         return [(k, c, 0) for k in range(K) for c in screen], []
-    states = [_state(ev[k]) for k in range(K)]  # closed cells too: their leaders guide neighbours
+    states = [_state(ev[k], s.flat_tol) for k in range(K)]  # closed cells too: their leaders guide neighbours
     var_pool = _pooled_var(ev, states)
     var_pool = s.sd_prior ** 2 if var_pool is None else var_pool
     gap = (C - 1) / max(min(s.screen, C) - 1, 1) / 2 ** rnd
