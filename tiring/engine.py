@@ -101,6 +101,8 @@ def _kernel(kind: str, algorithm: str, mode: str):
 
 def _load_swarm_data(sw, plist: Sequence[Params], fdt, active: int | None = None):
     """Per-swarm data and zeroed counters; swarms from index ``active`` on are padding (no steps)."""
+    from .kernels import pairs
+
     S = len(plist)
     floats = {
         "radius": [p.radius for p in plist],
@@ -136,6 +138,8 @@ def _load_swarm_data(sw, plist: Sequence[Params], fdt, active: int | None = None
     sw.min_d2.from_numpy(np.full(S, big, dtype=fdt))
     sw.scan_d.from_numpy(np.zeros(S, dtype=fdt))  # 0: scan at the first step
     sw.travel.from_numpy(np.zeros(S, dtype=fdt))
+    sw.nbr_tag.from_numpy(zeros_i)
+    pairs.load(sw, plist)  # no pair list survives from an earlier batch
 
 
 def validate_batch(plist: Sequence[Params]):

@@ -1,26 +1,39 @@
-"""Collisions (SPEC 2.5): the respawn rule and the two collision passes that apply it.
+"""Collisions (SPEC 2.5): the respawn rule and the collision passes that apply it.
 
 A pair closer than 2r collides. Pairs are handled in (i, j) order, i < j ascending; a pair is
 skipped when either agent already respawned in this step; otherwise both respawn at rest below
 and left of every agent (``respawn_pair``), and the corner r_safe moves with them.
 
-``all_pairs_pass`` scans every pair (the engine's choice for small N); ``hash_pass`` finds the
+``listed_pass`` visits a Verlet pair list (``tiring.kernels.pairs``; the engine's choice for small
+N), ``all_pairs_pass`` scans every pair (larger N in the all-pairs mode); ``hash_pass`` finds the
 same pairs through the spatial hash's grid (``tiring.kernels.spatial_hash``) and builds the next
-step's neighbour lists on the way. Both track the smallest distance between agents after the move and
-before any respawn (``sw.min_d2``; the hash sees only pairs closer than max(l_r, 2r), see
-spatial_hash's docstring), and both skip the scan while it provably cannot change anything
-(``scan_due``). ``for_mode`` picks one.
+step's neighbour lists on the way. All track the smallest distance between agents after the move
+and before any respawn (``sw.min_d2``; the hash sees only pairs closer than max(l_r, 2r), see
+spatial_hash's docstring); the scans skip work while it provably cannot change anything
+(``scan_due``; the pair list leaves out pairs too far apart to matter). ``for_mode`` picks one.
 """
 
 import taichi as ti
 
 from .common import vec2
-from . import spatial_hash as grid
+from . import pairs, spatial_hash as grid
 
 
-def for_mode(mode: str):
-    """The collision pass ``collide(sw, s, k)`` for neighbour mode 'all_pairs' or 'hash'."""
-    return hash_pass if mode == "hash" else all_pairs_pass
+def for_mode(mode: str, lists: bool = True):
+    """The collision pass ``collide(sw, s, k)`` for neighbour mode 'all_pairs' or 'hash'.
+    ``lists``: the all-pairs mode's pass also builds the next step's neighbour lists (for the
+    methods that use them) when the state has pair lists (``listed_pass``)."""
+    if mode == "hash":
+        return hash_pass
+
+    @ti.func
+    def collide(sw: ti.template(), s, k):
+        if ti.static(sw.pair_lists):
+            listed_pass(sw, s, k, lists)
+        else:
+            all_pairs_pass(sw, s, k)
+
+    return collide
 
 
 @ti.func
@@ -115,6 +128,28 @@ def all_pairs_pass(sw: ti.template(), s, k):
             if closest < 4.0 * r * r and sw.collide[s] != 0:
                 respawn_ordered(sw, s, k)
                 sw.scan_d[s] = 0.0  # agents jumped: scan again next step
+
+
+@ti.func
+def listed_pass(sw: ti.template(), s, k, lists: ti.template()):
+    """Collision pass over the swarm's Verlet pair list (``tiring.kernels.pairs``): each pair's
+    distance once, for the collision test, the smallest distance seen and, with ``lists``, the
+    next step's neighbour lists (valid when no agent respawned: ``nbr_tag``). Exactly what the
+    all-pairs scan and ``neighbours.all_pairs`` give."""
+    r = sw.radius[s]
+    due = r > 0
+    if ti.static(lists):
+        due = True
+    respawns = False
+    if due:
+        closest = pairs.pass_pairs(sw, s, lists)
+        if r > 0:
+            sw.min_d2[s] = ti.min(sw.min_d2[s], closest)
+            if closest < 4.0 * r * r and sw.collide[s] != 0:
+                respawn_ordered(sw, s, k)
+                respawns = True
+                sw.pair_count[s] = -1  # agents jumped: list again
+    sw.nbr_tag[s] = k + 2 if ti.static(lists) and not respawns else 0
 
 
 # ---- through the spatial hash ----

@@ -1,19 +1,30 @@
 """Neighbour sets N_i = { j != i : |p_i - p_j| <= l_r } (SPEC 2.1), in ascending j.
 
 ``all_pairs`` checks every pair: O(N^2) per swarm and step, the fastest choice for small N;
-``tiring.kernels.spatial_hash.neighbours`` finds the same lists through a grid (``for_mode``).
+``tiring.kernels.pairs.neighbours`` gives the same lists from exact Verlet pair lists (the
+all-pairs mode's choice for N <= pairs.MAX_N), ``tiring.kernels.spatial_hash.neighbours``
+through a grid (``for_mode``).
 The lists have capacity K per agent; a larger count is recorded in ``sw.nbr_need[s]`` (the host
 grows K and redoes the chunk), never silently dropped.
 """
 
 import taichi as ti
 
-from . import spatial_hash
+from . import pairs, spatial_hash
 
 
 def for_mode(mode: str):
     """The neighbour-set builder ``build(sw, s)`` for ``mode``: 'all_pairs' or 'hash'."""
-    return spatial_hash.neighbours if mode == "hash" else all_pairs
+    return spatial_hash.neighbours if mode == "hash" else all_pairs_mode
+
+
+@ti.func
+def all_pairs_mode(sw: ti.template(), s):
+    """The all-pairs mode's lists: from the pair lists where the state has them."""
+    if ti.static(sw.pair_lists):
+        pairs.neighbours(sw, s)
+    else:
+        all_pairs(sw, s)
 
 
 @ti.func

@@ -20,7 +20,7 @@ Every array has the swarm dimension first. Shapes and units:
   respawned:       [S, N] i32, 1 for the agents that respawned in the current collision pass
 Then the fields only one part of the engine uses, each group commented where it is made: ORCA's
 neighbour order and scratch lines, CBC's flags and thresholds, the spatial hash's grid and its
-collision pass's buffers.
+collision pass's buffers, the all-pairs mode's Verlet pair lists.
 """
 
 import taichi as ti
@@ -105,6 +105,19 @@ class SwarmState:
         self.grid_pairs = ti.Vector.field(2, ti.i32, shape=(S, self.grid_pairs_cap))
         self.grid_nbr_want = ti.field(ti.i32, shape=S)
         self.grid_nbr_tag = ti.field(ti.i32, shape=S)
+        # the all-pairs mode's Verlet pair lists (tiring/kernels/pairs.py), for N <= pairs.MAX_N:
+        # pair_list [S, N(N-1)/2] i32 (i * 256 + j), pair_count [S] i32 (-1: rebuild), pair_ref
+        # [S, N] vec2 the positions at the build, pair_skin [S] float (length units), nbr_tag [S]
+        # i32 (k+1: sw.nbr holds the lists of the state at the start of step k)
+        from .pairs import MAX_N
+
+        self.pair_lists = N <= MAX_N
+        P = N * (N - 1) // 2 if self.pair_lists else 1
+        self.pair_list = ti.field(ti.i32, shape=(S, max(P, 1)))
+        self.pair_count = ti.field(ti.i32, shape=S)
+        self.pair_ref = v2.field(shape=(S, N if self.pair_lists else 1))
+        self.pair_skin = ti.field(float, shape=S)
+        self.nbr_tag = ti.field(ti.i32, shape=S)
 
     COUNTERS = ("step", "collisions", "collisions_window", "brakes", "lp3", "fallbacks",
                 "n_samples")

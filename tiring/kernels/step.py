@@ -80,10 +80,11 @@ def sample_metrics(sw: ti.template(), s, k):
         sw.n_samples[s] += 1
 
 
-def make_advance(mode: str):
+def make_advance(mode: str, lists: bool = True):
     """The second pass of a step, ``advance(sw, s, k, record_every, record_base)``: integrate the
-    inputs in ``sw.u``, collisions, the delay buffer, metrics, records, and the step counter."""
-    collide = collisions.for_mode(mode)
+    inputs in ``sw.u``, collisions, the delay buffer, metrics, records, and the step counter.
+    ``lists``: the method uses neighbour lists (the collision pass may build the next step's)."""
+    collide = collisions.for_mode(mode, lists)
 
     @ti.func
     def advance(sw: ti.template(), s, k, record_every, record_base):
@@ -112,7 +113,7 @@ def make_run_kernel(algorithm: str, mode: str):
     avoid = module.avoid
     needs_neighbours = module.NEEDS_NEIGHBOURS
     build_neighbours = neighbours.for_mode(mode)
-    advance = make_advance(mode)
+    advance = make_advance(mode, needs_neighbours)
 
     @ti.kernel
     def run(sw: ti.template(), n_steps: ti.i32, record_every: ti.i32, record_base: ti.i32):
