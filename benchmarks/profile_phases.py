@@ -7,7 +7,9 @@ kernels built of growing subsets of the step's phases run ``--steps`` steps (the
 before each), and the differences of their CPU times give each phase's cost in ns per agent-step:
   neighbours: the neighbour-set build; inputs: the desired inputs; avoid: the method's F and the
   clip (frozen state); move: integrate + delay buffer; collide: the collision pass; metrics: the
-  metric sampling inside the window (every step sampled here).
+  metric sampling inside the window (every step sampled here). With the pair lists the collision
+  pass builds the next step's neighbour lists, so "collide" is then the pass minus the search it
+  saves.
 CPU time of the process, not wall time: the machine is shared.
 """
 
@@ -29,12 +31,12 @@ PHASES = ("neighbours", "inputs", "avoid", "move", "collide", "metrics")
 def build(algorithm, phases):
     import taichi as ti
 
-    from tiring.kernels import step
+    from tiring.kernels import collisions, neighbours, step
     from tiring.kernels.common import clip, desired_inputs
 
     avoid = registry.get(algorithm).module().avoid
-    nbrs = step.neighbour_func("all_pairs")
-    collide = step.collision_func("all_pairs")
+    nbrs = neighbours.for_mode("all_pairs")
+    collide = collisions.for_mode("all_pairs")
 
     @ti.kernel
     def run(sw: ti.template(), n: ti.i32):
