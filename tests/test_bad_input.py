@@ -26,6 +26,15 @@ BAD_PARAMS = [
     (dict(dt=0.0), "dt"),
     (dict(v0=0.0), "v0"),
     (dict(neighbours="kdtree"), "neighbours"),
+    # sizes the engine cannot hold (32-bit step counters and indices, memory)
+    (dict(t_end=1e12), "t_end: 1000000000000.0 s is 6.67e.13 steps of dt = 0.015 s, over the limit of 2147483647"),
+    (dict(dt=1e-300), "t_end: .* over the limit of 2147483647 steps"),
+    (dict(delay=1e300), "delay: .* over the limit"),
+    (dict(sample_every=2**40), "sample_every: 1099511627776 is over the limit"),
+    (dict(n_agents=100_000_000), "n_agents: 100000000 agents x 192 delay-buffer slots .* over the limit"),
+    (dict(n_agents=10**30), "n_agents: .* over the limit"),
+    (dict(n_agents=60_000, neighbours="all_pairs"), "n_agents: 60000 agents x 59999 neighbour-list entries"),
+    (dict(n_agents=2.0**70), "n_agents: .* over the limit"),
 ]
 
 
@@ -70,6 +79,15 @@ CLI_BAD = [
     (["run", "--seeds", "1,x"], "seeds"),
     (["run", "--arch", "tpu"], "arch"),
     (["run", "--no-such-option"], "no-such-option"),
+    (["run", "--t-end", "1e12", "--seeds", "0"], "t_end"),
+    (["run", "--n-agents", "100000000", "--seeds", "0"], "n_agents"),
+    (["run", "--n-agents", "99999999999999999999999999"], "n_agents"),
+    (["run", "--delay", "1e300"], "delay"),
+    (["run", "--sample-every", "99999999999"], "sample_every"),
+    (["run", "--seeds", "0:100000000000000"], "seeds: 100000000000000 swarms"),
+    (["run", "--grid", "demo", "--out", "/proc/x.zarr"], "out: cannot create '/proc/x.zarr'"),
+    (["run", "--grid", "demo", "--out", ""], "out"),
+    (["status", "/no/such/store.zarr"], "store"),
 ]
 
 
@@ -98,3 +116,27 @@ def test_cli_run_json():
     assert data["seeds"] == [0, 2]
     assert len(data["lam"]) == 2 and all(0 <= x <= 1 for x in data["lam"])
     assert data["delay_steps"] == 167
+
+
+def test_memory_checked_against_the_limit(monkeypatch):
+    from tiring.params import check_batch, swarm_bytes
+
+    p = Params()
+    assert swarm_bytes(p, "f64") > swarm_bytes(p, "f32") > 20 * 192 * 2 * 4
+    monkeypatch.setenv("TIRING_MAX_MEMORY_MB", str(10 * swarm_bytes(p, "f64") / 2**20))
+    check_batch(p, 10, "f64")
+    with pytest.raises(ConfigError, match="seeds: 11 swarms of 20 agents .* over the limit"):
+        check_batch(p, 11, "f64", field="seeds")
+    monkeypatch.setenv("TIRING_MAX_MEMORY_MB", "0.001")
+    with pytest.raises(ConfigError, match="n_agents: one swarm of 20 agents"):
+        Params()
+
+
+def test_window_zero_is_the_final_state():
+    """window = 0 is defined (the metrics of the last state alone) and documented."""
+    p = Params(window=0.0, t_end=30.0)
+    assert p.window_steps == 1
+    assert "``window = 0`` therefore means the final state alone" in Params.__doc__
+    from tiring.cli import Window
+
+    assert "0: the final state alone" in Window.__metadata__[0].help  # the --window help text

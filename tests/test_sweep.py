@@ -186,6 +186,15 @@ BAD = {
     "missing axis": (TINY.replace("seeds = {range = [0, 3]}", ""), "missing required key 'seeds'"),
     "select off axis": (TINY + "[[select]]\nradius = [0.07]\n", "not on the axis"),
     "select unknown key": (TINY + "[[select]]\nseeds = [0]\n", "unknown key 'seeds'"),
+    "t_end overflows the steps": (TINY.replace("t_end = 30", "t_end = 1e12"), "t_end: .* over the limit of 2147483647 steps"),
+    "N overflows indices": (TINY.replace("n_agents = [5]", "n_agents = [100000000]"), "n_agents: .* over the limit"),
+    "huge seed range": (TINY.replace("[0, 3]", "[0, 100000000000]"), "seeds: range .* over the limit of 100,000"),
+    "huge integer": (TINY.replace("[0, 3]", "[0, 99999999999999999999]"), "seeds: 99999999999999999999 is outside"),
+    "huge float": (TINY.replace("radius = [0.0, 0.05]", "radius = [0.0, " + "9" * 400 + "]"), "radius: .* too large"),
+    "huge linspace": (TINY.replace("[0.5, 1.0, 2]", "[0.5, 1.0, 1000000000]"), "linspace needs an integer num in"),
+    "huge caut count": (TINY.replace("count = 2", "count = 10000000"), "cautiousness.count"),
+    "too many cells": (TINY.replace("radius = [0.0, 0.05]", "radius = {linspace = [0, 1, 100000]}").replace(
+        "[0.5, 1.0, 2]", "[0.5, 1.0, 100000]"), "cells, over the limit"),
 }
 
 
@@ -416,3 +425,16 @@ def test_progress_lines_in_a_log(grid_file, tmp_path):
     assert done == sorted(done) and done[-1] == 36
     for v in (6, 12, 18, 24, 30):  # each task's end has its line (tasks of 6 simulations)
         assert v in done, (v, done)
+
+
+def test_task_batch_memory_checked(tmp_path, monkeypatch):
+    from tiring.params import Params, swarm_bytes
+
+    one = swarm_bytes(Params(n_agents=5, t_end=30, window=10))
+    monkeypatch.setenv("TIRING_MAX_MEMORY_MB", str(3.5 * one / 2**20))  # 3 swarms fit, 6 do not
+    with pytest.raises(ConfigError, match="task_swarms: 6 swarms of 5 agents .* lower task_swarms"):
+        sweep.run_grid(G.loads(TINY), str(tmp_path / "m.zarr"), progress=False)
+    assert not (tmp_path / "m.zarr").exists()
+    # one c_r value and 3 swarms a task: every task is 3 swarms, which fit
+    g = G.loads(TINY.replace("task_swarms = 6", "task_swarms = 3").replace("count = 2", "count = 1"))
+    assert max(t.simulations for t in g.tasks()) == 3

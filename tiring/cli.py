@@ -29,7 +29,7 @@ Beta = Annotated[float, typer.Option(help="speed-keeping gain beta")]
 V0 = Annotated[float, typer.Option("--v0", help="set-point speed v_0")]
 AMax = Annotated[float, typer.Option("--a-max", help="acceleration bound a_max")]
 TEnd = Annotated[Optional[float], typer.Option("--t-end", help="simulated seconds (default per method)")]
-Window = Annotated[float, typer.Option(help="metric window T, s")]
+Window = Annotated[float, typer.Option(help="metric window T, s (0: the final state alone)")]
 Dt = Annotated[Optional[float], typer.Option(help="Euler step (default: the paper's rule)")]
 SampleEvery = Annotated[int, typer.Option("--sample-every", help="sample metrics every k steps")]
 Collisions = Annotated[bool, typer.Option("--collisions/--no-collisions", help="respawn colliding agents")]
@@ -45,8 +45,8 @@ def _params(**kw):
     return Params(**kw)
 
 
-def seeds_from_text(text: str) -> list[int]:
-    """'0:8' (half-open range) or '0,3,5'."""
+def seeds_from_text(text: str):
+    """'0:8' (half-open range, returned as a ``range``) or '0,3,5' (a list)."""
     text = text.strip()
     try:
         if ":" in text:
@@ -54,7 +54,7 @@ def seeds_from_text(text: str) -> list[int]:
             lo, hi = int(a), int(b)
             if lo < 0 or hi <= lo:
                 raise ValueError
-            return list(range(lo, hi))
+            return range(lo, hi)
         seeds = [int(x) for x in text.split(",")]
         if any(s < 0 for s in seeds):
             raise ValueError
@@ -111,13 +111,16 @@ def run(
                        arch=arch, precision=precision, progress=True)
         return
     from . import runtime
+    from .params import check_batch
 
-    runtime.check(arch, precision)
+    _, resolved_precision = runtime.check(arch, precision)
     params = _params(algorithm=algorithm, n_agents=n_agents, radius=radius, sensing=sensing,
                      cautiousness=cautiousness, alpha=alpha, delay=delay, beta=beta, v0=v0,
                      a_max=a_max, t_end=t_end, window=window, dt=dt, sample_every=sample_every,
                      collisions=collisions, neighbours=neighbours, cbc_solver=cbc_solver)
     seed_list = seeds_from_text(seeds)
+    check_batch(params, 1, resolved_precision, field="n_agents")
+    check_batch(params, len(seed_list), resolved_precision, field="seeds")
     from .engine import simulate
 
     label = f"{params.algorithm} N={params.n_agents} x{len(seed_list)} seeds"

@@ -28,6 +28,10 @@ from .errors import ConfigError
 
 GRID_FORMAT = 1  # bump when the meaning of a grid changes (it is part of the fingerprint)
 DEFAULT_TASK_SWARMS = 1024
+MAX_AXIS_VALUES = 100_000  # values of one axis
+MAX_CELLS = 10_000_000  # algorithm x n_agents x radius x sensing
+MAX_CELL_SIMULATIONS = 1_000_000  # cautiousness values x seeds: one chunk of each metric
+MAX_INT = 2**63 - 1  # integer axes are stored as int64
 AXES = ("algorithms", "n_agents", "radius", "sensing", "seeds")
 TOP_KEYS = ("name", "description", "algorithms", "n_agents", "radius", "sensing", "seeds",
             "cautiousness", "params", "select", "task_swarms")
@@ -73,8 +77,9 @@ def _float_axis(name: str, spec) -> np.ndarray:
         if (not isinstance(args, list) or len(args) != 3 or not all(_is_number(a) for a in args)):
             raise ConfigError(f"{name}: {kind} takes [start, stop, num], got {args!r}")
         start, stop, num = args
-        if not (isinstance(num, int) and num >= 1):
-            raise ConfigError(f"{name}: {kind} needs an integer num >= 1, got {num!r}")
+        start, stop = _as_float(name, start), _as_float(name, stop)
+        if not (isinstance(num, int) and 1 <= num <= MAX_AXIS_VALUES):
+            raise ConfigError(f"{name}: {kind} needs an integer num in [1, {MAX_AXIS_VALUES}], got {num!r}")
         if not (math.isfinite(start) and math.isfinite(stop)):
             raise ConfigError(f"{name}: {kind} bounds must be finite, got {args!r}")
         if kind == "linspace":
@@ -88,7 +93,7 @@ def _float_axis(name: str, spec) -> np.ndarray:
     elif isinstance(spec, list):
         if not all(_is_number(v) for v in spec):
             raise ConfigError(f"{name}: expected numbers, got {spec!r}")
-        values = np.asarray(spec, dtype=np.float64)
+        values = np.asarray([_as_float(name, v) for v in spec], dtype=np.float64)
     else:
         raise ConfigError(f"{name}: expected a list, {{linspace = [...]}} or {{logspace = [...]}}, "
                           f"got {spec!r}")
@@ -109,10 +114,15 @@ def _int_axis(name: str, spec) -> np.ndarray:
                               f"got {args!r}")
         if len(args) == 3 and args[2] <= 0:
             raise ConfigError(f"{name}: range step must be > 0, got {args[2]!r}")
+        _check_ints(name, args)
+        n = len(range(*args))
+        if n > MAX_AXIS_VALUES:
+            raise ConfigError(f"{name}: range {args!r} has {n:,} values, over the limit of {MAX_AXIS_VALUES:,}")
         values = np.arange(*args, dtype=np.int64)
     elif isinstance(spec, list):
         if not all(isinstance(v, int) and not isinstance(v, bool) for v in spec):
             raise ConfigError(f"{name}: expected integers, got {spec!r}")
+        _check_ints(name, spec)
         values = np.asarray(spec, dtype=np.int64)
     else:
         raise ConfigError(f"{name}: expected a list of integers or {{range = [start, stop]}}, "
@@ -121,9 +131,24 @@ def _int_axis(name: str, spec) -> np.ndarray:
     return values
 
 
+def _as_float(name: str, v) -> float:
+    try:
+        return float(v)
+    except OverflowError:
+        raise ConfigError(f"{name}: {v} is too large for a float") from None
+
+
+def _check_ints(name: str, values) -> None:
+    for v in values:
+        if not -MAX_INT <= v <= MAX_INT:
+            raise ConfigError(f"{name}: {v} is outside the limits +-{MAX_INT} (int64)")
+
+
 def _check_increasing(name: str, values: np.ndarray) -> None:
     if values.size == 0:
         raise ConfigError(f"{name}: the axis is empty")
+    if values.size > MAX_AXIS_VALUES:
+        raise ConfigError(f"{name}: {values.size:,} values, over the limit of {MAX_AXIS_VALUES:,}")
     if not np.all(np.isfinite(values)):
         raise ConfigError(f"{name}: values must be finite, got {values.tolist()!r}")
     if values.size > 1 and not np.all(np.diff(values) > 0):
@@ -149,6 +174,7 @@ def _on_axis(name: str, values, axis: np.ndarray, is_int: bool) -> list[int]:
     """Indices into ``axis`` of the listed values (floats matched to 1e-9 of the axis span)."""
     if not isinstance(values, list) or not values:
         raise ConfigError(f"{name}: expected a non-empty list of values on the grid's axis")
+    axis = axis.astype(np.float64)
     span = float(axis[-1] - axis[0]) if axis.size > 1 else 1.0
     tol = 1e-9 * max(span, abs(float(axis[-1])), 1e-12)
     out = []
@@ -156,7 +182,7 @@ def _on_axis(name: str, values, axis: np.ndarray, is_int: bool) -> list[int]:
         ok = (isinstance(v, int) and not isinstance(v, bool)) if is_int else _is_number(v)
         if not ok:
             raise ConfigError(f"{name}: {v!r} is not a {'integer' if is_int else 'number'}")
-        hits = np.flatnonzero(np.abs(axis - v) <= tol)
+        hits = np.flatnonzero(np.abs(axis - _as_float(name, v)) <= tol)
         if hits.size == 0:
             raise ConfigError(f"{name}: {v!r} is not on the axis {axis.tolist()!r}")
         out.append(int(hits[0]))
@@ -291,6 +317,45 @@ def parse(spec: dict, *, source: str = "", default_name: str = "grid", check_ker
 
     ``check_kernels=False`` skips the check that every algorithm has a kernel in this build.
     """
+    name, description = _parse_header(spec, default_name)
+    algs = _parse_algorithms(spec["algorithms"], check_kernels)
+    n_agents, radius, sensing, seeds = _parse_axes(spec)
+    count, caut = _parse_cautiousness(spec.get("cautiousness", {}), algs)
+    base, overrides = _parse_params(spec.get("params", {}), algs)
+    params = {alg: {**base, **overrides.get(alg, {})} for alg in algs}
+    blocks = spec.get("select")
+    selected = _parse_select(blocks, algs, n_agents, radius, sensing)
+    task_swarms = spec.get("task_swarms", DEFAULT_TASK_SWARMS)
+    if not isinstance(task_swarms, int) or isinstance(task_swarms, bool) or task_swarms < 1:
+        raise ConfigError(f"task_swarms: expected an integer >= 1, got {task_swarms!r}")
+
+    resolved = {
+        "name": name,
+        "description": description,
+        "algorithms": list(algs),
+        "n_agents": n_agents.tolist(),
+        "radius": radius.tolist(),
+        "sensing": sensing.tolist(),
+        "seeds": seeds.tolist(),
+        "cautiousness": {"count": int(count),
+                         **{alg: caut[i].tolist() for i, alg in enumerate(algs) if alg != "none"}},
+        "params": {**base, **{alg: o for alg, o in overrides.items()}},
+        "task_swarms": task_swarms,
+    }
+    if blocks is not None:
+        resolved["select"] = [
+            {k: (list(v) if isinstance(v, list) else v) for k, v in b.items()} for b in blocks]
+    grid = Grid(name=name, description=description, algorithms=tuple(algs), n_agents=n_agents,
+                radius=radius, sensing=sensing, seeds=seeds, cautiousness=caut, params=params,
+                selected=selected, task_swarms=task_swarms, source=source, _spec=resolved)
+    if not selected.any():
+        raise ConfigError("select: selects no cells")
+    _check_params(grid)
+    _check_batches(grid)
+    return grid
+
+
+def _parse_header(spec, default_name: str) -> tuple[str, str]:
     if not isinstance(spec, dict):
         raise ConfigError(f"grid: expected a table, got {type(spec).__name__}")
     _check_unknown("grid", spec, TOP_KEYS)
@@ -301,9 +366,10 @@ def parse(spec: dict, *, source: str = "", default_name: str = "grid", check_ker
     description = spec.get("description", "")
     if not isinstance(name, str) or not isinstance(description, str):
         raise ConfigError("grid: name and description must be strings")
+    return name, description
 
-    # algorithms
-    algs = spec["algorithms"]
+
+def _parse_algorithms(algs, check_kernels: bool) -> list[str]:
     if not isinstance(algs, list) or not algs:
         raise ConfigError(f"algorithms: expected a non-empty list of names, got {algs!r}")
     for a in algs:
@@ -317,7 +383,11 @@ def parse(spec: dict, *, source: str = "", default_name: str = "grid", check_ker
         if a not in available:
             raise ConfigError(f"algorithms: {a!r} has no kernel in this build of tiring "
                               f"(available: {', '.join(available)})")
+    return list(algs)
 
+
+def _parse_axes(spec) -> tuple:
+    """n_agents, radius, sensing and seeds, each checked against its SPEC range."""
     n_agents = _int_axis("n_agents", spec.get("n_agents", [20]))
     if n_agents[0] < 2:
         raise ConfigError(f"n_agents: must be >= 2, got {int(n_agents[0])}")
@@ -330,17 +400,19 @@ def parse(spec: dict, *, source: str = "", default_name: str = "grid", check_ker
     seeds = _int_axis("seeds", spec["seeds"])
     if seeds[0] < 0:
         raise ConfigError(f"seeds: must be >= 0, got {int(seeds[0])}")
-    if seeds[-1] >= 2 ** 63:
-        raise ConfigError(f"seeds: must be < 2**63, got {int(seeds[-1])}")
+    return n_agents, radius, sensing, seeds
 
-    # cautiousness
-    ctab = spec.get("cautiousness", {})
+
+def _parse_cautiousness(ctab, algs) -> tuple[int, np.ndarray]:
+    """(count, cautiousness [A, count]): each algorithm's listed values or its registry range."""
     if not isinstance(ctab, dict):
         raise ConfigError(f"cautiousness: expected a table, got {ctab!r}")
     _check_unknown("cautiousness", ctab, ("count",) + tuple(registry.METHODS))
     count = ctab.get("count")
-    if count is not None and (not isinstance(count, int) or isinstance(count, bool) or count < 1):
-        raise ConfigError(f"cautiousness.count: expected an integer >= 1, got {count!r}")
+    if count is not None and (not isinstance(count, int) or isinstance(count, bool)
+                              or not 1 <= count <= MAX_AXIS_VALUES):
+        raise ConfigError(f"cautiousness.count: expected an integer in [1, {MAX_AXIS_VALUES}], "
+                          f"got {count!r}")
     explicit = {}
     for alg, axis in ctab.items():
         if alg == "count":
@@ -376,9 +448,11 @@ def parse(spec: dict, *, source: str = "", default_name: str = "grid", check_ker
             raise ConfigError(f"cautiousness.{alg}: {float(bad)!r} is outside {alg}'s range "
                               f"[{m.caut_min:g}, {m.caut_max:g}]")
         caut[i] = v
+    return count, caut
 
-    # fixed parameters
-    ptab = spec.get("params", {})
+
+def _parse_params(ptab, algs) -> tuple[dict, dict]:
+    """([params] for every algorithm, {algorithm: its [params.<algorithm>] overrides})."""
     if not isinstance(ptab, dict):
         raise ConfigError(f"params: expected a table, got {ptab!r}")
     base = {}
@@ -401,60 +475,61 @@ def parse(spec: dict, *, source: str = "", default_name: str = "grid", check_ker
         else:
             raise ConfigError(f"params: unknown key {key!r} (allowed: {', '.join(FIXED_PARAMS)} "
                               f"or a table per algorithm)")
-    params = {alg: {**base, **overrides.get(alg, {})} for alg in algs}
+    return base, overrides
 
-    # selection
+
+def _parse_select(blocks, algs, n_agents, radius, sensing) -> np.ndarray:
+    """selected [A, M, R, L]: every cell, or the union of the [[select]] blocks."""
     A, M, R, L = len(algs), len(n_agents), len(radius), len(sensing)
-    blocks = spec.get("select")
+    if A * M * R * L > MAX_CELLS:
+        raise ConfigError(f"grid: {A} x {M} x {R} x {L} = {A * M * R * L:,} cells, over the limit of "
+                          f"{MAX_CELLS:,}")
     if blocks is None:
-        selected = np.ones((A, M, R, L), dtype=bool)
-    else:
-        if not isinstance(blocks, list) or not blocks or not all(isinstance(b, dict) for b in blocks):
-            raise ConfigError("select: expected one or more [[select]] tables")
-        selected = np.zeros((A, M, R, L), dtype=bool)
-        for k, b in enumerate(blocks):
-            where = f"select[{k}]"
-            _check_unknown(where, b, SELECT_KEYS)
-            ia = list(range(A))
-            if "algorithms" in b:
-                if not isinstance(b["algorithms"], list) or not b["algorithms"]:
-                    raise ConfigError(f"{where}.algorithms: expected a non-empty list")
-                for x in b["algorithms"]:
-                    if x not in algs:
-                        raise ConfigError(f"{where}.algorithms: {x!r} is not in algorithms")
-                ia = sorted({algs.index(x) for x in b["algorithms"]})
-            im = _on_axis(f"{where}.n_agents", b["n_agents"], n_agents, True) if "n_agents" in b else range(M)
-            ir = _on_axis(f"{where}.radius", b["radius"], radius, False) if "radius" in b else range(R)
-            il = _on_axis(f"{where}.sensing", b["sensing"], sensing, False) if "sensing" in b else range(L)
-            selected[np.ix_(list(ia), list(im), list(ir), list(il))] = True
+        return np.ones((A, M, R, L), dtype=bool)
+    if not isinstance(blocks, list) or not blocks or not all(isinstance(b, dict) for b in blocks):
+        raise ConfigError("select: expected one or more [[select]] tables")
+    selected = np.zeros((A, M, R, L), dtype=bool)
+    for k, b in enumerate(blocks):
+        where = f"select[{k}]"
+        _check_unknown(where, b, SELECT_KEYS)
+        ia = list(range(A))
+        if "algorithms" in b:
+            if not isinstance(b["algorithms"], list) or not b["algorithms"]:
+                raise ConfigError(f"{where}.algorithms: expected a non-empty list")
+            for x in b["algorithms"]:
+                if x not in algs:
+                    raise ConfigError(f"{where}.algorithms: {x!r} is not in algorithms")
+            ia = sorted({algs.index(x) for x in b["algorithms"]})
+        im = _on_axis(f"{where}.n_agents", b["n_agents"], n_agents, True) if "n_agents" in b else range(M)
+        ir = _on_axis(f"{where}.radius", b["radius"], radius, False) if "radius" in b else range(R)
+        il = _on_axis(f"{where}.sensing", b["sensing"], sensing, False) if "sensing" in b else range(L)
+        selected[np.ix_(list(ia), list(im), list(ir), list(il))] = True
+    return selected
 
-    task_swarms = spec.get("task_swarms", DEFAULT_TASK_SWARMS)
-    if not isinstance(task_swarms, int) or isinstance(task_swarms, bool) or task_swarms < 1:
-        raise ConfigError(f"task_swarms: expected an integer >= 1, got {task_swarms!r}")
 
-    resolved = {
-        "name": name,
-        "description": description,
-        "algorithms": list(algs),
-        "n_agents": n_agents.tolist(),
-        "radius": radius.tolist(),
-        "sensing": sensing.tolist(),
-        "seeds": seeds.tolist(),
-        "cautiousness": {"count": int(count),
-                         **{alg: caut[i].tolist() for i, alg in enumerate(algs) if alg != "none"}},
-        "params": {**base, **{alg: o for alg, o in overrides.items()}},
-        "task_swarms": task_swarms,
-    }
-    if blocks is not None:
-        resolved["select"] = [
-            {k: (list(v) if isinstance(v, list) else v) for k, v in b.items()} for b in blocks]
-    grid = Grid(name=name, description=description, algorithms=tuple(algs), n_agents=n_agents,
-                radius=radius, sensing=sensing, seeds=seeds, cautiousness=caut, params=params,
-                selected=selected, task_swarms=task_swarms, source=source, _spec=resolved)
-    if not selected.any():
-        raise ConfigError("select: selects no cells")
-    _check_params(grid)
-    return grid
+def _check_batches(grid: Grid) -> None:
+    """Every cell's chunk and every task's batch must fit: ConfigError naming the limit."""
+    per_cell = grid.n_caut * len(grid.seeds)
+    if per_cell > MAX_CELL_SIMULATIONS:
+        raise ConfigError(f"grid: {grid.n_caut} cautiousness values x {len(grid.seeds)} seeds = "
+                          f"{per_cell:,} simulations per cell, over the limit of "
+                          f"{MAX_CELL_SIMULATIONS:,} (one chunk per cell)")
+    from .params import check_batch
+
+    for a, alg in enumerate(grid.algorithms):
+        per = grid.cell_simulations(a)
+        for m in range(len(grid.n_agents)):
+            cells = int(grid.selected[a, m].sum())
+            if not cells:
+                continue
+            largest = min(cells, -(-grid.task_swarms // per)) * per  # a task takes whole cells
+            p = grid.base_params(alg, int(grid.n_agents[m]), float(grid.radius[0]),
+                                 float(grid.sensing[0]))  # the smallest r has the longest delay buffer
+            try:
+                check_batch(p, largest, field="task_swarms")
+            except ConfigError as e:
+                raise ConfigError(f"{e}; lower task_swarms ({grid.task_swarms}) or the seeds per "
+                                  f"cell") from None
 
 
 def _check_params(grid: Grid) -> None:

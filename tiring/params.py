@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields, asdict, replace
 import math
+import os
 
 from .errors import ConfigError
 from . import registry
@@ -15,6 +16,9 @@ from . import registry
 NEIGHBOUR_MODES = ("auto", "all_pairs", "hash")
 CBC_SOLVERS = ("kernel", "osqp")
 SAFETY_FACTOR = 2.1  # D_s / r
+MAX_STEPS = 2**31 - 1  # the engine counts steps (t_end, delay, window, sample_every) in int32
+MAX_ENTRIES = 2**31 - 1  # entries of one swarm's array (the delay buffer, the neighbour lists)
+HASH_LIST_START = 32  # the spatial hash's first neighbour-list capacity (lists grow on demand)
 
 
 def safety_distance(radius):
@@ -26,10 +30,11 @@ def safety_distance(radius):
 def _finite(name: str, value, *, minimum=None, maximum=None, integer=False, strict_min=False):
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(f"{name}: expected a number, got {value!r}")
-    if integer and (not float(value).is_integer()):
-        raise ConfigError(f"{name}: expected an integer, got {value!r}")
-    if not math.isfinite(value):
-        raise ConfigError(f"{name}: must be finite, got {value!r}")
+    if isinstance(value, float):  # (an int is finite and exact, however large)
+        if not math.isfinite(value):
+            raise ConfigError(f"{name}: must be finite, got {value!r}")
+        if integer and not value.is_integer():
+            raise ConfigError(f"{name}: expected an integer, got {value!r}")
     if minimum is not None and (value < minimum or (strict_min and value == minimum)):
         op = ">" if strict_min else ">="
         raise ConfigError(f"{name}: must be {op} {minimum}, got {value!r}")
@@ -50,6 +55,11 @@ class Params:
       collisions:   False lets agents pass through each other (no respawns), as in Figure 1a.
       neighbours:   "auto", "all_pairs" or "hash": how neighbour sets and collision pairs are found.
       cbc_solver:   "kernel" (exact in-kernel QP) or "osqp" (the paper's per-agent OSQP solve).
+
+    ``window`` is the metric window T: metrics average the states of the last round(T / dt) steps,
+    at least one; ``window = 0`` therefore means the final state alone.
+    Sizes are checked here too (``MAX_STEPS`` steps, ``MAX_ENTRIES`` entries of a swarm's delay
+    buffer and neighbour lists, one swarm's memory against ``memory_limit()``).
     """
 
     algorithm: str = "none"
@@ -63,7 +73,7 @@ class Params:
     v0: float = 0.12
     a_max: float = 0.6
     t_end: float | None = None
-    window: float = 2000.0
+    window: float = 2000.0  # 0: the metrics of the final state alone (one sample)
     dt: float | None = None
     sample_every: int = 1
     collisions: bool = True
@@ -107,6 +117,7 @@ class Params:
             raise ConfigError(f"neighbours: {self.neighbours!r} is not one of {', '.join(NEIGHBOUR_MODES)}")
         if self.cbc_solver not in CBC_SOLVERS:
             raise ConfigError(f"cbc_solver: {self.cbc_solver!r} is not one of {', '.join(CBC_SOLVERS)}")
+        _check_sizes(self)
 
     # ---- derived quantities (SPEC section 1) ----
     @property
@@ -129,7 +140,7 @@ class Params:
 
     @property
     def delay_steps(self) -> int:
-        """D = max(1, round(t_d / dt)): the delay in steps."""
+        """D = max(1, round(t_d / dt)): the delay in steps (D + 1 past states are kept)."""
         return max(1, int(round(self.delay / self.time_step)))
 
     @property
@@ -154,6 +165,68 @@ class Params:
     @classmethod
     def field_names(cls) -> list[str]:
         return [f.name for f in fields(cls)]
+
+
+def _check_sizes(p: "Params") -> None:
+    """Step counts, array sizes and memory that the engine could not hold: ConfigError naming
+    the field, the value and the limit."""
+    dt = p.time_step
+    for name, seconds in (("t_end", p.t_end), ("delay", p.delay)):
+        steps = seconds / dt
+        if not steps <= MAX_STEPS:  # (also catches an overflow to inf)
+            raise ConfigError(f"{name}: {seconds!r} s is {steps:.3g} steps of dt = {dt:g} s, over the "
+                              f"limit of {MAX_STEPS} steps (32-bit step counters)")
+    if p.sample_every > MAX_STEPS:
+        raise ConfigError(f"sample_every: {p.sample_every} is over the limit of {MAX_STEPS} steps")
+    N, H, K = p.n_agents, history_slots(p), neighbour_list_start(p)
+    for what, entries in (("delay-buffer slots", H), ("neighbour-list entries", K)):
+        if N * entries > MAX_ENTRIES:
+            raise ConfigError(f"n_agents: {N} agents x {entries} {what} is {N * entries:.3g} entries "
+                              f"of one swarm, over the limit of {MAX_ENTRIES} (32-bit indices)")
+    check_batch(p, 1)
+
+
+def history_slots(p: "Params") -> int:
+    """Slots of a swarm's delay buffer: D + 1 rounded up to a multiple of 64."""
+    return ((p.delay_steps + 1 + 63) // 64) * 64
+
+
+def neighbour_list_start(p: "Params") -> int:
+    """The smallest neighbour-list capacity the engine starts a swarm with (N - 1 for all pairs)."""
+    n = p.n_agents - 1
+    return n if p.neighbours == "all_pairs" else min(n, HASH_LIST_START)
+
+
+def swarm_bytes(p: "Params", precision: str = "f32") -> int:
+    """A lower bound of the memory one swarm's state takes, bytes: the delay buffer [H, N] and
+    six other [N] vectors of 2 floats, the neighbour lists [N, K] and three [N] arrays of int32."""
+    f = 8 if precision == "f64" else 4
+    N = p.n_agents
+    return 2 * f * N * (history_slots(p) + 6) + 4 * N * (neighbour_list_start(p) + 3)
+
+
+def memory_limit() -> int:
+    """Bytes a batch may take: ``TIRING_MAX_MEMORY_MB`` if set, else this machine's memory."""
+    text = os.environ.get("TIRING_MAX_MEMORY_MB", "")
+    try:
+        if text:
+            return int(float(text) * 2**20)
+    except (ValueError, OverflowError):
+        pass
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return 2**62
+
+
+def check_batch(p: "Params", swarms: int, precision: str = "f32", field: str = "n_agents") -> None:
+    """ConfigError (naming ``field``) when ``swarms`` swarms of ``p`` cannot fit in memory."""
+    need, limit = swarms * swarm_bytes(p, precision), memory_limit()
+    if need > limit:
+        many = f"{swarms} swarms" if swarms > 1 else "one swarm"
+        raise ConfigError(f"{field}: {many} of {p.n_agents} agents with a {p.delay_steps}-step delay "
+                          f"need at least {need / 2**30:.3g} GiB, over the limit of {limit / 2**30:.3g} "
+                          f"GiB (this machine's memory, or TIRING_MAX_MEMORY_MB)")
 
 
 def cbc_safety_bound(sensing: float, radius: float, cautiousness: float, a_max: float = 0.6,
