@@ -30,7 +30,9 @@ def safety_distance(radius):
 def _finite(name: str, value, *, minimum=None, maximum=None, integer=False, strict_min=False):
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(f"{name}: expected a number, got {value!r}")
-    if isinstance(value, float):  # (an int is finite and exact, however large)
+    if isinstance(value, int) and abs(value) > 2**1000:  # (beyond what a float can hold)
+        raise ConfigError(f"{name}: an integer of {len(str(abs(value)))} digits is too large")
+    if isinstance(value, float):
         if not math.isfinite(value):
             raise ConfigError(f"{name}: must be finite, got {value!r}")
         if integer and not value.is_integer():
