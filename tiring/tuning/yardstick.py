@@ -56,8 +56,9 @@ def split_seeds(Z: int, tuning_seeds) -> int:
 
 def replay_cells(grid_or_path, store_path, *, budget: float = 0.1, tuning_seeds=None) -> dict:
     """The method replayed on every cell. Returns per-cell arrays in ``grid.cells()`` order:
-    ``tuner`` and ``exhaustive`` (chosen c_r indices), ``regret``, ``simulations``, plus
-    ``evaluations`` {cell: [C, k] lambda the tuner saw, NaN elsewhere} and the seed split."""
+    ``tuner`` and ``exhaustive`` (chosen c_r indices), ``regret``, ``random`` (the share of c_r
+    values within 0.02: the chance that a c_r picked at random is), ``evaluations`` {cell: [C, k]
+    lambda the tuner saw, NaN elsewhere} and the seed split."""
     from .. import grid as grid_mod
 
     g = grid_mod.load(grid_or_path)
@@ -68,7 +69,7 @@ def replay_cells(grid_or_path, store_path, *, budget: float = 0.1, tuning_seeds=
     C, Z = g.n_caut, len(g.seeds)
     k = split_seeds(Z, tuning_seeds)
     s = method.setting_for(C, k, budget)
-    out = {"tuner": {}, "exhaustive": {}, "regret": {}, "evaluations": {}, "k": k, "C": C}
+    out = {"tuner": {}, "exhaustive": {}, "regret": {}, "evaluations": {}, "random": {}, "k": k, "C": C}
     for p in driver.problems(g):
         table = np.stack([lam[c][:, :k] for c in p.cells])  # [K, C, k]
         held = np.stack([lam[c][:, k:].mean(axis=1) for c in p.cells])  # [K, C]
@@ -80,6 +81,7 @@ def replay_cells(grid_or_path, store_path, *, budget: float = 0.1, tuning_seeds=
             out["tuner"][cell], out["exhaustive"][cell] = int(chosen[j]), int(exhaustive[j])
             out["regret"][cell] = float(held[j, exhaustive[j]] - held[j, chosen[j]])
             out["evaluations"][cell] = ev[j]
+            out["random"][cell] = float(np.mean(held[j, exhaustive[j]] - held[j] <= 0.02))
     out["grid"], out["seeds"] = g, [int(x) for x in g.seeds]
     return out
 
@@ -105,6 +107,7 @@ def replay(grid_or_path, store_path, *, budget: float = 0.1, tuning_seeds=None) 
             "p95_regret": float(np.percentile(regret, 95)),
             "max_regret": float(regret.max()), "mean_regret": float(regret.mean()),
             "same_choice": float(np.mean([r["tuner"][c] == r["exhaustive"][c] for c in cells])),
+            "random_within_0_02": float(np.mean([r["random"][c] for c in cells])),
             "simulations": int(sims.sum()), "exhaustive_simulations": len(cells) * C * k,
             "tuning_seeds": r["seeds"][:k], "held_out_seeds": r["seeds"][k:],
             "budget_limit": budget, "per_algorithm": per_alg}
@@ -117,7 +120,8 @@ def format_replay(s: dict) -> str:
              f"  within 0.02 of the exhaustive choice (held out): {s['within_0_02']:.1%}   "
              f"budget: {s['budget']:.1%} ({s['simulations']} of {s['exhaustive_simulations']})",
              f"  regret median {s['median_regret']:.3f}, 95% {s['p95_regret']:.3f}, "
-             f"max {s['max_regret']:.3f}; same c_r as the exhaustive choice in {s['same_choice']:.0%}"]
+             f"max {s['max_regret']:.3f}; same c_r as the exhaustive choice in {s['same_choice']:.0%}; "
+             f"a c_r picked at random: within 0.02 in {s['random_within_0_02']:.0%}"]
     for alg, a in s["per_algorithm"].items():
         lines.append(f"  {alg:>9}: {a['cells']:3d} cells, within 0.02 {a['within_0_02']:.0%}, "
                      f"budget {a['budget']:.1%}, median regret {a['median_regret']:.3f}")
