@@ -162,6 +162,9 @@ def test_replay_agrees_with_a_real_tuning_run(tmp_path):
     assert summary["budget"] == float(t.simulations.sum()) / (2 * 12 * 2) <= 0.5
     for key in ("within_0_02", "median_regret", "p95_regret"):
         assert np.isfinite(summary[key])
+    spread = tuning.replay(str(tmp_path / "g4.toml"), sweep, budget=0.5, tuning_seeds=2, splits=3)["splits"]
+    assert spread["n"] == 3
+    assert spread["within_0_02_min"] <= summary["within_0_02"] <= spread["within_0_02_max"]
     # replay refuses another grid's store and an incomplete one
     proc = _cli(tmp_path, "tune", "--replay", str(sweep), seeds=2)
     assert proc.returncode == 2 and "not this grid" in proc.stderr

@@ -207,6 +207,7 @@ def tune(
     overwrite: Annotated[bool, typer.Option(help="replace a store made from another grid")] = False,
     replay: Annotated[Optional[str], typer.Option(help="judge the tuner against this complete sweep store of the grid instead (lookups, no simulation)")] = None,
     tuning_seeds: Annotated[Optional[int], typer.Option("--tuning-seeds", help="with --replay: the first K seeds tune, the rest are held out (default: half)")] = None,
+    splits: Annotated[int, typer.Option(help="with --replay: also the spread over this many seed splits")] = 1,
     as_json: Annotated[bool, typer.Option("--json", help="with --replay: print the summary as one JSON line")] = False,
     arch: Arch = None, precision: Precision = None,
 ):
@@ -214,7 +215,7 @@ def tune(
     from . import tuning as t
 
     if replay is not None:
-        summary = t.replay(grid, replay, budget=budget, tuning_seeds=tuning_seeds)
+        summary = t.replay(grid, replay, budget=budget, tuning_seeds=tuning_seeds, splits=splits)
         print(json.dumps(summary) if as_json else t.format_replay(summary))
         return
     summary = t.tune(grid, out, budget=budget, overwrite=overwrite, arch=arch, precision=precision,

@@ -54,25 +54,20 @@ def split_seeds(Z: int, tuning_seeds) -> int:
     return int(k)
 
 
-def replay_cells(grid_or_path, store_path, *, budget: float = 0.1, tuning_seeds=None) -> dict:
-    """The method replayed on every cell. Returns per-cell arrays in ``grid.cells()`` order:
-    ``tuner`` and ``exhaustive`` (chosen c_r indices), ``regret``, ``random`` (the share of c_r
-    values within 0.02: the chance that a c_r picked at random is), ``evaluations`` {cell: [C, k]
-    lambda the tuner saw, NaN elsewhere} and the seed split."""
-    from .. import grid as grid_mod
+def split_order(Z: int, split: int) -> np.ndarray:
+    """The seed indices in the order a split uses them (the first k tune): split 0 is the grid's
+    order (what a real tune of the first k seeds does); split j > 0 a fixed random permutation."""
+    return np.arange(Z) if split == 0 else np.random.default_rng(split).permutation(Z)
 
-    g = grid_mod.load(grid_or_path)
-    budget = driver.check_budget(budget)
-    if "none" in g.algorithms:
-        raise ConfigError("algorithms: 'none' has no cautiousness to tune")
-    lam = _sweep_lam(store_path, g)
-    C, Z = g.n_caut, len(g.seeds)
-    k = split_seeds(Z, tuning_seeds)
+
+def _replay_split(g, lam: np.ndarray, budget: float, k: int, order: np.ndarray) -> dict:
+    """The method replayed on every cell for one seed split (see ``replay_cells``)."""
+    C = g.n_caut
     s = method.setting_for(C, k, budget)
-    out = {"tuner": {}, "exhaustive": {}, "regret": {}, "evaluations": {}, "random": {}, "k": k, "C": C}
+    out = {"tuner": {}, "exhaustive": {}, "regret": {}, "evaluations": {}, "random": {}}
     for p in driver.problems(g):
-        table = np.stack([lam[c][:, :k] for c in p.cells])  # [K, C, k]
-        held = np.stack([lam[c][:, k:].mean(axis=1) for c in p.cells])  # [K, C]
+        table = np.stack([lam[c][:, order[:k]] for c in p.cells])  # [K, C, k]
+        held = np.stack([lam[c][:, order[k:]].mean(axis=1) for c in p.cells])  # [K, C]
         ev = np.full(table.shape, np.nan)
         chosen = driver.search(p, ev, lambda want, t=table: [t[q] for q in want], s,
                                driver.cap(p, C, k, budget))
@@ -82,14 +77,48 @@ def replay_cells(grid_or_path, store_path, *, budget: float = 0.1, tuning_seeds=
             out["regret"][cell] = float(held[j, exhaustive[j]] - held[j, chosen[j]])
             out["evaluations"][cell] = ev[j]
             out["random"][cell] = float(np.mean(held[j, exhaustive[j]] - held[j] <= 0.02))
-    out["grid"], out["seeds"] = g, [int(x) for x in g.seeds]
+    out["seeds"] = [int(x) for x in g.seeds[order]]
     return out
 
 
-def replay(grid_or_path, store_path, *, budget: float = 0.1, tuning_seeds=None) -> dict:
-    """The held-out summary of the tuner on a complete exhaustive store (see the module text)."""
-    r = replay_cells(grid_or_path, store_path, budget=budget, tuning_seeds=tuning_seeds)
-    g, k, C = r["grid"], r["k"], r["C"]
+def _load(grid_or_path, store_path, budget, tuning_seeds):
+    from .. import grid as grid_mod
+
+    g = grid_mod.load(grid_or_path)
+    budget = driver.check_budget(budget)
+    if "none" in g.algorithms:
+        raise ConfigError("algorithms: 'none' has no cautiousness to tune")
+    lam = _sweep_lam(store_path, g)
+    return g, lam, budget, split_seeds(len(g.seeds), tuning_seeds)
+
+
+def replay_cells(grid_or_path, store_path, *, budget: float = 0.1, tuning_seeds=None,
+                 split: int = 0) -> dict:
+    """The method replayed on every cell. Returns per-cell dicts keyed by cell (grid index tuple):
+    ``tuner`` and ``exhaustive`` (chosen c_r indices), ``regret``, ``random`` (the share of c_r
+    values within 0.02: the chance that a c_r picked at random is), ``evaluations`` {cell: [C, k]
+    lambda the tuner saw, NaN elsewhere}; and ``seeds`` (tuning seeds first)."""
+    g, lam, budget, k = _load(grid_or_path, store_path, budget, tuning_seeds)
+    return _replay_split(g, lam, budget, k, split_order(len(g.seeds), split))
+
+
+def _score(r: dict, cells, C: int, k: int) -> tuple[float, float]:
+    """(within_0_02, budget) of one split's replay."""
+    regret = np.array([r["regret"][c] for c in cells])
+    sims = sum(int(np.sum(~np.isnan(r["evaluations"][c]))) for c in cells)
+    return float(np.mean(regret <= 0.02)), sims / (len(cells) * C * k)
+
+
+def replay(grid_or_path, store_path, *, budget: float = 0.1, tuning_seeds=None,
+           splits: int = 1) -> dict:
+    """The held-out summary of the tuner on a complete exhaustive store (see the module text),
+    for the split that tunes on the first seeds; with ``splits`` > 1 also the spread of
+    ``within_0_02`` and ``budget`` over that many splits (``split_order``)."""
+    if isinstance(splits, bool) or not isinstance(splits, (int, np.integer)) or not 1 <= splits <= 1000:
+        raise ConfigError(f"splits: must be an integer in [1, 1000], got {splits!r}")
+    g, lam, budget, k = _load(grid_or_path, store_path, budget, tuning_seeds)
+    C, Z = g.n_caut, len(g.seeds)
+    r = _replay_split(g, lam, budget, k, split_order(Z, 0))
     cells = list(r["regret"])
     regret = np.array([r["regret"][c] for c in cells])
     sims = np.array([int(np.sum(~np.isnan(r["evaluations"][c]))) for c in cells])
@@ -110,7 +139,18 @@ def replay(grid_or_path, store_path, *, budget: float = 0.1, tuning_seeds=None) 
             "random_within_0_02": float(np.mean([r["random"][c] for c in cells])),
             "simulations": int(sims.sum()), "exhaustive_simulations": len(cells) * C * k,
             "tuning_seeds": r["seeds"][:k], "held_out_seeds": r["seeds"][k:],
-            "budget_limit": budget, "per_algorithm": per_alg}
+            "budget_limit": budget, "per_algorithm": per_alg, "splits": _spread(g, lam, budget, k, splits, r)}
+
+
+def _spread(g, lam, budget, k, splits, first: dict) -> dict:
+    """within_0_02 and budget over ``splits`` seed splits (``first``: split 0's replay): mean,
+    min, max."""
+    runs = [first] + [_replay_split(g, lam, budget, k, split_order(len(g.seeds), j))
+                      for j in range(1, splits)]
+    scores = [_score(r, g.cells(), g.n_caut, k) for r in runs]
+    w, b = np.array(scores).T
+    return {"n": splits, "within_0_02_mean": float(w.mean()), "within_0_02_min": float(w.min()),
+            "within_0_02_max": float(w.max()), "budget_mean": float(b.mean())}
 
 
 def format_replay(s: dict) -> str:
@@ -122,6 +162,11 @@ def format_replay(s: dict) -> str:
              f"  regret median {s['median_regret']:.3f}, 95% {s['p95_regret']:.3f}, "
              f"max {s['max_regret']:.3f}; same c_r as the exhaustive choice in {s['same_choice']:.0%}; "
              f"a c_r picked at random: within 0.02 in {s['random_within_0_02']:.0%}"]
+    sp = s["splits"]
+    if sp["n"] > 1:
+        lines.append(f"  over {sp['n']} seed splits: within 0.02 {sp['within_0_02_mean']:.1%} on average "
+                     f"({sp['within_0_02_min']:.1%} to {sp['within_0_02_max']:.1%}), budget "
+                     f"{sp['budget_mean']:.1%}")
     for alg, a in s["per_algorithm"].items():
         lines.append(f"  {alg:>9}: {a['cells']:3d} cells, within 0.02 {a['within_0_02']:.0%}, "
                      f"budget {a['budget']:.1%}, median regret {a['median_regret']:.3f}")
