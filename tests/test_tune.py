@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from tiring import tuning
-from tiring.errors import ConfigError
+from tiring.errors import ConfigError, SimulationError
 from tiring.tuning import driver, method
 
 
@@ -189,6 +189,11 @@ def test_tune_bad_input(tmp_path):
     with pytest.raises(ConfigError, match="does not exist"):
         tuning.replay(small, tmp_path / "nothing.zarr")
     assert driver.cap(driver.problems(_grid(small))[0], 4, 2, 0.5) == 4  # 1 cell x 4 c_r x 2 seeds x 0.5
+    # a simulation without a finite lambda stops the tune instead of being asked for forever
+    prob = driver.problems(_grid(small))[0]
+    with pytest.raises(SimulationError, match="c_r index"):
+        driver.search(prob, np.full((1, 4, 2), np.nan), lambda want: [np.nan] * len(want),
+                      method.setting_for(4, 2, 0.5), 4)
 
 
 def _grid(spec):

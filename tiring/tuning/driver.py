@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..errors import ConfigError, SimulationError
 from . import method
 
 KIND = "tune"
@@ -81,6 +81,10 @@ def search(problem: Problem, ev: np.ndarray, evaluate, s: method.Setting, limit:
         if not want:
             return method.answers(ev)
         for q, v in zip(want, evaluate(want)):
+            if not np.isfinite(v):  # the method would ask for it again forever
+                k, c, z = q
+                raise SimulationError(f"tune: lambda is {v} for {problem.algorithm} cell "
+                                      f"{problem.cells[k][1:]} at c_r index {c}, seed index {z}")
             ev[q] = v
 
 

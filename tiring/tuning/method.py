@@ -34,6 +34,7 @@ with exactly the requests (and the answers) of an uninterrupted one.
 """
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, asdict
 
 import numpy as np
@@ -53,9 +54,6 @@ class Setting:
 
     def as_dict(self) -> dict:
         return asdict(self)
-
-
-MAX_ROUNDS = 64
 
 
 def setting_for(C: int, Z: int, budget: float) -> Setting:
@@ -217,7 +215,7 @@ def next_requests(ev: np.ndarray, nbrs, s: Setting, cap: int) -> tuple[list, np.
     """
     known = np.zeros(ev.shape, bool)
     open_ = np.ones(ev.shape[0], bool)
-    for rnd in range(MAX_ROUNDS):
+    for rnd in itertools.count():  # ends: every round asks for at least one new evaluation
         seen = np.where(known, ev, np.nan)
         props, races = round_requests(seen, nbrs, s, rnd, open_)
         room = cap - int(known.sum())
