@@ -121,6 +121,12 @@ def test_cli_status_and_plot_on_damaged_store_one_line(reference, tmp_path):
     proc = subprocess.run([sys.executable, "-m", "tiring.cli", "status", out], capture_output=True,
                           text=True, env=ENV, timeout=120)
     assert proc.returncode == 0 and "damaged 'lam'" in proc.stdout, proc.stderr
+    proc = subprocess.run([sys.executable, "-m", "tiring.cli", "plot", out, "--figure", "cloud",
+                           "--out", str(tmp_path / "c.png")], capture_output=True, text=True, env=ENV,
+                          timeout=120)
+    lines = [l for l in proc.stderr.splitlines() if l.strip()]
+    assert proc.returncode == 2 and len(lines) == 1, proc.stderr
+    assert "array 'lam' is damaged at cell (algorithm='potential'" in lines[0]
 
 
 # ---------------------------------------------------------------- several writers
