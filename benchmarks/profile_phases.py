@@ -87,9 +87,9 @@ def main():
                 init["initial_positions"], init["initial_velocities"] = bench.ring_start(S, p.n_agents)
             # the settled state: rerun the engine's batch and keep its state object
             tiring.simulate(p, range(S), precision="f64", **init)
-            sw = engine._state(engine.padded_size(S), p.n_agents,
-                               ((p.delay_steps + 1 + 63) // 64) * 64, p.n_agents - 1,
-                               1, True)
+            sw = engine.swarm_state(engine.padded_size(S, p.n_agents), p.n_agents,
+                                    ((p.delay_steps + 1 + 63) // 64) * 64, p.n_agents - 1,
+                                    1, True)
             snap = {f: getattr(sw, f).to_numpy() for f in ("pos", "vel", "hist", "step", "u", "ustar")}
             long = p.replace(t_end=1e6, window=1e6)  # every step is in the window: metrics sampled
             plist = [long] * sw.S
@@ -97,15 +97,15 @@ def main():
             for k in range(1, len(PHASES) + 1):
                 kern = build(method, PHASES[:k])
                 if method == "cbc":
-                    from tiring import cbc_osqp
+                    from tiring import cbc_stage
 
-                    sk_d2, sk_q2 = cbc_osqp.skip_thresholds(plist)
+                    sk_d2, sk_q2 = cbc_stage.skip_thresholds(plist)
                     sw.cbc_skip_d2.from_numpy(sk_d2)
                     sw.cbc_skip_q2.from_numpy(sk_q2)
                     sw.cbc_tol.from_numpy(np.full(sw.S, 1e-9))
                 best = None
                 for _ in range(2):
-                    engine._load_swarm_data(sw, plist, np.float64, active=S)
+                    engine.load_swarm_data(sw, plist, np.float64, active=S)
                     for f, v in snap.items():
                         getattr(sw, f).from_numpy(v)
                     kern(sw, 2)  # compile

@@ -1,7 +1,7 @@
 """CBC (SPEC 4 `cbc`): the in-kernel QP against OSQP and against its own KKT conditions.
 
 Every comparison is of `tiring.control` outputs (after the usual 2-norm clip to a_max), or of the
-in-kernel F before the clip (`cbc_osqp.kernel_solve`) for the KKT checks. The constraints used by
+in-kernel F before the clip (`cbc_stage.kernel_solve`) for the KKT checks. The constraints used by
 the checks here are built from SPEC's formula as written (-dp . u <= b), independently of both
 solvers, and a test-local OSQP problem is solved from them as a third opinion.
 """
@@ -11,7 +11,7 @@ from scipy import sparse
 from scipy.optimize import brentq, linprog, nnls
 
 import tiring
-from tiring import cbc_osqp, reference
+from tiring import cbc_qp, cbc_stage, reference
 from tiring.params import Params, cbc_safety_bound
 
 A_MAX = 0.6
@@ -70,7 +70,7 @@ def osqp_reference(ustar, rows, bounds, a):
     m = len(bn)
     A = sparse.csc_matrix((n.T.ravel(), np.tile(np.arange(m), 2), [0, m, 2 * m]), shape=(m, 2))
     prob = osqp.OSQP(algebra="builtin")
-    with cbc_osqp._quiet():
+    with cbc_qp.stdout_silenced():
         prob.setup(sparse.csc_matrix(np.eye(2)), -ustar, A,
                    np.full(len(bn), -np.inf), np.minimum(bn, 1e30), verbose=False,
                    eps_abs=1e-12, eps_rel=1e-12, eps_prim_inf=1e-10, max_iter=400000,
@@ -260,7 +260,7 @@ def check_batch(p, pos, vel, us, kinds=None):
     a = p.a_max
     uk = tiring.control(p, pos, vel, us)
     uo = tiring.control(p.replace(cbc_solver="osqp"), pos, vel, us)
-    F, flag, _ = cbc_osqp.kernel_solve(p, pos, vel, us)
+    F, flag, _ = cbc_stage.kernel_solve(p, pos, vel, us)
     assert np.all(np.isfinite(uk))
     diff = np.abs(uk - uo).max(axis=-1)
     assert diff.max() <= TOL_AGREE * a, (diff.max(), np.unravel_index(diff.argmax(), diff.shape))
@@ -304,7 +304,7 @@ def test_crafted_qps_agree_with_osqp_and_satisfy_kkt():
     assert stats["qps"] >= 1500
     # the crafted agent 0 shows the structure it was built for
     uk = tiring.control(p, pos, vel, us)
-    F, flag, _ = cbc_osqp.kernel_solve(p, pos, vel, us)
+    F, flag, _ = cbc_stage.kernel_solve(p, pos, vel, us)
     kinds = np.array(kinds)
     a = A_MAX
     for kind in ("infeasible", "triangle"):
@@ -375,7 +375,7 @@ def test_fallback_finishes_a_failed_check_with_osqp():
                          p, [0.5, 0.6], rng)
     pad = lambda x: np.repeat(x[None], B_CRAFT, axis=0)  # noqa: E731
     pos, vel, us = pad(pos), pad(vel), pad(us)
-    F, flag, _ = cbc_osqp.kernel_solve(p, pos, vel, us)
+    F, flag, _ = cbc_stage.kernel_solve(p, pos, vel, us)
     assert flag[0, 0] == 1
     uk = tiring.control(p, pos, vel, us)
     rows, bounds, _ = literal_constraints(pos[0], vel[0], 0, p)
@@ -451,7 +451,7 @@ def test_whole_runs_agree(runs):
 
 def test_forced_fallback_is_the_osqp_stage(runs, monkeypatch):
     """With the check tolerance negative every QP goes to OSQP: the run is the OSQP stage."""
-    monkeypatch.setattr(cbc_osqp, "check_tolerance", -1.0)
+    monkeypatch.setattr(cbc_stage, "check_tolerance", -1.0)
     steps = 300
     out = tiring.run_batch(run_params("kernel", steps), [0, 1], record_every=RECORD)
     T = steps // RECORD + 1
@@ -479,7 +479,7 @@ def test_safety_bound():
                             a_max=2.0, v0=0.2)
     plist = [Params(algorithm="cbc", sensing=l, radius=0.05, cautiousness=c)
              for l in (0.2, 1.0) for c in (1e-5, 1.0)]
-    np.testing.assert_array_equal(cbc_osqp.safety_bound_ok(plist), [False, False, True, False])
+    np.testing.assert_array_equal(cbc_stage.safety_bound_ok(plist), [False, False, True, False])
     assert tiring.cbc_safety_bound is cbc_safety_bound
 
 

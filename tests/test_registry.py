@@ -18,6 +18,17 @@ def test_every_module_has_the_interface():
         assert callable(mod.avoid), name
 
 
+def test_every_method_has_a_stage():
+    """The engine runs every method through its stage (tiring.stage): CBC's own, the default."""
+    for name, method in registry.METHODS.items():
+        stage = method.stage_class()
+        for attr in ("chunk", "advance", "extra", "control"):
+            assert hasattr(stage, attr), (name, attr)
+    assert registry.get("cbc").stage_class().__name__ == "CBCStage"
+    assert registry.get("orca").stage_class().__name__ == "KernelStage"
+    assert registry.available() == list(registry.METHODS)
+
+
 def test_import_does_not_start_taichi():
     import subprocess
     import sys

@@ -147,10 +147,12 @@ def test_overflow_grows_and_redoes():
     assert a.collisions[0] > 0
 
 
-def test_overflow_past_the_cap_stops_with_an_error(monkeypatch):
-    """Growing the lists would pass TIRING_MAX_NEIGHBOUR_MB: the engine stops and says so."""
+@pytest.mark.parametrize("algorithm", ["potential", "cbc"])
+def test_overflow_past_the_cap_stops_with_an_error(monkeypatch, algorithm):
+    """Growing the lists would pass TIRING_MAX_NEIGHBOUR_MB: the engine stops and says so (CBC,
+    whose stage holds swarms for OSQP, grows its lists through the same engine)."""
     N = 200
-    p = tiring.Params(algorithm="potential", n_agents=N, radius=0.05, sensing=0.25,
+    p = tiring.Params(algorithm=algorithm, n_agents=N, radius=0.05, sensing=0.25,
                       cautiousness=0.05, t_end=0.5, window=0.1, neighbours="hash")
     pos, vel = tiring.initial.initial_state(N, 0.05, 0.25, 0.12, 5)
     pos[:100] = np.random.default_rng(5).uniform(-0.08, 0.08, (100, 2))

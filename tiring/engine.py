@@ -1,8 +1,13 @@
-"""Host side of the batched engine: allocate a batch, load it, run kernels in chunks, read results.
+"""The engine: the one runner of every method (``simulate``, ``run_batch``, ``control``: SPEC 7).
 
 ``run_batch`` advances S independent swarms that share an algorithm and N but may differ in every
-other parameter (per-swarm data, so one compiled kernel serves a whole sweep). ``simulate`` and
-``control`` are the public entry points of SPEC section 7.
+other parameter (per-swarm data, so one compiled kernel serves a whole sweep). The engine
+validates the batch, pads it to a shared size (``padded_size``), allocates and loads its state,
+grows the neighbour lists when one overflows (``grow_neighbour_capacity``, capped by
+TIRING_MAX_NEIGHBOUR_MB), runs it in chunks of about CHUNK_SECONDS and assembles the results.
+What happens inside a chunk is the method's stage (``tiring.stage``, named in
+``tiring.registry``): the default one runs ``tiring.kernels.step``'s kernel, CBC's answers the
+agents its kernel holds with OSQP (``tiring.cbc_stage``).
 """
 from __future__ import annotations
 
@@ -22,18 +27,10 @@ CHUNK_SECONDS = 0.4  # aim for launches of about this long
 HASH_CROSSOVER = 40  # "auto" uses the spatial hash from this N on (measured: benchmarks/README.md)
 
 
-def _hash_available() -> bool:
-    import importlib.util
-
-    return importlib.util.find_spec("tiring.kernels.spatial_hash") is not None
-
-
 def neighbour_mode(params: Params) -> str:
     """'all_pairs' or 'hash' for this parameter set (resolving 'auto' by N)."""
     if params.neighbours == "auto":
-        return "hash" if (params.n_agents >= HASH_CROSSOVER and _hash_available()) else "all_pairs"
-    if params.neighbours == "hash" and not _hash_available():
-        raise ConfigError("neighbours: 'hash' is not available in this build")
+        return "hash" if params.n_agents >= HASH_CROSSOVER else "all_pairs"
     return params.neighbours
 
 
@@ -61,7 +58,8 @@ def grow_neighbour_capacity(K: int, N: int, S: int) -> int:
     return new
 
 
-def parse_seeds(seeds) -> list[int]:
+def check_seeds(seeds) -> list[int]:
+    """The seeds (an integer or an iterable of them) as a list of ints >= 0, or ConfigError."""
     if isinstance(seeds, (int, np.integer)):
         seeds = [int(seeds)]
     try:
@@ -84,7 +82,8 @@ def _check_initial(name: str, arr, S: int, N: int) -> np.ndarray:
     return a
 
 
-def _state(S, N, H, K, R, is64, L=None):
+def swarm_state(S, N, H, K, R, is64, L=None):
+    """The state of S swarms (``tiring.kernels.state.SwarmState``), reused for the same shape."""
     from .kernels import cache
     from .kernels.state import SwarmState
 
@@ -92,14 +91,12 @@ def _state(S, N, H, K, R, is64, L=None):
     return cache.state(key, lambda: SwarmState(S, N, H, K, R, is64, L))
 
 
-def _kernel(kind: str, algorithm: str, mode: str):
-    from .kernels import cache, step
-
-    build = {"run": step.make_run_kernel, "control": step.make_control_kernel}[kind]
-    return cache.kernel((kind, algorithm, mode), lambda: build(algorithm, mode))
+def _stage(params: Params):
+    """The class of the method's stage (``tiring.stage``)."""
+    return registry.get(params.algorithm).stage_class()
 
 
-def _load_swarm_data(sw, plist: Sequence[Params], fdt, active: int | None = None):
+def load_swarm_data(sw, plist: Sequence[Params], fdt, active: int | None = None):
     """Per-swarm data and zeroed counters; swarms from index ``active`` on are padding (no steps)."""
     from .kernels import pairs
 
@@ -166,7 +163,7 @@ def run_batch(plist: Sequence[Params], seeds: Sequence[int], *, arch=None, preci
     steps done by the longest swarm.
     """
     validate_batch(plist)
-    seeds = parse_seeds(seeds)
+    seeds = check_seeds(seeds)
     if len(seeds) != len(plist):
         raise ConfigError(f"seeds: {len(seeds)} seeds for {len(plist)} parameter sets")
     arch, precision = runtime.check(arch, precision)
@@ -181,14 +178,6 @@ def run_batch(plist: Sequence[Params], seeds: Sequence[int], *, arch=None, preci
         if len({(p.n_steps, p.time_step) for p in plist}) != 1:
             raise ConfigError("record_every: every swarm of the batch must share dt and t_end")
         record_every = int(record_every)
-    p0 = plist[0]
-    if p0.algorithm == "cbc":  # both solvers: the in-kernel one needs the OSQP fallback stage
-        from . import cbc_osqp
-
-        return cbc_osqp.run_batch(plist, seeds, arch=arch, precision=precision,
-                                  record_every=record_every, initial_positions=initial_positions,
-                                  initial_velocities=initial_velocities, progress=progress)
-
     pos0 = np.empty((S, N, 2))
     vel0 = np.empty((S, N, 2))
     for s, (p, seed) in enumerate(zip(plist, seeds)):
@@ -199,8 +188,8 @@ def run_batch(plist: Sequence[Params], seeds: Sequence[int], *, arch=None, preci
         vel0 = initial_velocities
 
     runtime.ensure(arch, precision)
-    mode = neighbour_mode(p0)
-    K = initial_neighbour_capacity(p0, mode)
+    mode = neighbour_mode(plist[0])
+    K = initial_neighbour_capacity(plist[0], mode)
     while True:
         out = _run(plist, seeds, pos0, vel0, mode, K, precision, record_every, progress)
         if out is not None:
@@ -208,7 +197,7 @@ def run_batch(plist: Sequence[Params], seeds: Sequence[int], *, arch=None, preci
         K = grow_neighbour_capacity(K, N, S)  # a neighbour list overflowed: grow, redo the batch
 
 
-def padded_size(S: int, N: int = 20) -> int:
+def padded_size(S: int, N: int) -> int:
     """Swarm slots allocated for S swarms: S rounded up to one of 8 sizes per octave.
 
     A state's shape is part of its compiled kernel (about 3-10 s to build), so batches of nearby
@@ -231,25 +220,25 @@ def _pad(plist, arrays, S):
             [np.concatenate([a, np.repeat(a[:1], extra, axis=0)]) for a in arrays])
 
 
-def prepare(plist, pos0, vel0, K, precision, record_every, pad=True):
+def _prepare(plist, pos0, vel0, K, precision, record_every):
     """Pad the batch, allocate (or reuse) its state and load it. Returns (sw, plist, fdt, S_real)."""
     S_real, N = pos0.shape[0], pos0.shape[1]
-    S = padded_size(S_real, N) if pad else S_real
+    S = padded_size(S_real, N)
     plist, (pos0, vel0) = _pad(plist, [pos0, vel0], S)
     is64 = precision == "f64"
     fdt = np.float64 if is64 else np.float32
     D = max(p.delay_steps for p in plist)
     H = ((D + 1 + 63) // 64) * 64
     R = (CHUNK_MAX // record_every + 2) if record_every else 1
-    sw = _state(S, N, H, K, R, is64)
-    _load_swarm_data(sw, plist, fdt, active=S_real)
+    sw = swarm_state(S, N, H, K, R, is64)
+    load_swarm_data(sw, plist, fdt, active=S_real)
     sw.pos.from_numpy(pos0.astype(fdt))
     sw.vel.from_numpy(vel0.astype(fdt))
     sw.hist.from_numpy(np.broadcast_to(pos0[:, None], (S, H, N, 2)).astype(fdt))
     return sw, plist, fdt, S_real
 
 
-def after_launch(sw, plist, seeds, K, done, n, record_every, records) -> bool:
+def _after_launch(sw, plist, seeds, K, done, n, record_every, records) -> bool:
     """Checks after a launch that covered steps done .. done+n-1: False when a neighbour list
     overflowed (the batch must be redone with more capacity); SimulationError for a non-finite
     state; appends the launch's recorded states to ``records`` ([positions], [velocities])."""
@@ -281,7 +270,7 @@ def next_chunk(chunk: int, elapsed: float) -> int:
     return chunk
 
 
-def results(sw, plist, fdt, S_real, record_every, records, **extra) -> dict:
+def _results(sw, plist, fdt, S_real, record_every, records, **extra) -> dict:
     """The run_batch dict from a finished state, padding slots dropped."""
     n_samples = np.maximum(sw.n_samples.to_numpy(), 1)
     fat = sw.sum_phi.to_numpy() / n_samples
@@ -317,28 +306,31 @@ def results(sw, plist, fdt, S_real, record_every, records, **extra) -> dict:
 
 
 def _run(plist, seeds, pos0, vel0, mode, K, precision, record_every, progress):
-    sw, plist, fdt, S_real = prepare(plist, pos0, vel0, K, precision, record_every)
-    run = _kernel("run", plist[0].algorithm, mode)
+    """One attempt at the batch with neighbour capacity K: the results, or None when a list
+    overflowed K."""
+    sw, plist, fdt, S_real = _prepare(plist, pos0, vel0, K, precision, record_every)
+    stage = _stage(plist[0])(sw, plist, mode, precision, fdt)
     total = max(p.n_steps for p in plist)
     records = ([pos0.copy()[:, None]], [vel0.copy()[:, None]])
-    done, chunk = 0, 16
+    done, chunk = 0, stage.chunk or 16
     t_start = time.perf_counter()
     while done < total:
         n = min(chunk, total - done, CHUNK_MAX)
         # a launch covers steps done .. done+n-1, recording states (done, done+n]
         base = done // record_every + 1 if record_every else 0
         t0 = time.perf_counter()
-        run(sw, n, record_every or 0, base)
-        if not after_launch(sw, plist, seeds, K, done, n, record_every, records):
+        stage.advance(n, done + n, record_every or 0, base)
+        if not _after_launch(sw, plist, seeds, K, done, n, record_every, records):
             return None
         elapsed = time.perf_counter() - t0
         done += n
         if progress is not None:
             progress(done, total)
-        chunk = next_chunk(chunk, elapsed)
-    return results(sw, plist, fdt, S_real, record_every, records,
-                   wall_seconds=time.perf_counter() - t_start, neighbour_mode=mode,
-                   neighbour_capacity=K)
+        if stage.chunk is None:
+            chunk = next_chunk(chunk, elapsed)
+    return _results(sw, plist, fdt, S_real, record_every, records,
+                    wall_seconds=time.perf_counter() - t_start, neighbour_mode=mode,
+                    neighbour_capacity=K, **stage.extra(S_real))
 
 
 def simulate(params: Params, seeds: Iterable[int], *, arch=None, precision=None, record_every=None,
@@ -349,7 +341,7 @@ def simulate(params: Params, seeds: Iterable[int], *, arch=None, precision=None,
     """
     if not isinstance(params, Params):
         raise ConfigError(f"params: expected tiring.Params, got {type(params).__name__}")
-    seeds = parse_seeds(seeds)
+    seeds = check_seeds(seeds)
     arch, precision = runtime.check(arch, precision)
     out = run_batch([params] * len(seeds), seeds, arch=arch, precision=precision,
                     record_every=record_every, initial_positions=initial_positions,
@@ -364,13 +356,12 @@ def simulate(params: Params, seeds: Iterable[int], *, arch=None, precision=None,
     return res
 
 
-def control(params: Params, positions, velocities, u_desired, *, dt=None, arch=None,
-            precision="f64") -> np.ndarray:
-    """One application of F and the clip to B swarms sharing ``params``.
-
-    positions [B, N, 2] length, velocities [B, N, 2] length/s, u_desired [B, N, 2] length/s^2;
-    returns u [B, N, 2] float64, length/s^2. ``dt`` (seconds) defaults to ``params.time_step``.
-    """
+def control_stage(params: Params, positions, velocities, u_desired, *, dt=None, arch=None,
+                  precision="f64"):
+    """The method's stage (``tiring.stage``) on B states loaded (padded) for one application of
+    F, and the checked float64 inputs (pos, vel, u*) [B, N, 2]: ``control`` calls the stage's
+    ``control`` with them; diagnostics may call the stage's own functions. Arguments as
+    ``control``."""
     if not isinstance(params, Params):
         raise ConfigError(f"params: expected tiring.Params, got {type(params).__name__}")
     pos = np.asarray(positions, dtype=np.float64)
@@ -384,22 +375,25 @@ def control(params: Params, positions, velocities, u_desired, *, dt=None, arch=N
     ustar = _check_initial("u_desired", u_desired, B, N)
     if dt is not None:
         params = params.replace(dt=float(dt))
-    if params.algorithm == "cbc":  # both solvers: the in-kernel one needs the OSQP fallback stage
-        from . import cbc_osqp
-
-        return cbc_osqp.control(params, pos, vel, ustar, arch=arch, precision=precision)
     arch, precision = runtime.check(arch, precision)
     runtime.ensure(arch, precision)
-    is64 = precision == "f64"
-    fdt = np.float64 if is64 else np.float32
-    mode = neighbour_mode(params)
-    K = N - 1
+    fdt = np.float64 if precision == "f64" else np.float32
     S = padded_size(B, N)
-    plist, (pos, vel, ustar) = _pad([params] * B, [pos, vel, ustar], S)
-    sw = _state(S, N, 1, K, 1, is64)
-    _load_swarm_data(sw, plist, fdt)
-    sw.pos.from_numpy(pos.astype(fdt))
-    sw.vel.from_numpy(vel.astype(fdt))
-    sw.ustar.from_numpy(ustar.astype(fdt))
-    _kernel("control", params.algorithm, mode)(sw)
-    return sw.u.to_numpy().astype(np.float64)[:B]
+    plist, padded = _pad([params] * B, [pos, vel, ustar], S)
+    sw = swarm_state(S, N, 1, N - 1, 1, precision == "f64")
+    load_swarm_data(sw, plist, fdt)
+    for field, value in zip((sw.pos, sw.vel, sw.ustar), padded):
+        field.from_numpy(value.astype(fdt))
+    return _stage(params)(sw, plist, neighbour_mode(params), precision, fdt), (pos, vel, ustar)
+
+
+def control(params: Params, positions, velocities, u_desired, *, dt=None, arch=None,
+            precision="f64") -> np.ndarray:
+    """One application of F and the clip to B swarms sharing ``params``.
+
+    positions [B, N, 2] length, velocities [B, N, 2] length/s, u_desired [B, N, 2] length/s^2;
+    returns u [B, N, 2] float64, length/s^2. ``dt`` (seconds) defaults to ``params.time_step``.
+    """
+    stage, inputs = control_stage(params, positions, velocities, u_desired, dt=dt, arch=arch,
+                                  precision=precision)
+    return stage.control(*inputs)

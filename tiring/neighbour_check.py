@@ -24,8 +24,8 @@ def _prepare(params: Params, positions, K, precision, velocities=None):
     is64 = precision == "f64"
     fdt = np.float64 if is64 else np.float32
     K = N - 1 if K is None else K
-    sw = engine._state(B, N, 1, K, 1, is64)
-    engine._load_swarm_data(sw, [params] * B, fdt)
+    sw = engine.swarm_state(B, N, 1, K, 1, is64)
+    engine.load_swarm_data(sw, [params] * B, fdt)
     sw.pos.from_numpy(pos.astype(fdt))
     vel = np.ones_like(pos) if velocities is None else np.asarray(velocities, dtype=np.float64)
     sw.vel.from_numpy(vel.astype(fdt))

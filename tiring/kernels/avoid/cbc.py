@@ -21,13 +21,13 @@ Fast path (exact): with S1 = cbrt(4.571 a_max c_r), a neighbour at d >= D1 = D_s
 whose radial speed dp.dv/d >= -S1/4 has sqrt(4 a_max (d - D_s)) >= S1, h >= 3/4 S1 and so
 bn >= (3/4)^3 S1^3/c_r - a_max/2 = 1.428 a_max > sqrt(2) a_max (1% margin): its constraint holds on
 the whole box and is left out before any square root (`sw.cbc_skip_d2[s]` = D1^2,
-`sw.cbc_skip_q2[s]` = (S1/4)^2, set by tiring.cbc_osqp; cbc_skip_d2 = 0 disables the fast path).
+`sw.cbc_skip_q2[s]` = (S1/4)^2, set by tiring.cbc_stage; cbc_skip_d2 = 0 disables the fast path).
 
 Brake (SPEC): F = -v_i when any neighbour has d <= D_s (or d - D_s underflows) or the constraints
 cannot all hold; `sw.brakes[s] += 1` per braking agent-step.
 
 Self-check and fallback. Every in-kernel answer is checked against its own lines with the
-tolerance tol = sw.cbc_tol[s] * a_max (cbc_osqp sets 1e-9 in f64, 1e-4 in f32):
+tolerance tol = sw.cbc_tol[s] * a_max (tiring.cbc_stage sets 1e-9 in f64, 1e-4 in f32):
   - a solution must be feasible (every n.u - bn <= tol, box included) and satisfy KKT:
     u* - u = sum of lambda_k n_k over the active lines (|n_k.u - bn_k| <= tol), lambda_k >= -tol,
     residual <= tol; tried with no line, each active line and each pair of them;
@@ -40,7 +40,7 @@ tolerance tol = sw.cbc_tol[s] * a_max (cbc_osqp sets 1e-9 in f64, 1e-4 in f32):
     feasibility boundary (QPs feasible or infeasible by less than about 1e-10 a_max, which CBC
     deadlocks at large c_r produce all the time: agents ride hdot = -h^3/c_r) OSQP decides within
     its own tolerance and may brake where the kernel does not, or the reverse.
-An answer that fails its check sets `sw.cbc_flag[s, i] = 1`: tiring.cbc_osqp then holds the swarm
+An answer that fails its check sets `sw.cbc_flag[s, i] = 1`: tiring.cbc_stage then holds the swarm
 before it moves and finishes that agent with OSQP (counted in `sw.fallbacks[s]`). The flag is 0
 for a checked solution and 2 for a brake. With `sw.cbc_tol[s] < 0` every QP is left to OSQP.
 """

@@ -1,0 +1,212 @@
+"""CBC's stage in the engine: the in-kernel QP, the held swarms, and the OSQP answers to them.
+
+Every CBC run (``Params(algorithm="cbc")``, both ``cbc_solver`` values) and every CBC
+``tiring.control`` goes through ``CBCStage`` (``tiring.registry`` names it; ``tiring.engine``
+drives it like any stage, see ``tiring.stage``). The QP maths on the host is ``tiring.cbc_qp``,
+the kernels are ``tiring.kernels.cbc_hold``.
+
+cbc_solver = "osqp" (the reference, the paper's method): every step, one kernel launch moves the
+swarms by the previous step with the host's inputs, then builds the neighbour sets and desired
+inputs of the next step and holds before moving, exporting the state; the host solves one QP per
+agent with OSQP (``cbc_qp.AgentQP``, one OSQP problem per agent, warm-started from its previous
+solution). A QP that OSQP finds primal infeasible, or an agent with a neighbour at d <= D_s,
+brakes (F = -v_i).
+
+cbc_solver = "kernel" (the default): the QP is solved exactly in the kernel
+(``tiring.kernels.avoid.cbc``), many steps per launch, and every answer checks itself: a
+solution must be feasible and satisfy KKT within ``check_tolerance`` x a_max (1e-9 in f64,
+1e-4 in f32), a brake must come with a certificate of infeasibility (exact up to round-off).
+
+The fallback design. An agent whose in-kernel answer fails its check is flagged, and its swarm
+*holds* at that step: its inputs are computed but it does not move, and it sits out the rest of
+the launch while the other swarms go on. After the launch the host finishes every flagged agent
+with its OSQP problem (exactly the "osqp" stage's solve), and the next launch first moves the
+held swarms by that step with those inputs, then continues; launches repeat up to the chunk's
+target step until no swarm holds. So a flagged agent gets the reference answer at the very step
+where the check failed, and nothing is approximated silently; each such agent-step counts one in
+``fallbacks`` (Result.fallbacks). The cost is one host round trip per launch that saw a flag.
+What fails the check in practice: RVO2's linear program (tiring.kernels.halfplane) treats lines
+within 1e-5 rad as parallel, so it can ignore a constraint that crosses another inside the box,
+or call a thin feasible sliver infeasible. QPs at the feasibility boundary (feasible or
+infeasible by less than ~1e-10 a_max: CBC deadlocks at large c_r ride hdot = -h^3/c_r) are
+decided in the kernel, up to round-off; OSQP decides those within its own tolerance, so there the
+two solvers may brake differently. How rare fallbacks are: benchmarks/README.md, section CBC.
+
+Brakes (``brakes``) count braking agent-steps from both sides (kernel and OSQP).
+"""
+import numpy as np
+
+from . import cbc_qp
+from .kernels.avoid.cbc import FLAG_OSQP
+from .params import Params, cbc_safety_bound, safety_distance
+
+# the in-kernel check's tolerance relative to a_max, by precision; a negative value sends every
+# QP to OSQP (tests use that to exercise the fallback path)
+CHECK_TOLERANCE = {"f64": 1e-9, "f32": 1e-4}
+check_tolerance = None  # overrides CHECK_TOLERANCE when set (a float)
+FAST_PATH = True  # the in-kernel fast path for far, slowly approaching neighbours (avoid/cbc.py)
+OSQP_STEPS_PER_CHUNK = 64  # steps per launch (and between progress calls) of the "osqp" solver
+
+
+def safety_bound_ok(plist) -> np.ndarray:
+    """Per parameter set, whether l_r >= D_s + (cbrt(4 c_r a_max) + 2 v_max)^2 / (4 a_max)
+    (the paper's condition for CBC to guarantee safety); [len(plist)] bool."""
+    return np.array([cbc_safety_bound(p.sensing, p.radius, p.cautiousness, p.a_max, p.v0)
+                     for p in plist], dtype=bool)
+
+
+def skip_thresholds(plist):
+    """(D1^2, (S1/4)^2) per swarm for the kernel's exact fast path: S1 = cbrt(4.571 a_max c_r),
+    D1 = D_s + S1^2 / (4 a_max) (see tiring/kernels/avoid/cbc.py)."""
+    a = np.array([p.a_max for p in plist], dtype=np.float64)
+    c = np.array([p.cautiousness for p in plist], dtype=np.float64)
+    d_s = safety_distance(np.array([p.radius for p in plist], dtype=np.float64))
+    s1 = np.cbrt(4.571 * a * c)
+    d1 = d_s + s1 * s1 / (4.0 * a)
+    return d1 * d1, (s1 / 4.0) ** 2
+
+
+def _tolerance(precision: str) -> float:
+    return float(check_tolerance) if check_tolerance is not None else CHECK_TOLERANCE[precision]
+
+
+def _kernel(kind: str, mode: str, force: bool = False):
+    from .kernels import cache, cbc_hold
+
+    if kind == "run":
+        return cache.kernel(("cbc run", mode, force), lambda: cbc_hold.make_run_kernel(mode, force))
+    return cache.kernel(("cbc solve", mode), lambda: cbc_hold.make_solve_kernel(mode))
+
+
+class _Exchange:
+    """Host buffers between ``advance`` launches of one run (see ``CBCStage._answer_held``)."""
+
+    def __init__(self, S, N, K):
+        self.state = np.zeros((S, N, 6))
+        self.flag = np.zeros((S, N), dtype=np.int32)
+        self.nbr = np.zeros((S, N, K + 1), dtype=np.int32)
+        self.hold = np.zeros(S, dtype=np.int32)
+        self.resume = np.zeros(S, dtype=np.int32)
+        self.u = np.zeros((S, N, 2))
+        self.take = np.zeros((S, N), dtype=np.int32)
+        self.add = np.zeros((S, 2), dtype=np.int32)
+
+    def launch(self, advance, sw, n, target, record_every, base):
+        advance(sw, n, target, record_every, base, self.resume, self.u, self.take, self.add,
+                self.state, self.flag, self.nbr, self.hold)
+
+
+class CBCStage:
+    """CBC's stage (``tiring.stage`` describes the interface): loads the CBC fields of the state
+    (check tolerance, fast-path thresholds, no swarm held) and answers held agents with OSQP."""
+
+    chunk = None  # the "osqp" solver's runs: OSQP_STEPS_PER_CHUNK
+
+    def __init__(self, sw, plist, mode: str, precision: str, fdt):
+        self.sw, self.plist, self.mode = sw, plist, mode
+        self.is_osqp = plist[0].cbc_solver == "osqp"
+        self.chunk = OSQP_STEPS_PER_CHUNK if self.is_osqp else None
+        S = len(plist)
+        sw.cbc_tol.from_numpy(np.full(S, _tolerance(precision), dtype=fdt))
+        d2, q2 = skip_thresholds(plist)
+        if not FAST_PATH:
+            d2 = np.zeros(S)
+        sw.cbc_skip_d2.from_numpy(d2.astype(fdt))
+        sw.cbc_skip_q2.from_numpy(q2.astype(fdt))
+        sw.cbc_hold.from_numpy(np.zeros(S, dtype=np.int32))
+        self.radius, self.caut, self.a_max = (
+            np.array([getattr(p, name) for p in plist], dtype=np.float64)
+            for name in ("radius", "cautiousness", "a_max"))
+        self.qp = cbc_qp.OSQPStage(sw.N, self.a_max)
+        self.exchange = None
+
+    # ---- runs ----
+
+    def advance(self, n: int, target: int, record_every: int, record_base: int):
+        """Launches up to step ``target`` until no swarm holds, answering the held ones between."""
+        sw = self.sw
+        if self.exchange is None:
+            self.exchange = _Exchange(sw.S, sw.N, sw.K)
+        kernel = _kernel("run", self.mode, self.is_osqp)
+        while True:
+            self.exchange.launch(kernel, sw, n, target, record_every, record_base)
+            if not self._answer_held():
+                break
+
+    def _answer_held(self) -> bool:
+        """After a launch: solve the flagged agents of the held swarms with OSQP and stage their
+        inputs and counters for the next launch (which moves them). False when none was held."""
+        ex, N = self.exchange, self.sw.N
+        ex.resume[:] = ex.hold
+        held = np.nonzero(ex.hold)[0]
+        if held.size == 0:
+            return False
+        sub = ex.flag[held] == FLAG_OSQP
+        agents = [(int(held[a]), int(i)) for a, i in zip(*np.nonzero(sub))]
+        pos, vel, ustar = ex.state[..., 0:2], ex.state[..., 2:4], ex.state[..., 4:6]
+        nb = ex.nbr[held]
+        mask = np.zeros((self.sw.S, N, N), dtype=bool)
+        mask[held] = cbc_qp.neighbour_mask_from_lists(nb[..., 1:], nb[..., 0], N)
+        F, brake = self.qp.finish(agents, pos, vel, ustar, mask, self.radius, self.caut)
+        ex.take[:] = 0
+        ex.add[:] = 0
+        for (s, i), f, b in zip(agents, F, brake):
+            ex.u[s, i] = cbc_qp.clip(f, self.a_max[s])
+            ex.take[s, i] = 1
+            ex.add[s, 0] += int(b)
+            if not self.is_osqp:
+                ex.add[s, 1] += 1
+        return True
+
+    def extra(self, S_real: int) -> dict:
+        """``cbc_safe [S]`` (the paper's safety bound holds), ``osqp_solves``,
+        ``osqp_inaccurate`` (solves that ended without OSQP's "solved" status), ``osqp_seconds``."""
+        return {"osqp_solves": self.qp.solves, "osqp_inaccurate": self.qp.inaccurate,
+                "osqp_seconds": self.qp.seconds, "cbc_safe": safety_bound_ok(self.plist[:S_real])}
+
+    # ---- control ----
+
+    def solve(self, clip: bool):
+        """The in-kernel answer alone for the loaded state: (F [S, N, 2] float64, flag [S, N])
+        with flag 0 solved and checked, 1 failed its check, 2 brake; F before the 2-norm clip
+        unless ``clip``."""
+        _kernel("solve", self.mode)(self.sw, 1 if clip else 0)
+        return self.sw.u.to_numpy().astype(np.float64), self.sw.cbc_flag.to_numpy()
+
+    def control(self, pos, vel, ustar) -> np.ndarray:
+        """cbc_solver "osqp": every agent by OSQP (neighbour sets on the host, SPEC 2.1).
+        cbc_solver "kernel": the in-kernel solver, agents failing its check finished by OSQP.
+        One OSQP problem serves every agent of the call."""
+        B, N = pos.shape[:2]
+        a = self.plist[0].a_max
+        radius, caut = self.radius[:B], self.caut[:B]
+        if self.is_osqp:
+            mask = cbc_qp.neighbour_mask(pos, np.full(B, self.plist[0].sensing))
+            agents = [(s, i) for s in range(B) for i in range(N)]
+            F, _ = self.qp.finish(agents, pos, vel, ustar, mask, radius, caut, shared_key=0)
+            return np.array([cbc_qp.clip(f, a) for f in F]).reshape(B, N, 2)
+        u, flag = self.solve(clip=True)
+        u, flag = u[:B], flag[:B]
+        agents = [tuple(x) for x in np.argwhere(flag == FLAG_OSQP)]
+        if agents:
+            sw = self.sw
+            mask = cbc_qp.neighbour_mask_from_lists(sw.nbr.to_numpy()[:B], sw.nbr_count.to_numpy()[:B], N)
+            F, _ = self.qp.finish(agents, pos, vel, ustar, mask, radius, caut, shared_key=0)
+            for (s, i), f in zip(agents, F):
+                u[s, i] = cbc_qp.clip(f, a)
+        return u
+
+
+
+def kernel_solve(params: Params, pos, vel, ustar, *, clip: bool = False, arch=None,
+                 precision="f64"):
+    """The in-kernel answer alone for B states: (F [B, N, 2] float64, flag [B, N] int, the
+    state) with flag 0 solved and checked, 1 failed its check (the OSQP stage would finish it),
+    2 brake. ``clip=False`` returns F before the 2-norm clip. For tests and diagnostics."""
+    from . import engine
+
+    stage, (pos, _, _) = engine.control_stage(params, pos, vel, ustar, arch=arch,
+                                              precision=precision)
+    F, flag = stage.solve(clip)
+    B = pos.shape[0]
+    return F[:B], flag[:B], stage.sw

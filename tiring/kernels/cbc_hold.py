@@ -1,0 +1,124 @@
+"""CBC's kernels: a run that holds a swarm for the host's OSQP answers, and the solve alone.
+
+``make_run_kernel`` builds ``advance``: every swarm steps as in ``tiring.kernels.step``, with
+CBC's in-kernel QP (``tiring.kernels.avoid.cbc``) as its avoidance. When an agent's answer fails
+its check (``sw.cbc_flag[s, i] == FLAG_OSQP``; with ``force`` every agent, the cbc_solver =
+"osqp" runs), its swarm holds before moving and exports its state; the host answers the flagged
+agents with OSQP and the next launch resumes the swarm with those inputs (``tiring.cbc_stage``).
+``make_solve_kernel`` builds ``solve_only``: F of every agent from a loaded state, for control
+calls.
+"""
+
+import taichi as ti
+
+from .common import clip, desired_inputs, vec2
+from .avoid import cbc
+from . import neighbours, step
+
+
+@ti.func
+def resume_held(sw: ti.template(), s, u_in: ti.template(), take: ti.template(),
+                add: ti.template()):
+    """Swarm s takes the host's inputs u_in[s, i] for the agents with take[s, i], adds add[s]
+    to (brakes, fallbacks) and is no longer held."""
+    for i in range(sw.N):
+        if take[s, i] != 0:
+            sw.u[s, i] = vec2(u_in[s, i, 0], u_in[s, i, 1])
+    sw.brakes[s] += add[s, 0]
+    sw.fallbacks[s] += add[s, 1]
+    sw.cbc_hold[s] = 0
+
+
+@ti.func
+def inputs(sw: ti.template(), s, force: ti.template()):
+    """Every agent's clipped input in sw.u and its flag in sw.cbc_flag; returns 1 when an agent
+    is left to the host's OSQP (every agent with ``force``), else 0."""
+    held = 0
+    for i in range(sw.N):
+        if ti.static(force):
+            sw.cbc_flag[s, i] = cbc.FLAG_OSQP
+            held = 1
+        else:
+            sw.u[s, i] = clip(cbc.avoid(sw, s, i, sw.ustar[s, i]), sw.a_max[s])
+            if sw.cbc_flag[s, i] == cbc.FLAG_OSQP:
+                held = 1
+    return held
+
+
+@ti.func
+def export_held(sw: ti.template(), s, state: ti.template(), flag: ti.template(),
+                nbr: ti.template()):
+    """For the host: state[s, i] = (pos, vel, u*) as float64, flag[s, i] and
+    nbr[s, i] = (count, neighbours...) of every agent of the held swarm s."""
+    for i in range(sw.N):
+        for c in ti.static(range(2)):
+            state[s, i, c] = ti.cast(sw.pos[s, i][c], ti.f64)
+            state[s, i, 2 + c] = ti.cast(sw.vel[s, i][c], ti.f64)
+            state[s, i, 4 + c] = ti.cast(sw.ustar[s, i][c], ti.f64)
+        flag[s, i] = sw.cbc_flag[s, i]
+        count = sw.nbr_count[s, i]
+        nbr[s, i, 0] = count
+        for k in range(count):
+            nbr[s, i, 1 + k] = sw.nbr[s, i, k]
+
+
+def make_run_kernel(mode: str, force: bool):
+    """Kernel ``advance(sw, n_iter, target, record_every, record_base, resume, u_in, take, add,
+    state, flag, nbr, hold)`` for neighbour mode ``mode``; ``force`` sends every QP to the host.
+
+    Advances every swarm towards step ``target`` (at most n_iter steps). A swarm held by the
+    previous launch with resume[s] != 0 first resumes (``resume_held``) and moves by its held
+    step. A swarm whose step has an agent flagged for OSQP holds before moving; for it, hold[s]
+    = 1 and its state is exported (``export_held``); hold[s] = 0 for the others. Records as in
+    ``step.make_run_kernel``."""
+    build_neighbours = neighbours.for_mode(mode)
+    move = step.make_advance(mode)  # integrate, collisions, history, metrics, records
+    i32_1, i32_2, i32_3 = (ti.types.ndarray(dtype=ti.i32, ndim=d) for d in (1, 2, 3))
+    f64_3 = ti.types.ndarray(dtype=ti.f64, ndim=3)
+
+    @ti.kernel
+    def advance(sw: ti.template(), n_iter: ti.i32, target: ti.i32, record_every: ti.i32,
+                record_base: ti.i32, resume: i32_1, u_in: f64_3, take: i32_2, add: i32_2,
+                state: f64_3, flag: i32_2, nbr: i32_3, hold: i32_1):
+        for s in range(sw.S):
+            resumable = resume[s] != 0 and sw.cbc_hold[s] != 0
+            for _ in range(n_iter + 1):  # + 1: the resumed step
+                k = sw.step[s]
+                go = False
+                if resumable:
+                    resume_held(sw, s, u_in, take, add)
+                    resumable = False
+                    go = True
+                elif k < sw.n_steps[s] and k < target and sw.failed_step[s] < 0 \
+                        and sw.cbc_hold[s] == 0:
+                    build_neighbours(sw, s)
+                    desired_inputs(sw, s, k)
+                    if inputs(sw, s, force) != 0:
+                        sw.cbc_hold[s] = 1  # wait for the host (the next launch resumes)
+                    else:
+                        go = True
+                if go:
+                    move(sw, s, k, record_every, record_base)
+            hold[s] = sw.cbc_hold[s]
+            if sw.cbc_hold[s] != 0:
+                export_held(sw, s, state, flag, nbr)
+
+    return advance
+
+
+def make_solve_kernel(mode: str):
+    """Kernel ``solve_only(sw, do_clip)``: F (clipped when do_clip != 0) of every agent of
+    sw.pos, sw.vel, sw.ustar into sw.u, flags in sw.cbc_flag."""
+    build_neighbours = neighbours.for_mode(mode)
+
+    @ti.kernel
+    def solve_only(sw: ti.template(), do_clip: ti.i32):
+        for s in range(sw.S):
+            build_neighbours(sw, s)
+            for i in range(sw.N):
+                f = cbc.avoid(sw, s, i, sw.ustar[s, i])
+                if do_clip != 0:
+                    f = clip(f, sw.a_max[s])
+                sw.u[s, i] = f
+
+    return solve_only
