@@ -263,3 +263,21 @@ def test_store_without_checksums_readable_and_damage_found(tmp_path):
     assert s["damaged_cells"] == 1 and "damaged 'lam'" in s["damaged"][0]
     with pytest.raises(DamagedStoreError, match="'lam' is damaged at cell"):
         S.open_results(out)["lam"].values
+
+
+def test_store_creation_race(tmp_path):
+    """The writer that renames its new store into place second finds the first one's there:
+    the same grid's store is resumed ("exists"), another grid's is refused."""
+    from tiring import grid as G
+
+    g = G.load(GRID)
+    out = str(tmp_path / "race.zarr")
+    assert S.choose_action(out, g)["action"] == "create"  # both writers decided this ...
+    assert S.create(out, g, arch="cpu", precision="f64") == "created"  # ... one won
+    before = S.read_attrs(out)["created"]
+    assert S.create(out, g, arch="cpu", precision="f64") == "exists"  # the other resumes it
+    assert S.read_attrs(out)["created"] == before
+    other = G.loads(open(GRID).read().replace("t_end = 30", "t_end = 31"))
+    with pytest.raises(ConfigError, match="appeared while this store was being made"):
+        S.create(out, other, arch="cpu", precision="f64")
+    assert [n for n in os.listdir(tmp_path) if n.startswith(".")] == []  # no temporary left
