@@ -160,8 +160,8 @@ def _open(out, g, budget, overwrite, arch, precision):
 
     from .. import store
 
-    plan = store.choose_action(out, g, overwrite=overwrite, arch=arch, precision=precision, kind=KIND,
-                      metrics=PER_SIM)
+    plan = store.choose_action(out, g, overwrite=overwrite, arch=arch, precision=precision,
+                               kind=KIND, metrics=PER_SIM)
     C, Z = g.n_caut, len(g.seeds)
     settings = {a: method.setting_for(C, Z, budget).as_dict() for a in g.algorithms}
     if plan["action"] == "resume":
