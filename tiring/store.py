@@ -1,7 +1,7 @@
 """The sweep store: a zarr v3 group laid out as docs/STORE_LAYOUT.md describes.
 
-Only the driver (``tiring.sweep``) writes a store. It writes a task's metric chunks first and marks
-its cells in ``done`` afterwards, so a store interrupted at any moment holds finished cells
+Only sweep drivers (``tiring.sweep``, one or several cooperating through ``tiring.claims``) write
+a store. A driver writes a task's metric chunks first and marks its cells in ``done`` afterwards, so a store interrupted at any moment holds finished cells
 (``done`` true, values final) and unfinished ones (``done`` false, values NaN or stale and about to
 be rewritten). Every chunk write of zarr's LocalStore is atomic (a temporary file, then a rename),
 and a new store is built in a temporary sibling folder and renamed into place, so no reader ever

@@ -12,10 +12,12 @@ engine batch. Executors:
 - ``scheduler=ADDRESS``: an existing Dask scheduler (e.g. dask-jobqueue's ``SLURMCluster``).
 
 Workers only compute: they return a task's metrics to the driver, which writes the task's chunks
-and then marks its cells done, so no two writers ever share a chunk and a worker lost mid-task
-costs only that task (Dask reruns it elsewhere). Rerunning the same command resumes; a cell that
-is done is never recomputed, and since a task's values do not depend on which other tasks ran
-before it, a resumed store equals an uninterrupted one exactly.
+and then marks its cells done, so a worker lost mid-task costs only that task (Dask reruns it
+elsewhere). Several drivers may fill one store at once (a SLURM job array): each claims a task
+before running it (``tiring.claims``), so none runs twice, and waits for the tasks others hold.
+Rerunning the same command resumes; a cell that is done is never recomputed, a cell whose chunks
+are damaged is (``tiring.integrity``), and since a task's values do not depend on which other
+tasks ran before it, a resumed store equals an uninterrupted one exactly.
 
 Test hook (not for users): ``TIRING_SWEEP_CRASH=written:K`` or ``done:K`` makes the driver kill
 itself with SIGKILL right after writing the results of (or marking done) its K-th task.
