@@ -1,5 +1,6 @@
 """Every bad input gets a ConfigError in Python and exit code 2 with one line on the command line."""
 import math
+import os
 import subprocess
 import sys
 
@@ -88,6 +89,9 @@ CLI_BAD = [
     (["run", "--grid", "demo", "--out", "/proc/x.zarr"], "out: cannot create '/proc/x.zarr'"),
     (["run", "--grid", "demo", "--out", ""], "out"),
     (["status", "/no/such/store.zarr"], "store"),
+    (["plot", os.path.join(os.path.dirname(__file__), "data", "tiny-20f709a.zarr"), "--out", "/proc/x.png"], "out: cannot create '/proc/x.png'"),
+    (["snapshots", "--out", "/proc/snaps"], "out: cannot create '/proc/snaps'"),
+    (["animate", "--out", "/proc/ring.gif"], "out: cannot create '/proc/ring.gif'"),
 ]
 
 

@@ -158,6 +158,7 @@ def plot(store: str,
     from . import store as store_mod
 
     # a tiring store is read through open_results, which names a damaged array and cell
+    store_mod.check_creatable(out)
     tiring_store = store_mod.path_kind(store) in ("sweep", "tiring-other")
     data = store_mod.open_results(store) if tiring_store else store
     written = plots.plot(data, figure, out, radius=radius, sensing=sensing, n_agents=n_agents)
@@ -188,6 +189,9 @@ def animate(
     if seed < 0:
         raise ConfigError(f"seed: must be >= 0, got {seed}")
     from . import animate as anim
+    from .store import check_creatable
+
+    check_creatable(out)
 
     for path in anim.animate(params, seed, out, frames=frames, fps=fps, every=every, trail=trail,
                              arch=arch):
@@ -198,6 +202,9 @@ def animate(
 def snapshots(out: Annotated[str, typer.Option(help="output directory")] = "results/snapshots"):
     """Render the six situations of the paper's Figure 1 and a strip of rings with their lambda."""
     from . import animate as anim
+    from .store import check_creatable
+
+    check_creatable(out)
 
     for path in anim.snapshots(out) or []:
         print(path)
@@ -255,7 +262,7 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("tiring: interrupted", file=sys.stderr)
         sys.exit(130)
-    except SimulationError as e:
+    except (SimulationError, OSError) as e:  # OSError: a disk or file failure while running
         print(f"tiring: failed: {e}", file=sys.stderr)
         sys.exit(1)
     except Exception as e:  # typer vendors click: recognise its exceptions by class name

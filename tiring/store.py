@@ -67,9 +67,9 @@ def path_kind(path: str, kind: str = KIND) -> str:
     return "sweep" if attrs.get("tiring_kind", KIND) == kind else "tiring-other"
 
 
-def _writable_parent(path: str) -> None:
-    """Raise ConfigError unless ``path`` can be created (its nearest existing ancestor is a
-    writable folder)."""
+def check_creatable(path: str) -> None:
+    """Raise ConfigError (field ``out``) unless ``path`` can be created: its nearest existing
+    ancestor is a folder in which a folder can be made (tried, then removed)."""
     parent = os.path.dirname(os.path.abspath(path))
     probe = parent
     while not os.path.lexists(probe):
@@ -110,7 +110,7 @@ def choose_action(path, grid, *, overwrite: bool = False, arch: str | None = Non
                 "tiring-other": f"is another kind of tiring store, not a tiring {kind} store"}[found]
         raise ConfigError(f"out: {path!r} {what}; refusing to touch it")
     if found in ("missing", "empty"):
-        _writable_parent(path) if found == "missing" else _check_writable_dir(path)
+        check_creatable(path) if found == "missing" else _check_writable_dir(path)
         a, p = runtime.check(arch, precision)
         return {"action": "create", "arch": a, "precision": p}
     attrs = read_attrs(path)
