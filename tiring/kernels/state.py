@@ -33,6 +33,14 @@ class SwarmState:
         self.S, self.N, self.H, self.K, self.R = S, N, H, K, R
         self.L = L if L is not None else K + 4
         self.is64 = is64
+        self._common_fields(S, N, H, K, R)
+        self._orca_fields(S, N, K)
+        self._cbc_fields(S, N)
+        self._hash_fields(S, N, hash_table_size)
+        self._pair_fields(S, N)
+
+    def _common_fields(self, S, N, H, K, R):
+        """The fields every method and mode uses (the module docstring lists them)."""
         v2 = ti.math.vec2
         self.pos = v2.field(shape=(S, N))
         self.vel = v2.field(shape=(S, N))
@@ -55,6 +63,8 @@ class SwarmState:
             setattr(self, name, ti.field(ti.i32, shape=S))
         for name in ("sum_phi", "sum_tau", "sum_radius", "sum_speed"):
             setattr(self, name, ti.field(ti.f64, shape=S))
+
+    def _orca_fields(self, S, N, K):
         # ORCA's scratch and order (tiring/kernels/avoid/orca.py): LP3's projected lines [S, L]
         # vec4; each agent's neighbours in RVO2's order, ascending (squared distance, index):
         # orca_order [S, N, K] i32 and orca_count [S, N] i32 persist between steps (the last order
@@ -65,6 +75,8 @@ class SwarmState:
         self.orca_count = ti.field(ti.i32, shape=(S, N))
         self.orca_dist2 = ti.field(float, shape=(S, max(K, 1)))
         self.orca_mark = ti.field(ti.i32, shape=(S, N))
+
+    def _cbc_fields(self, S, N):
         # CBC's in-kernel solver and its OSQP stage (tiring/kernels/avoid/cbc.py): cbc_flag [S, N]
         # i32 each agent's outcome in the last step (0 QP solved in kernel, 1 left to the OSQP
         # stage, 2 brake), cbc_hold [S] i32 (1: the swarm stopped before moving, waiting for the
@@ -76,6 +88,8 @@ class SwarmState:
         self.cbc_tol = ti.field(float, shape=S)
         self.cbc_skip_d2 = ti.field(float, shape=S)
         self.cbc_skip_q2 = ti.field(float, shape=S)
+
+    def _hash_fields(self, S, N, hash_table_size):
         # the spatial hash's grid (tiring/kernels/spatial_hash.py): T buckets per swarm (a power
         # of two >= 2N); bucket b lists grid_sorted[s, grid_start[s, b]:grid_start[s, b+1]] (agent
         # indices, ascending; grid_start [S, T+1]); grid_key [S, N] each agent's cell key
@@ -91,8 +105,8 @@ class SwarmState:
         self.grid_sorted = ti.field(ti.i32, shape=(S, N))
         self.grid_key = ti.field(ti.i32, shape=(S, N))
         self.grid_bucket = ti.field(ti.i32, shape=(S, N))
-        self.grid_pos = v2.field(shape=(S, N))
-        self.grid_corner = v2.field(shape=S)
+        self.grid_pos = ti.math.vec2.field(shape=(S, N))
+        self.grid_corner = ti.math.vec2.field(shape=S)
         self.grid_inv = ti.field(float, shape=S)
         for name in ("grid_gx", "grid_gy", "grid_direct", "grid_tag"):
             setattr(self, name, ti.field(ti.i32, shape=S))
@@ -105,6 +119,8 @@ class SwarmState:
         self.grid_pairs = ti.Vector.field(2, ti.i32, shape=(S, self.grid_pairs_cap))
         self.grid_nbr_want = ti.field(ti.i32, shape=S)
         self.grid_nbr_tag = ti.field(ti.i32, shape=S)
+
+    def _pair_fields(self, S, N):
         # the all-pairs mode's Verlet pair lists (tiring/kernels/pairs.py), for N <= pairs.MAX_N:
         # pair_list [S, N(N-1)/2] i32 (i * 256 + j), pair_count [S] i32 (-1: rebuild), pair_ref
         # [S, N] vec2 the positions at the build, pair_skin [S] float (length units), nbr_tag [S]
@@ -115,7 +131,7 @@ class SwarmState:
         P = N * (N - 1) // 2 if self.pair_lists else 1
         self.pair_list = ti.field(ti.i32, shape=(S, max(P, 1)))
         self.pair_count = ti.field(ti.i32, shape=S)
-        self.pair_ref = v2.field(shape=(S, N if self.pair_lists else 1))
+        self.pair_ref = ti.math.vec2.field(shape=(S, N if self.pair_lists else 1))
         self.pair_skin = ti.field(float, shape=S)
         self.nbr_tag = ti.field(ti.i32, shape=S)
 
