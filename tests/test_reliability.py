@@ -195,6 +195,7 @@ def test_claim_of_another_host_waits_for_its_ttl(reference, tmp_path, monkeypatc
     with open(os.path.join(folder, "task-3.json"), "w") as f:  # a live-looking writer elsewhere
         json.dump({"pid": 1, "host": "elsewhere", "time": time.time(), "token": "x"}, f)
     monkeypatch.setenv("TIRING_CLAIM_TTL", "1.5")
+    assert "writing now: elsewhere pid 1 (1 tasks claimed)" in sweep.status_text(out)
     t0 = time.time()
     summary = sweep.run_grid(GRID, out, progress=False)
     assert time.time() - t0 >= 1.4  # waited until the claim went stale, then took it over
@@ -217,10 +218,13 @@ def test_claims_and_lock_unit(tmp_path):
         with open(path, "w") as f:
             json.dump({"pid": int(dead), "host": K.HOST, "token": "old"}, f)
         assert c1.try_claim(8)
+        assert sorted((w["session"], w["tasks"]) for w in K.active_writers(str(tmp_path))) == [
+            ("s1", 1), ("s2", 1)]
     finally:
         c1.close()
         c2.close()
     assert not os.path.exists(os.path.join(str(tmp_path), K.CLAIMS_DIR))
+    assert K.active_writers(str(tmp_path)) == []
     lock = K.StoreLock(str(tmp_path))
     with open(lock.path, "w") as f:  # left by a writer killed inside the lock
         json.dump({"pid": int(dead), "host": K.HOST, "token": "old"}, f)

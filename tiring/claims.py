@@ -226,3 +226,25 @@ class Claims:
                     os.utime(p)
                 except OSError:
                     pass
+
+
+def active_writers(store_path: str) -> list[dict]:
+    """The writers (sessions) holding live claims on the store: [{"host", "pid", "session",
+    "tasks"}]."""
+    folder = os.path.join(store_path, CLAIMS_DIR)
+    try:
+        names = sorted(os.listdir(folder))
+    except OSError:
+        return []
+    ttl = claim_ttl()
+    writers: dict[tuple, dict] = {}
+    for name in names:
+        path = os.path.join(folder, name)
+        info = _read(path) if name.startswith("task-") and name.endswith(".json") else None
+        if not info or holder_gone(path, info, ttl):
+            continue
+        key = info.get("session") or (info.get("host"), info.get("pid"))
+        w = writers.setdefault(key, {"host": info.get("host"), "pid": info.get("pid"),
+                                     "session": info.get("session"), "tasks": 0})
+        w["tasks"] += 1
+    return list(writers.values())

@@ -406,6 +406,7 @@ def status(store, *, verify: bool = True) -> dict:
     import zarr
 
     from . import integrity
+    from .claims import active_writers
 
     attrs = store_mod.check_store(store)
     if attrs.get("tiring_kind", store_mod.KIND) != store_mod.KIND:
@@ -431,7 +432,8 @@ def status(store, *, verify: bool = True) -> dict:
     out = _completion(zg, algs, sel, done, secs, fin, attrs)
     out.update(store=os.fspath(store), verified=verify,
                damaged=integrity.describe_damage(zg, dmg) if dmg else [],
-               damaged_cells=len(dmg.cells), checksums=integrity.has_checksums(zg))
+               damaged_cells=len(dmg.cells), checksums=integrity.has_checksums(zg),
+               writers=active_writers(os.fspath(store)))
     return out
 
 
@@ -522,6 +524,8 @@ def status_text(store, *, verify: bool = True) -> str:
     if s["rate_per_compute_second"]:
         lines.append(f"      {s['rate_per_compute_second']:,.1f} simulations per engine second "
                      f"(one executor)")
+    for w in s["writers"]:
+        lines.append(f"writing now: {w['host']} pid {w['pid']} ({w['tasks']} tasks claimed)")
     if s["damaged"]:
         lines.append(f"DAMAGED ({s['damaged_cells']} cells; rerun the sweep to recompute them):")
         lines.extend(f"  {line}" for line in s["damaged"])
