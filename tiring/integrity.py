@@ -143,12 +143,10 @@ _BLOCK_COST = {
 }
 
 
-def repair(group, grid, dmg: Damage) -> int:
-    """Make a rerun recompute exactly what ``dmg`` lost and rewrite what the grid determines.
-    Call under the store's lock. Returns the number of done cells that become not done."""
-    from .store import coordinates
-
-    coords = coordinates(grid)
+def repair(group, grid, dmg: Damage, coords: dict) -> int:
+    """Make a rerun recompute exactly what ``dmg`` lost and rewrite what the grid determines
+    (``coords``: ``tiring.store.coordinates(grid)``). Call under the store's lock. Returns the
+    number of done cells that become not done."""
     for name in dmg.coordinates:
         group[name][...] = np.asarray(coords[name][0])
     blocks = dmg.cell_blocks

@@ -328,7 +328,7 @@ def _repair(g, st, progress: bool) -> int:
         return 0
     with st.lock:
         dmg = integrity.scan(st.group)  # again, now that no other writer is marking cells
-        lost = integrity.repair(st.group, g, dmg) if dmg else 0
+        lost = integrity.repair(st.group, g, dmg, store_mod.coordinates(g)) if dmg else 0
     if progress and dmg:
         print(f"{st.path}: damaged chunks found; {lost} cells will be recomputed:", file=sys.stderr)
         for line in integrity.describe_damage(st.group, dmg):
