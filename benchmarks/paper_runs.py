@@ -6,9 +6,10 @@ N = 20, t_end the method's default (32000 s potential and gyro, 12000 s cbc and 
 
 Each method runs in a fresh process (PYTHONPATH = the checkout; its own Taichi cache directory);
 compile time is excluded (a 2-step warm-up of the same batch). Prints seconds per simulation,
-agent-steps per second, CPU seconds per wall second, and the implied wall time of the `quick`
-grid at the paper's run lengths: every quick simulation costed at its method's measured
-agent-steps per second (N = 5 .. 40 costed per agent-step like N = 20: an estimate).
+agent-steps per wall and per CPU second, CPU seconds per wall second, and the implied wall time of
+the `quick` grid at the paper's run lengths: every quick simulation costed at its method's
+measured rate (N = 5 .. 40 costed per agent-step like N = 20: an estimate), at the wall rates as
+measured and at the per-CPU-second rates times the core count (an idle machine).
 """
 import argparse
 import json
@@ -77,7 +78,7 @@ def main():
     root = os.path.abspath(a.base)
     env = dict(os.environ, PYTHONPATH=root,
                TI_OFFLINE_CACHE_FILE_PATH=os.path.join(a.cache, "mine" if root == MINE else "base"))
-    rates = {}
+    rates, cpu_rates = {}, {}
     print(f"# {root}  {time.strftime('%Y-%m-%d %H:%M')}  load {os.getloadavg()[0]:.1f}", flush=True)
     for m in a.methods.split(","):
         p = subprocess.run([sys.executable, "-c", WORKER, m], env=env, capture_output=True, text=True)
@@ -86,11 +87,16 @@ def main():
             sys.exit(f"{m}: worker failed: {p.stderr[-2000:]}")
         row = json.loads(lines[-1])
         rates[m] = row["agent_steps_per_s"]
+        cpu_rates[m] = row["agent_steps_per_cpu_s"]
         print(f"{m:<10} {row['s_per_simulation']:.3f} s/simulation  {row['agent_steps_per_s']:.3g} "
-              f"agent-steps/s  {row['cpu_per_wall']:.2f} CPU-s/s  ({row['wall_s']:.0f} s for "
+              f"agent-steps/s  {row['agent_steps_per_cpu_s']:.3g} per CPU-s  "
+              f"{row['cpu_per_wall']:.2f} CPU-s/s  ({row['wall_s']:.0f} s for "
               f"{row['simulations']})", flush=True)
     if set(rates) == {"potential", "gyro", "cbc", "orca"}:
-        print(f"quick at paper run lengths: {quick_hours(rates):.2f} h on this machine", flush=True)
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+        print(f"quick at paper run lengths: {quick_hours(rates):.2f} h at the measured wall rates; "
+              f"{quick_hours({m: r * cores for m, r in cpu_rates.items()}):.2f} h on {cores} idle "
+              f"cores (per-CPU-second rates x {cores})", flush=True)
 
 
 if __name__ == "__main__":

@@ -322,6 +322,10 @@ def run_paper(quick: bool = False, algorithm: str | None = None, threads: int | 
             n = int(row["all"]["threads"])
             row["parallel_efficiency"] = (row["all"]["agent_steps_per_s"]
                                           / (n * row["one"]["agent_steps_per_s"]))
+            # per CPU second, all threads against one: the cost of running in parallel, which a
+            # loaded machine does not distort as it does wall time
+            row["cpu_efficiency"] = (row["all"]["agent_steps_per_cpu_s"]
+                                     / row["one"]["agent_steps_per_cpu_s"])
             rows.append(row)
     return {"date": time.strftime("%Y-%m-%d %H:%M"), "commit": _commit(),
             "machine": f"{platform.machine()} cpus={os.cpu_count()}",
@@ -334,17 +338,19 @@ def format_paper(rep: dict) -> str:
     lines = [f"tiring bench --workload paper  {rep['date']}  commit {rep['commit']}  {rep['machine']}"
              f"  f64  {rep['t_end']:g} s simulated" + (f"  load {la[0]:.1f}" if la else ""),
              f"{'method':<10}{'start':<6}{'threads':>8}{'agent-steps/s':>15}{'1 thread':>10}"
-             f"{'par.eff':>8}{'CPU-s/s':>8}{'balance':>8}   {SMALL_SWARMS} swarms:"
+             f"{'par.eff':>8}{'cpu.eff':>8}{'CPU-s/s':>8}{'balance':>8}   {SMALL_SWARMS} swarms:"
              f"{'steps/s':>9}{'CPU-s/s':>8}{'balance':>8}"]
     for r in rep["rows"]:
         a, o, s = r["all"], r["one"], r["small"]
         lines.append(
             f"{r['method']:<10}{r['start']:<6}{a['threads']:>8}{a['agent_steps_per_s']:>15.3g}"
-            f"{o['agent_steps_per_s']:>10.3g}{r['parallel_efficiency']:>8.2f}{a['cpu_per_wall']:>8.2f}"
+            f"{o['agent_steps_per_s']:>10.3g}{r['parallel_efficiency']:>8.2f}"
+            f"{r.get('cpu_efficiency', float('nan')):>8.2f}{a['cpu_per_wall']:>8.2f}"
             f"{a.get('thread_balance') or float('nan'):>8.2f}   {'':>10}{s['agent_steps_per_s']:>9.3g}"
             f"{s['cpu_per_wall']:>8.2f}{s.get('thread_balance') or float('nan'):>8.2f}")
-    lines.append("balance: CPU time of all threads / the busiest thread's (cores a launch keeps busy "
-                 "on an idle machine); CPU-s/s: as measured, under the machine's load")
+    lines.append("par.eff: wall rate, all threads / (threads x 1 thread); cpu.eff: the same per CPU "
+                 "second; balance: CPU time of all threads / the busiest thread's (cores a launch "
+                 "keeps busy on an idle machine); CPU-s/s: as measured, under the machine's load")
     return "\n".join(lines)
 
 
