@@ -169,6 +169,16 @@ class Params:
         return [f.name for f in fields(cls)]
 
 
+def _approx(n) -> str:
+    """A count of any size, short: exact up to 15 digits, else '9.36e+305' (also for Python ints
+    beyond a float's range)."""
+    n = int(n)
+    if abs(n) < 10**15:
+        return str(n)
+    text = str(abs(n))
+    return f"{'-' if n < 0 else ''}{text[0]}.{text[1:3]}e+{len(text) - 1}"
+
+
 def _check_sizes(p: "Params") -> None:
     """Step counts, array sizes and memory that the engine could not hold: ConfigError naming
     the field, the value and the limit."""
@@ -183,7 +193,7 @@ def _check_sizes(p: "Params") -> None:
     N, H, K = p.n_agents, history_slots(p), neighbour_list_start(p)
     for what, entries in (("delay-buffer slots", H), ("neighbour-list entries", K)):
         if N * entries > MAX_ENTRIES:
-            raise ConfigError(f"n_agents: {N} agents x {entries} {what} is {N * entries:.3g} entries "
+            raise ConfigError(f"n_agents: {_approx(N)} agents x {entries} {what} is {_approx(N * entries)} entries "
                               f"of one swarm, over the limit of {MAX_ENTRIES} (32-bit indices)")
     check_batch(p, 1)
 
@@ -227,7 +237,7 @@ def check_batch(p: "Params", swarms: int, precision: str = "f32", field: str = "
     if need > limit:
         many = f"{swarms} swarms" if swarms > 1 else "one swarm"
         raise ConfigError(f"{field}: {many} of {p.n_agents} agents with a {p.delay_steps}-step delay "
-                          f"need at least {need / 2**30:.3g} GiB, over the limit of {limit / 2**30:.3g} "
+                          f"need at least {_approx(need // 2**30)} GiB, over the limit of {limit / 2**30:.3g} "
                           f"GiB (this machine's memory, or TIRING_MAX_MEMORY_MB)")
 
 
