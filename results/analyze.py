@@ -73,6 +73,9 @@ def t_falls(n, _=None) -> str:
            f"to {n['radius'][-1]:g} | holds |\n|---|---|---|---|---|\n")
     for a in _algs(n):
         m = c[a]
+        if m["end_to_end"]["lo"] != m["end_to_end"]["lo"]:  # NaN: no cell computed yet
+            out += f"| {n['labels'][a]} | not computed yet | | | |\n"
+            continue
         out += (f"| {n['labels'][a]} | {iv(m['end_to_end'])} | {m['steps_rising_beyond_noise']} / "
                 f"{m['steps_falling_beyond_noise']} | {m['share_of_c_r_falling_beyond_noise']:.0%} / "
                 f"{m['share_of_c_r_rising_beyond_noise']:.0%} | {'yes' if m['holds'] else 'no'} |\n")
@@ -88,7 +91,7 @@ def _rows(n, rows):
 
 def t_deadlock(n, _=None) -> str:
     c = n["claims"]["cbc_deadlock"]
-    rows = [("CBC runs stalled (speed < v0/4), all c_r", c["stalled_vs_r"], 3),
+    rows = [(f"CBC runs stalled (speed < {analysis.STALL:g} v0), all c_r", c["stalled_vs_r"], 3),
             ("CBC runs stalled at each cell's best c_r", c["stalled_at_best_c_r_vs_r"], 3),
             ("CBC mean speed / v0, all c_r", c["speed_over_v0_vs_r"], 2),
             ("CBC share of agent-steps braking (u = -v), all c_r", c["braking_share_of_agent_steps_vs_r"], 3)]
@@ -126,6 +129,18 @@ def t_scaling(n, _=None) -> str:
         out += (f"| {n['labels'][a]} | {m['c_r_rise_then_fall_beyond_noise']} of {m['c_r_count']} | "
                 f"{m['c_r_rise_then_fall_point_estimate']} of {m['c_r_count']} | "
                 f"{m['c_r_no_interior_peak_beyond_noise']} of {m['c_r_count']} | {by_n} |\n")
+    return out
+
+
+def t_also(n, _=None) -> str:
+    """Collisions per run (whole run and window, mean over every cell, c_r and seed) per method."""
+    out = "| method | collisions per run | collisions in the window per run |\n|---|---|---|\n"
+    for a in _algs(n):
+        whole, window = n["collisions_per_run"][a], n["collisions_in_window_per_run"][a]
+        if whole is None or whole != whole:  # JSON null or NaN: no cell computed yet
+            out += f"| {n['labels'][a]} | not computed yet | |\n"
+            continue
+        out += f"| {n['labels'][a]} | {whole:.3g} | {window:.3g} |\n"
     return out
 
 
@@ -194,7 +209,7 @@ def t_common(n, quick) -> str:
 
 
 TABLES = {"verdicts": t_verdicts, "best": t_best, "beat": t_beat, "falls": t_falls,
-          "deadlock": t_deadlock, "stall_c": t_stall_c, "flock": t_flock, "scaling": t_scaling, "compare": t_compare,
+          "deadlock": t_deadlock, "stall_c": t_stall_c, "flock": t_flock, "scaling": t_scaling, "also": t_also, "compare": t_compare,
           "common": t_common}
 
 

@@ -28,7 +28,8 @@ from .registry import METHODS
 
 GOOD = ("orca", "cbc")  # the methods the paper finds better
 WEAK = ("potential", "gyro")
-STALL = 0.25  # a CBC run is stalled (deadlocked) when its mean speed is below STALL * v0
+STALL = 0.5  # a CBC run is stalled (deadlocked) when its mean speed is below STALL * v0 (the
+# Figure 1d deadlock of docs/SNAPSHOTS.md runs at 0.33 v0: most agents stop, a few circle)
 FLOCK = {"speed": 0.8, "tangentness": 0.4, "lam": 0.5}  # moving (speed > 0.8 v0), not a ring
 MANY = 0.25  # "many c_r": at least this share of a method's c_r values
 
@@ -296,7 +297,8 @@ def claim_cbc_deadlock(sl: Slice, w) -> dict:
     speed, lam, brakes = sl.metric("speed")[a], sl.metric("lam")[a], sl.metric("brakes")[a]
     stalled = np.where(np.isfinite(speed), (speed < STALL * sl.v0).astype(float), np.nan)
     out = {"claim": "CBC deadlocks (agents stop in a clump) at large r",
-           "measure": f"share of CBC runs whose mean speed over the window is below {STALL} v0",
+           "measure": (f"share of CBC runs whose mean speed over the window is below {STALL} v0: it "
+                       "rises from the smallest to the largest r, and is above one half at the largest r"),
            **_trend(stalled, w, "stalled")}
     best_stalled = _at_best(stalled, lam)[:, :, None, :]
     t = _trend(best_stalled, w, "stalled_at_best_c_r")
@@ -316,7 +318,10 @@ def claim_cbc_deadlock(sl: Slice, w) -> dict:
         p, b = _by_r(np.where(np.isfinite(so), (so < STALL * sl.v0).astype(float), np.nan), w)
         out["orca_stalled_vs_r"] = [interval(p[r], b[:, r]) for r in range(len(p))]
     change = out["stalled_change_largest_minus_smallest_r"]
-    out["verdict"] = verdict([change])
+    most = out["stalled_vs_r"][-1]  # "most agents deadlock": stalled runs the majority at the largest r
+    common = None if not np.isfinite(most["lo"]) else (1 if most["lo"] > 0.5 else (-1 if most["hi"] < 0.5 else 0))
+    out["stalled_majority_at_largest_r"] = common
+    out["verdict"] = verdict([change, common])
     out["verdict_at_best_c_r"] = verdict([t["stalled_at_best_c_r_change_largest_minus_smallest_r"]])
     return out
 
@@ -366,7 +371,7 @@ def claim_rise_fall_with_n(ds, w, radius=0.15, sensing=1.0) -> dict:
         missing, outside = plots.cell_state(ds, alg, ("n_agents",), radius=ri, sensing=li)
         keep = ~(missing | outside)
         ns = np.asarray(ds["n_agents"].values, int)[keep]
-        if keep.sum() < 3:  # an interior N needs three computed N
+        if missing.any() or keep.sum() < 3:  # the whole N sweep, and an interior N needs three
             out["methods"][alg] = {"N": ns.tolist(), "computed": False}
             signs.append(None)
             continue
