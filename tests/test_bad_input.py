@@ -144,3 +144,14 @@ def test_window_zero_is_the_final_state():
     from tiring.cli import Window
 
     assert "0: the final state alone" in Window.__metadata__[0].help  # the --window help text
+
+
+def test_simulate_refuses_a_batch_beyond_memory_before_listing_its_seeds():
+    """range(10**12) seeds: one ConfigError naming seeds and the limit, at once (the seeds are never
+    listed, no Taichi start)."""
+    import time
+
+    t0 = time.monotonic()
+    with pytest.raises(ConfigError, match=r"seeds: 1000000000000 swarms .* over the limit"):
+        tiring.simulate(tiring.Params(algorithm="none"), range(10**12))
+    assert time.monotonic() - t0 < 5.0

@@ -19,7 +19,7 @@ import numpy as np
 from . import runtime, registry
 from .errors import ConfigError, SimulationError
 from .initial import initial_state
-from .params import Params
+from .params import Params, check_batch, swarm_bytes
 from .result import Result, METRICS
 
 CHUNK_MAX = 8192  # steps per launch at most; Python returns between launches (progress, Ctrl-C)
@@ -167,6 +167,8 @@ def run_batch(plist: Sequence[Params], seeds: Sequence[int], *, arch=None, preci
     if len(seeds) != len(plist):
         raise ConfigError(f"seeds: {len(seeds)} seeds for {len(plist)} parameter sets")
     arch, precision = runtime.check(arch, precision)
+    largest = max(plist, key=lambda p: swarm_bytes(p, precision))
+    check_batch(largest, len(plist), precision, field="seeds")
     S, N = len(plist), plist[0].n_agents
     if initial_positions is not None:
         initial_positions = _check_initial("initial_positions", initial_positions, S, N)
@@ -341,8 +343,10 @@ def simulate(params: Params, seeds: Iterable[int], *, arch=None, precision=None,
     """
     if not isinstance(params, Params):
         raise ConfigError(f"params: expected tiring.Params, got {type(params).__name__}")
-    seeds = check_seeds(seeds)
     arch, precision = runtime.check(arch, precision)
+    if hasattr(seeds, "__len__"):  # before the seeds are listed: range(10**12) must not be
+        check_batch(params, len(seeds), precision, field="seeds")
+    seeds = check_seeds(seeds)
     out = run_batch([params] * len(seeds), seeds, arch=arch, precision=precision,
                     record_every=record_every, initial_positions=initial_positions,
                     initial_velocities=initial_velocities, progress=progress)
