@@ -24,6 +24,7 @@ from .result import Result, METRICS
 
 CHUNK_MAX = 8192  # steps per launch at most; Python returns between launches (progress, Ctrl-C)
 CHUNK_SECONDS = 0.4  # aim for launches of about this long
+CHUNK_FIRST = 2**18  # agent-steps of the first launch (a few milliseconds at any measured rate)
 HASH_CROSSOVER = 40  # "auto" uses the spatial hash from this N on (measured: benchmarks/README.md)
 
 
@@ -263,10 +264,22 @@ def _after_launch(sw, plist, seeds, K, done, n, record_every, records) -> bool:
     return True
 
 
+def first_chunk(S: int, N: int) -> int:
+    """Steps of a batch's first launch: about CHUNK_FIRST agent-steps for S swarms of N agents,
+    a power of two from 16 to CHUNK_MAX (a small batch starts with launches long enough to wake
+    every thread)."""
+    n = max(1, CHUNK_FIRST // max(S * N, 1))
+    return max(16, min(CHUNK_MAX, 1 << (n.bit_length() - 1)))
+
+
 def next_chunk(chunk: int, elapsed: float) -> int:
-    """Steps for the next launch, aiming at launches of about CHUNK_SECONDS."""
+    """Steps for the next launch, aiming at launches of about CHUNK_SECONDS: a launch that took
+    under half of it grows by the power of two (2, 4 or 8) that keeps the next one within it;
+    one that took over twice as long halves."""
     if elapsed < CHUNK_SECONDS / 2:
-        return min(CHUNK_MAX, chunk * 2)
+        room = CHUNK_SECONDS / max(elapsed, 1e-9)
+        grow = 8 if room >= 8 else 4 if room >= 4 else 2
+        return min(CHUNK_MAX, chunk * grow)
     if elapsed > CHUNK_SECONDS * 2 and chunk > 16:
         return chunk // 2
     return chunk
@@ -314,7 +327,7 @@ def _run(plist, seeds, pos0, vel0, mode, K, precision, record_every, progress):
     stage = _stage(plist[0])(sw, plist, mode, precision, fdt)
     total = max(p.n_steps for p in plist)
     records = ([pos0.copy()[:, None]], [vel0.copy()[:, None]])
-    done, chunk = 0, stage.chunk or 16
+    done, chunk = 0, stage.chunk or first_chunk(S_real, sw.N)
     t_start = time.perf_counter()
     while done < total:
         n = min(chunk, total - done, CHUNK_MAX)
