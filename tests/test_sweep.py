@@ -365,6 +365,24 @@ def test_external_kill_at_any_moment_then_resume(grid_file, reference, tmp_path)
     _assert_same(_values(reference), _values(out))
 
 
+@pytest.mark.parametrize("target, launches", [(1, [2, 2, 1, 1, 1, 1]), (12, [4, 2, 2]), (10**6, [4, 4])])
+def test_launches_gather_tasks_and_change_nothing(target, launches, grid_file, reference, tmp_path,
+                                                  monkeypatch):
+    """In-process launches gather consecutive tasks of one algorithm and N up to the swarms the
+    threads need (here forced), and the store equals the task-at-a-time reference exactly."""
+    cells = []
+    real = sweep.run_task
+    monkeypatch.setattr(sweep, "launch_swarms", lambda: target)
+    monkeypatch.setattr(sweep, "run_task",
+                        lambda payload, progress=None: cells.append(len(payload["cells"]))
+                        or real(payload, progress))
+    out = str(tmp_path / "g.zarr")
+    summary = sweep.run_grid(grid_file, out, progress=False)
+    assert cells == launches  # cells per launch: 'none' tasks hold 2 cells, potential's 1
+    assert summary["complete"] and summary["tasks_run"] == 6
+    _assert_same(_values(reference), _values(out))
+
+
 # ---------------------------------------------------------------- Dask
 
 def test_dask_two_workers_equals_in_process(grid_file, reference, tmp_path):

@@ -5,7 +5,9 @@ touches anything, then runs every task whose cells are not yet ``done``. A task 
 one algorithm and N (``tiring.grid.Grid.tasks``: a pure function of the grid), simulated in one
 engine batch. Executors:
 
-- in-process (default): Taichi in this process uses every core;
+- in-process (default): Taichi in this process uses every core; consecutive tasks of one
+  algorithm and N share a launch until it holds LAUNCH_SWARMS_PER_THREAD swarms per thread
+  (``launch_swarms``), so small tasks still fill a many-core machine;
 - ``workers=K``: a Dask ``LocalCluster`` of K single-threaded, spawned process workers, each with
   ``TIRING_CPU_THREADS = cores // K`` (read by ``tiring.runtime``); each worker starts Taichi once,
   lazily, at its first task;
@@ -253,23 +255,83 @@ class _Writer:
             os.kill(os.getpid(), signal.SIGKILL)
 
 
-def _run_in_process(w, tasks, arch, precision) -> int:
-    """Claim and run ``tasks`` one at a time in this process; returns how many it ran."""
-    ran = 0
+LAUNCH_SWARMS_PER_THREAD = 8  # in-process launches gather tasks until every thread has this many
+
+
+def launch_swarms() -> int:
+    """Swarms an in-process launch should hold to keep every CPU thread busy: the engine hands
+    swarms to threads one at a time, so LAUNCH_SWARMS_PER_THREAD per thread leaves a thread idle
+    only for part of its last swarm."""
+    from . import runtime
+
+    return LAUNCH_SWARMS_PER_THREAD * (runtime.cpu_threads() or _cores())
+
+
+def _fits(g, t, swarms: int) -> bool:
+    """Whether a batch of ``swarms`` swarms of task ``t``'s algorithm and N passes the memory check."""
+    from .params import check_batch
+
+    p = g.base_params(t.algorithm, int(g.n_agents[t.m]), float(g.radius[0]), float(g.sensing[0]))
+    try:
+        check_batch(p, swarms, field="task_swarms")
+    except ConfigError:
+        return False
+    return True
+
+
+def _launch_groups(w, tasks, target: int):
+    """Claimed tasks in launch groups: consecutive tasks of one algorithm and N are gathered (each
+    still claimed, written and marked done on its own) until a group holds ``target`` swarms or
+    the next one would not pass the memory check. Tasks stay the grid's partition: only launches
+    grow with the core count, and a swarm's values do not depend on the batch it runs in."""
+    group: list = []
     for t in tasks:
+        if group and ((t.a, t.m) != (group[0].a, group[0].m)
+                      or sum(u.simulations for u in group) >= target
+                      or not _fits(w.g, t, sum(u.simulations for u in group) + t.simulations)):
+            yield group
+            group = []
         t = w.claim(t)
-        if t is None:
-            continue
+        if t is not None:
+            group.append(t)
+    if group:
+        yield group
+
+
+def _split(group, res) -> list[dict]:
+    """The results of a group's launch cut into one result per task (cells in group order; the
+    wall time shared by simulations)."""
+    out, first = [], 0
+    total = sum(t.simulations for t in group)
+    for t in group:
+        cut = slice(first, first + len(t.cells))
+        first += len(t.cells)
+        part = dict(res, index=t.index, seconds=res["seconds"] * t.simulations / total)
+        part["values"] = {k: v[cut] for k, v in res["values"].items()}
+        out.append(part)
+    return out
+
+
+def _run_in_process(w, tasks, arch, precision) -> int:
+    """Claim and run ``tasks`` in this process, a launch group at a time; returns how many ran."""
+    ran = 0
+    for group in _launch_groups(w, tasks, launch_swarms()):
         base = _done_simulations(w.g, w.st.done())
-        w.bar.update(base, w.label(t))
+        # while the launch runs, the display moves through its first task only: each task's end
+        # (written, marked done) then has its own line, in order
+        first = group[0].simulations
+        w.bar.update(base, w.label(group[0]))
+        payload = task_payload(w.g, group[0], arch, precision)
+        payload["cells"] = [c for t in group for c in task_payload(w.g, t, arch, precision)["cells"]]
         try:
-            res = run_task(task_payload(w.g, t, arch, precision),
-                           progress=lambda d, n, t=t: w.bar.update(base + t.simulations * d / max(n, 1)))
+            res = run_task(payload, progress=lambda d, n: w.bar.update(base + first * d / max(n, 1)))
         except BaseException:
-            w.claims.release(t.index)
+            for t in group:
+                w.claims.release(t.index)
             raise
-        w.finish(t, res)
-        ran += 1
+        for t, part in zip(group, _split(group, res)):
+            w.finish(t, part)
+        ran += len(group)
     return ran
 
 
