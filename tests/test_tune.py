@@ -30,13 +30,13 @@ def landscapes(rng, K, C, Z, flat=()):
     return out
 
 
-def drive(table, s, limit, nbrs):
+def drive(table, s, limit, coords):
     """Run the method against a full table; every request is checked to be new."""
     ev = np.full(table.shape, np.nan)
     while True:
-        want, open_ = method.next_requests(ev, nbrs, s, limit)
+        want, open_ = method.next_requests(ev, coords, s, limit)
         if not want:
-            return method.answers(ev), ev
+            return method.answers(ev, coords, s)[0], ev
         for q in want:
             assert np.isnan(ev[q]), "the method asked for a simulation twice"
             ev[q] = table[q]
@@ -45,14 +45,13 @@ def drive(table, s, limit, nbrs):
 def test_method_within_budget_and_near_best():
     rng = np.random.default_rng(1)
     K, C, Z, budget = 8, 24, 5, 0.1
-    nbrs = method.neighbours(np.arange(K)[:, None])
-    assert nbrs[0] == [1] and nbrs[3] == [2, 4]
+    coords = np.arange(K)[:, None]
     s = method.setting_for(C, Z, budget)
     limit = int(budget * K * C * Z)
     gaps = []
     for _ in range(40):
         table = landscapes(rng, K, C, Z, flat=(0,))
-        best, ev = drive(table, s, limit, nbrs)
+        best, ev = drive(table, s, limit, coords)
         used = int(np.sum(~np.isnan(ev)))
         assert used <= limit
         assert np.sum(~np.isnan(ev[0])) == s.screen  # a flat cell closes after its screen
@@ -70,18 +69,64 @@ def test_method_is_a_pure_function_of_evaluations():
     """Replaying any partial table gives the same requests: what resume relies on."""
     rng = np.random.default_rng(5)
     table = landscapes(rng, 4, 16, 4)
-    nbrs = method.neighbours(np.arange(4)[:, None])
+    coords = np.arange(4)[:, None]
     s = method.setting_for(16, 4, 0.25)
     ev = np.full(table.shape, np.nan)
-    for _ in range(3):
-        want, _ = method.next_requests(ev, nbrs, s, 64)
-        assert method.next_requests(ev.copy(), nbrs, s, 64)[0] == want
-        for q in want[: len(want) // 2 + 1]:  # half a round: as if killed mid-round
+    for _ in range(6):
+        want, _ = method.next_requests(ev, coords, s, 64)
+        assert want and method.next_requests(ev.copy(), coords, s, 64)[0] == want
+        for q in want[:-1]:  # all of a round but one: as if killed mid-round
             ev[q] = table[q]
-        again, _ = method.next_requests(ev, nbrs, s, 64)
+        again, _ = method.next_requests(ev, coords, s, 64)
         assert set(again) == {q for q in want if np.isnan(ev[q])}
         for q in again:
             ev[q] = table[q]
+
+
+def test_surrogate_recovers_a_known_argmax_from_sparse_evaluations():
+    """A smooth landscape over a 6 x 6 grid of cells and 24 values, its best value drifting across
+    the grid, seen without noise at 6 staggered values per cell on one seed (4.6 index steps apart, the
+    neighbours half-way between): the surrogate's
+    argmax lies closer to the true one than the best value the cell ran itself (0.7 index steps
+    off on average, against 1.2; at most 3); the method's answers (the cell's own seed means
+    blended with the surrogate) are no further off than the cell's own best value."""
+    coords = np.array([(i, j) for i in range(6) for j in range(6)])
+    C, Z = 24, 3
+    peak = 4 + 2.5 * coords[:, 0] + 0.8 * coords[:, 1]  # index of the best value, 4 .. 20.5
+    lam = 0.2 + 0.6 * np.exp(-0.5 * ((np.arange(C)[None, :] - peak[:, None]) / 3.0) ** 2)  # [K, C]
+    s = method.Setting(screen=6)
+    ev = np.full((len(coords), C, Z), np.nan)
+    for k, c, z in method.round_requests(ev, coords, s, 0, np.ones(len(coords), bool)):
+        ev[k, c, z] = lam[k, c]
+    run = ~np.isnan(ev[:, :, 0])
+    assert run.sum(axis=1).max() == 6 and len({tuple(np.nonzero(r)[0]) for r in run}) == 2  # staggered
+    n = method.depth(ev).astype(float)
+    mu = method.surrogate(np.nan_to_num(ev).sum(axis=2), n, coords.astype(float), s)
+    own = np.nanargmax(np.where(run, ev[:, :, 0], np.nan), axis=1)
+    err, own_err = np.abs(np.argmax(mu, axis=1) - peak), np.abs(own - peak)
+    assert err.mean() <= 0.8 and err.mean() < 0.75 * own_err.mean() and err.max() <= 3
+    best, est = method.answers(ev, coords, s)
+    assert np.abs(best - peak).mean() <= own_err.mean() and np.abs(best - peak).max() <= 3
+    assert np.all(est > 0.2)
+    # a flat landscape is flat for the surrogate too
+    flat = np.full_like(ev, np.nan)
+    flat[~np.isnan(ev)] = 0.5
+    np.testing.assert_allclose(method.surrogate(np.nan_to_num(flat).sum(axis=2), n, coords.astype(float), s), 0.5)
+
+
+def test_budget_is_never_exceeded():
+    """Over shapes, budgets and noise, the method never asks for more than its cap, never for an
+    evaluation twice, and runs every value on a prefix of the seeds."""
+    rng = np.random.default_rng(3)
+    for K, C, Z, budget in [(5, 12, 2, 0.1), (9, 24, 5, 0.05), (4, 8, 3, 0.5), (7, 16, 4, 1.0), (3, 6, 1, 0.2)]:
+        coords = np.array([(k % 3, k // 3) for k in range(K)])
+        table = np.clip(rng.normal(0.4, 0.25, (K, C, Z)), 0, 1)
+        s = method.setting_for(C, Z, budget)
+        limit = int(budget * K * C * Z)
+        best, ev = drive(table, s, limit, coords)
+        run = ~np.isnan(ev)
+        assert run.sum() <= limit and best.shape == (K,) and np.all((0 <= best) & (best < C))
+        assert not np.any(run[:, :, 1:] & ~run[:, :, :-1])
 
 
 GRID = textwrap.dedent("""
@@ -139,20 +184,28 @@ def test_tune_store_resumes_after_kill(tmp_path):
 
 def test_replay_agrees_with_a_real_tuning_run(tmp_path):
     """The sweep of a 4-seed grid, replayed with 2 tuning seeds, asks for the same simulations,
-    sees the same values and gives the same answers as a real tune of the 2-seed grid."""
+    sees the same values and gives the same answers as a real tune of that grid on its first 2
+    seeds, which leaves the other 2 unrun; the held-out comparison of the tune store
+    (analysis.compare_tune) gives the replay's regrets."""
     import xarray as xr
+
+    from tiring import analysis
 
     sweep = tmp_path / "sweep.zarr"
     proc = _cli(tmp_path, "run", "--out", str(sweep), seeds=4)
     assert proc.returncode == 0, proc.stderr
     real = tmp_path / "tune.zarr"
-    proc = _cli(tmp_path, "tune", "--out", str(real), "--budget", "0.5", seeds=2)
+    proc = _cli(tmp_path, "tune", "--out", str(real), "--budget", "0.5", "--tuning-seeds", "2", seeds=4)
     assert proc.returncode == 0, proc.stderr
     r = tuning.yardstick.replay_cells(str(tmp_path / "g4.toml"), sweep, budget=0.5, tuning_seeds=2)
     t = xr.open_zarr(real)
+    assert t.attrs["tuning_seeds"] == 2 and np.all(np.isnan(t.lam_eval.values[..., 2:]))
     for cell, ev in r["evaluations"].items():
-        np.testing.assert_array_equal(ev, t.lam_eval.values[cell])
+        np.testing.assert_array_equal(ev, t.lam_eval.values[cell][:, :2])
         assert r["tuner"][cell] == int(t.best_caut_index.values[cell])
+    cmp = analysis.compare_tune(str(sweep), str(real))
+    assert cmp["cells"] == 2 and cmp["tuning_seeds"] == [0, 1] and cmp["held_out_seeds"] == [2, 3]
+    np.testing.assert_allclose(sorted(cmp["regret"]), sorted(r["regret"].values()))
     proc = _cli(tmp_path, "tune", "--replay", str(sweep), "--budget", "0.5", "--tuning-seeds", "2",
                 "--json", seeds=4)
     assert proc.returncode == 0, proc.stderr

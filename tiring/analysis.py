@@ -453,28 +453,51 @@ def analyse(store, *, boot: int = 2000, seed: int = 0) -> dict:
 
 
 def compare_tune(store, tune_store) -> dict:
-    """The tuner against the exhaustive sweep, per cell both selected and tuned: the gap between the
-    sweep's best full-seed lambda and the tuner's, and the simulations each used."""
+    """The tuner against the exhaustive sweep on seeds the tuner never saw.
+
+    The tune store ran the grid's first K seeds only (its attribute ``tuning_seeds``; K must leave
+    seeds over). For every cell both selected and tuned, the exhaustive choice is the c_r with the
+    best mean lambda over the same K seeds; both choices are scored by their mean lambda over the
+    held-out seeds (the sweep's values there): regret = exhaustive minus tuner (tiring.tuning's
+    yardstick, for a real tune store). Also, for contrast, the old same-seed gap: the exhaustive
+    maximum over the tuning seeds' means minus the tuning-seed mean at the tuner's c_r."""
     import xarray as xr
+
+    from .errors import ConfigError
 
     ds = plots.open_store(store)
     tu = xr.open_zarr(tune_store, consolidated=False)
-    mean = ds["lam"].mean("seed")
-    ex_best = mean.max("caut_index")
+    Z = ds.sizes["seed"]
+    k = int(tu.attrs.get("tuning_seeds", Z))
+    if k >= Z:
+        raise ConfigError(f"tune store: {tune_store!r} was tuned on all {Z} seeds; nothing is held "
+                          f"out (tune with --tuning-seeds K < {Z})")
+    lam = ds["lam"].values  # [A, M, R, L, C, Z]
+    tuning, held = lam[..., :k].mean(axis=-1), lam[..., k:].mean(axis=-1)  # [A, M, R, L, C]
     sel = np.asarray(tu["done"].values, bool) & np.asarray(ds["selected"].values, bool)
-    diff = (ex_best.values - tu["best_lam"].values)[sel]
-    sims = float(tu["simulations"].values[sel].sum())
-    exhaustive = float(sel.sum() * ds.sizes["caut_index"] * ds.sizes["seed"])
     cells = np.argwhere(sel)
+    ex = tuning.argmax(axis=-1)[sel]  # [cells]
+    tuned = tu["best_caut_index"].values[sel].astype(np.int64)
+    h, t = held[sel], tuning[sel]
+    i = np.arange(len(cells))
+    regret = h[i, ex] - h[i, tuned]
+    same_seed = t[i, ex] - t[i, tuned]
+    sims = float(tu["simulations"].values[sel].sum())
+    exhaustive = float(sel.sum() * ds.sizes["caut_index"] * k)
+    caut = ds["cautiousness"].values
     worst = []
-    for k in np.argsort(-diff)[:5]:
-        a, m, r, l = cells[k]
+    for j in np.argsort(-regret)[:5]:
+        a, m, r, l = cells[j]
         worst.append({"algorithm": str(ds["algorithm"].values[a]), "n_agents": int(ds["n_agents"].values[m]),
                       "radius": float(ds["radius"].values[r]), "sensing": float(ds["sensing"].values[l]),
-                      "gap": float(diff[k]), "tuned_c_r": float(tu["best_cautiousness"].values[a, m, r, l]),
-                      "exhaustive_c_r": float(ds["cautiousness"].values[a, int(mean.values[a, m, r, l].argmax())])})
-    return {"cells": int(sel.sum()), "share_within_0.02": float(np.mean(diff <= 0.02 + 1e-12)),
-            "gap_quantiles": {q: float(np.quantile(diff, q)) for q in (0.5, 0.9, 0.95, 0.99, 1.0)},
-            "simulations": sims, "exhaustive_simulations": exhaustive, "fraction": sims / exhaustive,
-            "worst": worst}
-
+                      "regret": float(regret[j]), "tuned_c_r": float(caut[a, tuned[j]]),
+                      "exhaustive_c_r": float(caut[a, ex[j]]),
+                      "tuned_seeds_run": int(tu["best_seeds"].values[a, m, r, l])})
+    seeds = [int(x) for x in ds["seed"].values]
+    return {"cells": int(sel.sum()), "tuning_seeds": seeds[:k], "held_out_seeds": seeds[k:],
+            "within_0_02": float(np.mean(regret <= 0.02)),
+            "regret_quantiles": {q: float(np.quantile(regret, q)) for q in (0.5, 0.9, 0.95, 0.99, 1.0)},
+            "mean_regret": float(regret.mean()), "same_choice": float(np.mean(tuned == ex)),
+            "same_seed_within_0_02": float(np.mean(same_seed <= 0.02)),
+            "simulations": sims, "exhaustive_simulations": exhaustive, "budget": sims / exhaustive,
+            "regret": [float(x) for x in regret], "worst": worst}

@@ -217,7 +217,7 @@ def tune(
     budget: Annotated[float, typer.Option(help="fraction of the exhaustive simulations")] = 0.1,
     overwrite: Annotated[bool, typer.Option(help="replace a store made from another grid")] = False,
     replay: Annotated[Optional[str], typer.Option(help="judge the tuner against this complete sweep store of the grid instead (lookups, no simulation)")] = None,
-    tuning_seeds: Annotated[Optional[int], typer.Option("--tuning-seeds", help="with --replay: the first K seeds tune, the rest are held out (default: half)")] = None,
+    tuning_seeds: Annotated[Optional[int], typer.Option("--tuning-seeds", help="the grid's first K seeds tune (default: all; with --replay: half), the rest are held out")] = None,
     splits: Annotated[int, typer.Option(help="with --replay: also the spread over this many seed splits")] = 1,
     as_json: Annotated[bool, typer.Option("--json", help="with --replay: print the summary as one JSON line")] = False,
     arch: Arch = None, precision: Precision = None,
@@ -229,8 +229,8 @@ def tune(
         summary = t.replay(grid, replay, budget=budget, tuning_seeds=tuning_seeds, splits=splits)
         print(json.dumps(summary) if as_json else t.format_replay(summary))
         return
-    summary = t.tune(grid, out, budget=budget, overwrite=overwrite, arch=arch, precision=precision,
-                     progress=True)
+    summary = t.tune(grid, out, budget=budget, tuning_seeds=tuning_seeds, overwrite=overwrite,
+                     arch=arch, precision=precision, progress=True)
     print(f"{summary['store']}: {summary['cells']} cells, {summary['simulations_run']} simulations run "
           f"this time (exhaustive: {summary['exhaustive_simulations']}), {summary['seconds']:.1f} s")
 

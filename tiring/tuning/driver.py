@@ -4,7 +4,10 @@ The tune store is a tiring store of kind "tune" (``tiring.store``: built beside 
 renamed into place, UTC stamps). Besides the grid's coordinates it holds ``lam_eval`` [algorithm,
 n_agents, radius, sensing, caut_index, seed] (lambda of every simulation the tuner ran, NaN
 elsewhere), the per-cell answer (``best_cautiousness``, ``best_caut_index``, ``best_lam``,
-``best_lam_std``, ``best_seeds``, ``simulations``) and ``done`` (the cell's answer is final).
+``best_lam_std``, ``best_seeds``, ``simulations``) and ``done`` (the cell's answer is final;
+an algorithm's answers are written when its whole search has ended, since each depends on every
+evaluation of the algorithm). Attribute ``tuning_seeds``: the tune ran the grid's first that many
+seeds only.
 Every round's evaluations are written before the next round is planned, and the method is a pure
 function of them, so a tune killed at any moment resumes exactly.
 """
@@ -26,8 +29,9 @@ CELL_ARRAYS = {
     "best_cautiousness": ("float64", np.nan, {"long_name": "best cautiousness c_r found",
                                               "units": "per algorithm"}),
     "best_caut_index": ("float64", np.nan, {"long_name": "index of the best c_r", "units": "1"}),
-    "best_lam": ("float64", np.nan, {"long_name": "mean lambda over the seeds run at the best c_r",
-                                     "units": "1"}),
+    "best_lam": ("float64", np.nan, {"long_name": "estimated mean lambda over the tuning seeds at "
+                                                  "the best c_r (the seeds run, the rest from the "
+                                                  "surrogate)", "units": "1"}),
     "best_lam_std": ("float64", np.nan, {"long_name": "standard deviation over those seeds",
                                          "units": "1"}),
     "best_seeds": ("float64", np.nan, {"long_name": "seeds run at the best c_r", "units": "1"}),
@@ -38,11 +42,11 @@ CELL_ARRAYS = {
 
 @dataclass
 class Problem:
-    """One algorithm's share of a grid: its cells (grid index tuples (a, m, r, l)) and, per cell,
-    the cells one grid step away in N, r or l_r."""
+    """One algorithm's share of a grid: its cells (grid index tuples (a, m, r, l)) and their
+    integer grid positions ``coords [K, 3]`` (indices of N, r and l_r)."""
     algorithm: str
     cells: list
-    nbrs: list
+    coords: np.ndarray
 
 
 def problems(g) -> list[Problem]:
@@ -51,7 +55,7 @@ def problems(g) -> list[Problem]:
     for a, alg in enumerate(g.algorithms):
         cells = [c for c in g.cells() if c[0] == a]
         if cells:
-            out.append(Problem(alg, cells, method.neighbours(np.array([c[1:] for c in cells]))))
+            out.append(Problem(alg, cells, np.array([c[1:] for c in cells], dtype=np.int64)))
     return out
 
 
@@ -66,20 +70,18 @@ def cap(problem: Problem, C: int, Z: int, budget: float) -> int:
     return int(budget * len(problem.cells) * C * Z + 1e-9)
 
 
-def search(problem: Problem, ev: np.ndarray, evaluate, s: method.Setting, limit: int,
-           closed=None) -> np.ndarray:
+def search(problem: Problem, ev: np.ndarray, evaluate, s: method.Setting, limit: int) -> tuple:
     """Drive the method on one algorithm to the end.
 
     ev: [K, C, Z] lambda so far (NaN: not run), filled in place; evaluate(requests) -> values for
-    [(cell, c, seed)]; closed(open_) is called before each round with the cells still searched.
-    Returns each cell's answer (index of c_r) [K].
+    [(cell, c, seed)]. Returns each cell's answer: (index of c_r [K] int, its estimated mean
+    lambda over the Z seeds [K] float). Every answer depends on the whole algorithm's
+    evaluations (the surrogate), so answers exist only once the algorithm's search has ended.
     """
     while True:
-        want, open_ = method.next_requests(ev, problem.nbrs, s, limit)
-        if closed is not None:
-            closed(open_)
+        want, _ = method.next_requests(ev, problem.coords, s, limit)
         if not want:
-            return method.answers(ev)
+            return method.answers(ev, problem.coords, s)
         for q, v in zip(want, evaluate(want)):
             if not np.isfinite(v):  # the method would ask for it again forever
                 k, c, z = q
@@ -121,7 +123,7 @@ class _Run:
         for (k, c, z), v in zip(want, values):
             ev[k, c, z] = v
         for k in sorted({q[0] for q in want}):  # one chunk per cell; this process is the only writer
-            self.grp["lam_eval"][problem.cells[k]] = ev[k]
+            self.grp["lam_eval"][problem.cells[k] + (slice(None), slice(0, ev.shape[2]))] = ev[k]
         self.ran += len(want)
         self.rounds += 1
         if self.bar is not None:
@@ -130,30 +132,38 @@ class _Run:
             os.kill(os.getpid(), signal.SIGKILL)
         return values
 
-    def finish(self, problem: Problem, ev: np.ndarray, open_: np.ndarray) -> None:
-        """Write the answer of every cell the method has closed (``done`` last)."""
+    def finish(self, problem: Problem, ev: np.ndarray, best: np.ndarray, est: np.ndarray) -> None:
+        """Write the answers of an algorithm whose search has ended (each cell's ``done`` last)."""
         done = self.grp["done"]
-        for k in np.nonzero(~open_)[0]:
-            cell = problem.cells[k]
-            if done[cell]:
-                continue
-            write_answer(self.grp, self.g, cell, ev[k], int(method.answers(ev[k:k + 1])[0]))
+        for k, cell in enumerate(problem.cells):
+            if not done[cell]:
+                write_answer(self.grp, self.g, cell, ev[k], int(best[k]), float(est[k]))
 
 
-def write_answer(grp, g, cell, evk: np.ndarray, best: int) -> None:
+def write_answer(grp, g, cell, evk: np.ndarray, best: int, estimate: float) -> None:
     """One cell's answer into the tune store; ``done`` is set last."""
     lam = evk[best][~np.isnan(evk[best])]
     grp["best_cautiousness"][cell] = g.cautiousness[cell[0], best]
     grp["best_caut_index"][cell] = best
-    grp["best_lam"][cell] = float(np.mean(lam))
-    grp["best_lam_std"][cell] = float(np.std(lam))
+    grp["best_lam"][cell] = estimate
+    grp["best_lam_std"][cell] = float(np.std(lam)) if len(lam) else np.nan
     grp["best_seeds"][cell] = len(lam)
     grp["simulations"][cell] = float(np.sum(~np.isnan(evk)))
     grp["finished_at"][cell] = time.time()
     grp["done"][cell] = True
 
 
-def _open(out, g, budget, overwrite, arch, precision):
+def tuning_seed_count(g, tuning_seeds) -> int:
+    """How many of the grid's seeds (the first ones) a tune uses: all unless told."""
+    Z = len(g.seeds)
+    k = Z if tuning_seeds is None else tuning_seeds
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k <= Z:
+        raise ConfigError(f"tuning_seeds: must be an integer in [1, {Z}] (the grid's seeds), got "
+                          f"{tuning_seeds!r}")
+    return int(k)
+
+
+def _open(out, g, budget, Z, overwrite, arch, precision):
     """The tune store at ``out`` for grid ``g`` (created, replaced or resumed) as an open zarr
     group, and the (arch, precision) to run with. Checks everything before touching anything."""
     import zarr
@@ -162,10 +172,14 @@ def _open(out, g, budget, overwrite, arch, precision):
 
     plan = store.choose_action(out, g, overwrite=overwrite, arch=arch, precision=precision,
                                kind=KIND, metrics=PER_SIM)
-    C, Z = g.n_caut, len(g.seeds)
+    C = g.n_caut
     settings = {a: method.setting_for(C, Z, budget).as_dict() for a in g.algorithms}
     if plan["action"] == "resume":
         attrs = store.read_attrs(os.fspath(out))
+        if attrs.get("tuning_seeds", len(g.seeds)) != Z:
+            raise ConfigError(f"tuning_seeds: the store was tuned on the first "
+                              f"{attrs.get('tuning_seeds', len(g.seeds))} seeds; resuming with {Z} "
+                              f"would change its answers (use --overwrite)")
         if attrs.get("budget") != budget:
             raise ConfigError(f"budget: the store was tuned with budget {attrs.get('budget')}; "
                               f"resuming with {budget} would change its answers (use --budget "
@@ -176,13 +190,16 @@ def _open(out, g, budget, overwrite, arch, precision):
     else:
         store.create(out, g, arch=plan["arch"], precision=plan["precision"],
                      replace=plan["action"] == "replace", kind=KIND, metrics=PER_SIM,
-                     cell_arrays=CELL_ARRAYS, attributes={"budget": budget, "settings": settings})
+                     cell_arrays=CELL_ARRAYS, attributes={"budget": budget, "settings": settings,
+                                                              "tuning_seeds": Z})
     return zarr.open_group(os.fspath(out), mode="r+"), plan["arch"], plan["precision"]
 
 
-def tune(grid_or_path, out, *, budget: float = 0.1, overwrite: bool = False, arch=None,
-         precision=None, progress: bool = True) -> dict:
-    """Tune every cell of a grid into the tune store ``out`` (resumable). Returns a summary."""
+def tune(grid_or_path, out, *, budget: float = 0.1, tuning_seeds=None, overwrite: bool = False,
+         arch=None, precision=None, progress: bool = True) -> dict:
+    """Tune every cell of a grid into the tune store ``out`` (resumable) on the grid's first
+    ``tuning_seeds`` seeds (all by default; the rest stay unrun, held out for judging the tune
+    against an exhaustive sweep). Returns a summary."""
     from .. import grid as grid_mod
     from ..progress import Progress
 
@@ -192,8 +209,9 @@ def tune(grid_or_path, out, *, budget: float = 0.1, overwrite: bool = False, arc
         raise ConfigError("algorithms: 'none' has no cautiousness to tune")
     if out is None or not os.fspath(out):
         raise ConfigError("out: give the tune store's path (--out), or --replay STORE")
-    grp, arch, precision = _open(out, g, budget, overwrite, arch, precision)
-    C, Z = g.n_caut, len(g.seeds)
+    Z = tuning_seed_count(g, tuning_seeds)
+    grp, arch, precision = _open(out, g, budget, Z, overwrite, arch, precision)
+    C = g.n_caut
     probs = problems(g)
     lam_eval = grp["lam_eval"][...]
     spent0 = int(np.sum(~np.isnan(lam_eval)))
@@ -203,12 +221,13 @@ def tune(grid_or_path, out, *, budget: float = 0.1, overwrite: bool = False, arc
         run = _Run(g, grp, arch, precision, bar)
         for p in probs:
             s = method.setting_for(C, Z, budget)
-            ev = np.stack([lam_eval[c] for c in p.cells])
-            search(p, ev, lambda want, p=p, ev=ev: run.evaluate(p, ev, want), s, cap(p, C, Z, budget),
-                   closed=lambda open_, p=p, ev=ev: run.finish(p, ev, open_))
+            ev = np.stack([lam_eval[c][:, :Z] for c in p.cells])
+            best, est = search(p, ev, lambda want, p=p, ev=ev: run.evaluate(p, ev, want), s,
+                               cap(p, C, Z, budget))
+            run.finish(p, ev, best, est)
     return {"store": os.fspath(out), "grid": g.name, "cells": len(g.cells()), "simulations_run": run.ran,
             "simulations": int(np.sum(~np.isnan(grp["lam_eval"][...]))), "seconds": time.perf_counter() - t0,
-            "exhaustive_simulations": len(g.cells()) * C * Z, "budget": budget}
+            "exhaustive_simulations": len(g.cells()) * C * Z, "budget": budget, "tuning_seeds": Z}
 
 
 def open_tune(path):

@@ -1,32 +1,40 @@
-"""The tuner's method: racing over the cautiousness values of every cell at once, with candidates
-passed between neighbouring cells.
+"""The tuner's method: one surrogate of lambda over every cell of an algorithm and its cautiousness
+values, and seeds spent where the choice of a cell is still in doubt.
 
-The problem, for one algorithm: K cells (each an (N, r, l_r) of the grid), C cautiousness values
-(indices c on the method's linear or log scale) and Z tuning seeds. ``ev [K, C, Z]`` holds lambda
-for every (cell, c, seed) run so far, NaN elsewhere. A candidate c of a cell is always run on a
-prefix of the seeds (seed 0, then 1, ...), so two candidates are compared on their common seeds
-(common random numbers: the same initial headings), the paired comparison of F-Race.
+The problem, for one algorithm: K cells (each an (N, r, l_r) of the grid, at integer grid
+positions ``coords [K, D]``), C cautiousness values (indices c on the method's linear or log
+scale) and Z tuning seeds. ``ev [K, C, Z]`` holds lambda for every (cell, c, seed) run so far, NaN
+elsewhere. A value c of a cell is always run on a prefix of the seeds (seed 0, then 1, ...), so
+values are compared on common seeds (the same initial headings).
+
+What a cell's answer should be is the exhaustive sweep's: the c with the best mean over all Z
+tuning seeds. The method estimates that mean for every (cell, c) (``estimates``):
+
+- the *surrogate* mu [K, C]: a kernel average (Gaussian in grid steps, over cells and over c) of
+  every evaluation of the algorithm so far; its two bandwidths are chosen among a few by
+  leave-one-out prediction of the measured (cell, c) means, so a densely sampled algorithm gets
+  local averages and a sparsely sampled one wide ones;
+- a value's true mean is its seeds' mean shrunk toward the surrogate, theta = (n ybar + w mu) /
+  (n + w) after n seeds (w pseudo-seeds); the mean over all Z seeds is then (n ybar + (Z - n)
+  theta) / Z, known exactly once all Z seeds are run, with a variance from the pooled per-seed
+  spread for the Z - n seeds still unknown.
 
 One round, for every cell still open (``round_requests``):
 
-1. *screen* (round 0): ``screen`` values spread evenly over the index range, on seed 0. When the
-   screened values span at most ``flat_tol`` (0: exactly the same lambda) the cell is flat (c_r
-   has no effect there, e.g. l_r = 0 or a swarm that never rings) and it is closed at once.
-2. *propose*: new candidates on seed 0: the leaders of the neighbouring cells (one grid step away
-   in N, r or l_r; what the tuner learns in one cell seeds the search in the next), and the
-   midpoints around the cell's ``leaders`` best values, the gap halving every round down to one
-   index step (refinement between screened values, since lambda(c_r) may have several maxima).
-3. *race*: the leader is the best mean among the candidates run on the most seeds. A candidate is
-   dropped once it trails the leader, on their common seeds, by more than ``kappa`` standard errors
-   of the paired difference (the cell's own spread of differences, shrunk toward the algorithm's
-   pooled spread while a cell has few seeds). Survivors behind the leader in seeds catch up; when
-   all survivors are level, the ``pool`` best run one more seed.
+1. round 0, the *screen*: ``screen`` values spread evenly over the index range, on seed 0,
+   shifted by half a step in every other cell (a checkerboard over the grid) so that neighbouring
+   cells screen different values and the surrogate sees twice as many. A cell whose screened
+   values all give the same lambda is flat (c_r has no effect there, e.g. l_r = 0) and closes.
+2. later rounds, *top two*: the leader is the value with the best estimate; the challenger the
+   value not yet run on every seed with the best upper bound (estimate + ``kappa`` standard
+   deviations), a value never run included (its estimate is the surrogate's). The one of the two
+   with the larger variance runs its next seed. A cell closes when no value beats its leader with
+   probability ``stop`` or more (normal approximation), or when nothing is left to run.
 
-A cell closes when the race has one survivor and nothing new is proposed, or when all survivors
-have every seed. Its answer is the leader. The whole algorithm's spending is capped at ``cap``
-simulations: a round that would overrun it is cut evenly across cells (every cell's first
-request, then every cell's second, ...; a cell's racing requests before its new candidates) and
-the remaining cells close on what they have.
+Each round's requests are ordered by that probability (the most doubtful cell first), so when the
+algorithm's cap of ``cap`` simulations cuts a round, the seeds go where the choice is least sure;
+the remaining cells close on what they have. A cell's answer is the value with the best estimate,
+which may be a value it never ran when the surrogate puts it above everything run.
 
 Everything here is a pure function of ``ev``: ``next_requests`` replays the rounds from an empty
 table, each round seeing only the evaluations requested before it, so an interrupted tune resumes
@@ -38,27 +46,28 @@ import itertools
 from dataclasses import dataclass, asdict
 
 import numpy as np
+from scipy.special import ndtr
 
 
 @dataclass(frozen=True)
 class Setting:
     screen: int = 6  # values spread over the index range, on seed 0
-    leaders: int = 2  # values refined around per round
-    pool: int = 2  # survivors that run one more seed when all are level
-    kappa: float = 1.5  # standard errors behind the leader that drop a candidate
-    sd_prior: float = 0.15  # standard deviation of a paired difference before any is measured
-    prior_weight: float = 4.0  # pseudo-observations of the pooled spread in a cell's estimate
-    neighbours: bool = True  # propose the neighbouring cells' leaders
-    flat_tol: float = 0.0  # a cell whose screened values on seed 0 span at most this is flat
-    min_gap: float = 1.0  # refinement stops below this gap (index steps)
+    stagger: bool = True  # every other cell screens values shifted by half a step
+    weight: float = 1.5  # pseudo-seeds of the surrogate in a value's estimate of its true mean
+    kappa: float = 1.0  # standard deviations in the challenger's upper bound
+    stop: float = 0.02  # a cell closes when no value beats its leader with this probability
+    sd_prior: float = 0.15  # per-seed standard deviation of lambda before any is measured
+    prior_weight: float = 4.0  # pseudo-observations of sd_prior in the pooled spread
+    cell_bandwidths: tuple = (0.3, 0.5, 0.7, 1.0, 1.5)  # surrogate bandwidths tried, grid steps
+    caut_bandwidths: tuple = (0.5, 1.0, 1.5, 2.5, 4.0)  # over cells and over c index
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
 
 
 def setting_for(C: int, Z: int, budget: float) -> Setting:
     """The default setting for C values and Z seeds, its screen cut to at most half of a cell's
-    share of the budget (``budget * C * Z``) so that the race keeps the other half."""
+    share of the budget (``budget * C * Z``) so that the top-two rounds keep the other half."""
     return Setting(screen=int(min(Setting.screen, C, max(2, budget * C * Z // 2))))
 
 
@@ -72,141 +81,97 @@ def neighbours(coords: np.ndarray) -> list[list[int]]:
     return out
 
 
-def _depth(evk: np.ndarray) -> np.ndarray:
-    """Seeds run per candidate (the length of its evaluated prefix): [C] int."""
-    return np.argmin(np.concatenate([~np.isnan(evk), np.zeros((evk.shape[0], 1), bool)], axis=1), axis=1)
+def depth(ev: np.ndarray) -> np.ndarray:
+    """Seeds run per (cell, value): the length of its evaluated prefix. [K, C] int."""
+    run = ~np.isnan(ev)
+    return np.argmin(np.concatenate([run, np.zeros(ev.shape[:2] + (1,), bool)], axis=2), axis=2)
 
 
-@dataclass
-class CellState:
-    depth: np.ndarray  # [C] seeds run per value
-    mean: np.ndarray  # [C] mean lambda over those seeds (NaN where none)
-    leader: int  # the best mean among the values run on the most seeds
-    alive: list  # values still in the race (leader first)
-    flat: bool  # every screened value gave the same lambda on seed 0
+def surrogate(tot: np.ndarray, n: np.ndarray, coords: np.ndarray, s: Setting) -> np.ndarray:
+    """Kernel average of the evaluations: ``tot [K, C]`` (sum of lambda over the seeds run),
+    ``n [K, C]`` (seeds run), cells at ``coords [K, D]``. Returns mu [K, C], lambda.
+
+    mu = (Wk tot Wc' + g/2) / (Wk n Wc' + 1/2), with Gaussian weights Wk over the cells' grid
+    distance and Wc over the index distance and half a pseudo-seed of the overall mean g; the
+    bandwidths are the pair whose leave-one-out prediction of the measured (cell, c) means (each
+    from every other (cell, c)) has the least seed-weighted squared error."""
+    C = tot.shape[1]
+    d2 = np.sum((coords[:, None, :] - coords[None, :, :]) ** 2, axis=2).astype(float)
+    dc2 = (np.arange(C)[:, None] - np.arange(C)[None, :]).astype(float) ** 2
+    g = tot.sum() / max(n.sum(), 1.0)
+    run = n > 0
+    ybar = tot[run] / n[run]
+    best, mu = np.inf, None
+    for hk in s.cell_bandwidths:
+        wk = np.exp(-0.5 * d2 / hk ** 2)
+        for hc in s.caut_bandwidths:
+            wc = np.exp(-0.5 * dc2 / hc ** 2)
+            num, den = wk @ tot @ wc.T, wk @ n @ wc.T
+            loo = (num - tot + 0.5 * g) / (den - n + 0.5)  # the (cell, c) itself has weight 1
+            err = float(np.sum(n[run] * (ybar - loo[run]) ** 2))
+            if err < best:
+                best, mu = err, (num + 0.5 * g) / (den + 0.5)
+    return mu
 
 
-def _pooled_var(ev: np.ndarray, states) -> float | None:
-    """Mean squared deviation of paired differences (candidate minus leader, per seed, centred)
-    over every cell and candidate run on two or more common seeds; None when there is none."""
-    ss = dof = 0.0
-    for k, st in enumerate(states):
-        lead = ev[k, st.leader]
-        for c in np.nonzero(st.depth >= 2)[0]:
-            if c == st.leader:
-                continue
-            n = min(st.depth[c], st.depth[st.leader])
-            if n < 2:
-                continue
-            d = ev[k, c, :n] - lead[:n]
-            ss += float(np.sum((d - d.mean()) ** 2))
-            dof += n - 1
-    return ss / dof if dof else None
+def estimates(ev: np.ndarray, coords: np.ndarray, s: Setting):
+    """The estimated mean over all Z seeds of every (cell, value) and its variance.
+
+    Returns (n [K, C] seeds run, est [K, C], var [K, C]); var is 0 where all Z seeds are run."""
+    K, C, Z = ev.shape
+    n = depth(ev).astype(float)
+    y = np.where(np.isnan(ev), 0.0, ev)
+    tot = y.sum(axis=2)
+    ybar = tot / np.maximum(n, 1.0)
+    resid = np.where(np.isnan(ev), 0.0, y - ybar[:, :, None])
+    ss, dof = float(np.sum(resid ** 2)), float(np.sum(np.maximum(n - 1, 0)))
+    sig2 = (s.prior_weight * s.sd_prior ** 2 + ss) / (s.prior_weight + dof)
+    mu = surrogate(tot, n, np.asarray(coords, float), s)
+    theta = (tot + s.weight * mu) / (n + s.weight)
+    est = (tot + (Z - n) * theta) / Z
+    left = (Z - n) / Z
+    var = left / Z * sig2 + left ** 2 * sig2 / (n + s.weight)
+    return n, est, var
 
 
-def _state(evk: np.ndarray, tol: float = 0.0) -> CellState:
-    depth = _depth(evk)
-    run = np.nonzero(depth > 0)[0]
-    mean = np.full(len(depth), np.nan)
-    for c in run:
-        mean[c] = float(np.mean(evk[c, :depth[c]]))
-    top = depth.max()
-    deepest = [int(c) for c in run if depth[c] == top]
-    leader = max(deepest, key=lambda c: (mean[c], -c))
-    first = evk[run, 0]
-    return CellState(depth, mean, leader, [leader], bool(len(run) > 1 and np.ptp(first) <= tol))
+def screen_values(C: int, screen: int, shifted: bool) -> list[int]:
+    """The screened indices: ``screen`` evenly spaced over [0, C - 1], or shifted half a step."""
+    step = (C - 1) / max(screen - 1, 1)
+    return sorted({min(C - 1, int(round((i + 0.5 * shifted) * step))) for i in range(min(screen, C))})
 
 
-def _race(evk: np.ndarray, st: CellState, var_pool: float, s: Setting) -> list[int]:
-    """Values not yet statistically behind the leader, leader first, best mean first."""
-    lead = evk[st.leader]
-    diffs = []
-    for c in np.nonzero(st.depth > 0)[0]:
-        if c == st.leader:
-            continue
-        n = int(min(st.depth[c], st.depth[st.leader]))
-        d = evk[c, :n] - lead[:n]
-        diffs.append((int(c), n, d))
-    ss = sum(float(np.sum((d - d.mean()) ** 2)) for _, n, d in diffs if n >= 2)
-    dof = sum(n - 1 for _, n, d in diffs if n >= 2)
-    var = (s.prior_weight * var_pool + ss) / (s.prior_weight + dof)
-    alive = []
-    for c, n, d in diffs:
-        if d.mean() + s.kappa * np.sqrt(var / n) >= 0:
-            alive.append(c)
-    alive.sort(key=lambda c: (-st.mean[c], c))
-    return [st.leader] + alive
-
-
-def _proposals(st: CellState, leaders_nearby, C: int, gap: float, s: Setting) -> list[int]:
-    """New values for a cell (run on seed 0): neighbours' leaders and midpoints around its best."""
-    new = set()
-    if s.neighbours:
-        new.update(int(c) for c in leaders_nearby)
-    if gap >= s.min_gap:
-        step = max(1, int(round(gap)))
-        for c in st.alive[: s.leaders]:
-            new.update((c - step, c + step))
-    return sorted(c for c in new if 0 <= c < C and st.depth[c] == 0)
-
-
-def _race_requests(st: CellState, Z: int, s: Setting) -> list[tuple[int, int]]:
-    """(c, seed) for the survivors: catch up with the leader, or all one seed deeper."""
-    if len(st.alive) < 2:
-        return []
-    top = st.depth[st.leader]
-    behind = [(c, int(st.depth[c])) for c in st.alive if st.depth[c] < top]
-    if behind:
-        return behind
-    if top >= Z:
-        return []
-    return [(c, int(top)) for c in st.alive[: s.pool]]
-
-
-def round_requests(ev: np.ndarray, nbrs, s: Setting, rnd: int, open_: np.ndarray) -> tuple[list, list]:
-    """The requests of round ``rnd`` from ``ev [K, C, Z]`` (only what earlier rounds asked for):
-    (proposals, races), each a list of (cell, c, seed); closes cells in ``open_`` [K] bool."""
+def round_requests(ev: np.ndarray, coords: np.ndarray, s: Setting, rnd: int, open_: np.ndarray) -> list:
+    """The requests of round ``rnd`` from ``ev [K, C, Z]`` (only what earlier rounds asked for),
+    as (cell, c, seed), the most doubtful cell first; closes cells in ``open_`` [K] bool."""
     K, C, Z = ev.shape
     if rnd == 0:
-        screen = sorted({int(round(x)) for x in np.linspace(0, C - 1, min(s.screen, C))})
-        return [(k, c, 0) for k in range(K) for c in screen], []
-    states = [_state(ev[k], s.flat_tol) for k in range(K)]  # closed cells too: their leaders guide neighbours
-    var_pool = _pooled_var(ev, states)
-    var_pool = s.sd_prior ** 2 if var_pool is None else var_pool
-    gap = (C - 1) / max(min(s.screen, C) - 1, 1) / 2 ** rnd
-    props, races = [], []
-    for k in range(K):
-        if not open_[k]:
-            continue
-        st = states[k]
-        if st.flat:
+        parity = np.asarray(coords, np.int64).sum(axis=1) % 2 * s.stagger
+        return [(k, c, 0) for k in range(K) for c in screen_values(C, s.screen, bool(parity[k]))]
+    n, est, var = estimates(ev, coords, s)
+    doubt = []
+    for k in np.nonzero(open_)[0]:
+        first = ev[k, n[k] > 0, 0]
+        if rnd == 1 and len(first) > 1 and np.ptp(first) == 0:
             open_[k] = False
             continue
-        st.alive = _race(ev[k], st, var_pool, s)
-        new = _proposals(st, [states[j].leader for j in nbrs[k]], C, gap, s)
-        race = _race_requests(st, Z, s)
-        if not new and not race:
+        lead = int(np.argmax(est[k]))
+        spread = np.sqrt(var[k] + var[k, lead])
+        beats = np.where(spread > 0, ndtr((est[k] - est[k, lead]) / np.where(spread > 0, spread, 1)), 0)
+        beats[lead] = 0
+        todo = n[k] < Z
+        bound = np.where(todo, est[k] + s.kappa * np.sqrt(var[k]), -np.inf)
+        bound[lead] = -np.inf
+        ch = int(np.argmax(bound))
+        if beats.max() < s.stop or not todo.any():
             open_[k] = False
             continue
-        props.extend((k, c, 0) for c in new)
-        races.extend((k, c, z) for c, z in race)
-    return props, races
+        c = lead if todo[lead] and (var[k, lead] >= var[k, ch] or not np.isfinite(bound[ch])) else ch
+        doubt.append((-float(beats.max()), int(k), c, int(n[k, c])))
+    doubt.sort()
+    return [(k, c, z) for _, k, c, z in doubt]
 
 
-def _fair(requests: list) -> list:
-    """The requests interleaved across cells (every cell's first, then every cell's second, ...),
-    so that a round cut by the budget cap is cut evenly."""
-    per = {}
-    for q in requests:
-        per.setdefault(q[0], []).append(q)
-    out, depth = [], 0
-    while len(out) < len(requests):
-        out.extend(qs[depth] for qs in per.values() if depth < len(qs))
-        depth += 1
-    return out
-
-
-def next_requests(ev: np.ndarray, nbrs, s: Setting, cap: int) -> tuple[list, np.ndarray]:
+def next_requests(ev: np.ndarray, coords, s: Setting, cap: int) -> tuple[list, np.ndarray]:
     """Replay the rounds on ``ev [K, C, Z]``.
 
     Returns (missing, open_): the evaluations still missing from the first round that is not
@@ -217,9 +182,8 @@ def next_requests(ev: np.ndarray, nbrs, s: Setting, cap: int) -> tuple[list, np.
     open_ = np.ones(ev.shape[0], bool)
     for rnd in itertools.count():  # ends: every round asks for at least one new evaluation
         seen = np.where(known, ev, np.nan)
-        props, races = round_requests(seen, nbrs, s, rnd, open_)
         room = cap - int(known.sum())
-        want = _fair(races + props)[: max(room, 0)]
+        want = round_requests(seen, coords, s, rnd, open_)[: max(room, 0)]
         if not want:
             break
         missing = [q for q in want if np.isnan(ev[q])]
@@ -230,6 +194,8 @@ def next_requests(ev: np.ndarray, nbrs, s: Setting, cap: int) -> tuple[list, np.
     return [], np.zeros(ev.shape[0], bool)
 
 
-def answers(ev: np.ndarray) -> np.ndarray:
-    """Each cell's chosen index: the best mean among the values run on the most seeds. [K] int."""
-    return np.array([_state(ev[k]).leader for k in range(ev.shape[0])], dtype=np.int64)
+def answers(ev: np.ndarray, coords, s: Setting) -> tuple[np.ndarray, np.ndarray]:
+    """Each cell's chosen index (the best estimate) and that estimate: ([K] int, [K] float)."""
+    _, est, _ = estimates(ev, coords, s)
+    best = np.argmax(est, axis=1)
+    return best.astype(np.int64), est[np.arange(len(best)), best]

@@ -69,8 +69,8 @@ def _replay_split(g, lam: np.ndarray, budget: float, k: int, order: np.ndarray) 
         table = np.stack([lam[c][:, order[:k]] for c in p.cells])  # [K, C, k]
         held = np.stack([lam[c][:, order[k:]].mean(axis=1) for c in p.cells])  # [K, C]
         ev = np.full(table.shape, np.nan)
-        chosen = driver.search(p, ev, lambda want, t=table: [t[q] for q in want], s,
-                               driver.cap(p, C, k, budget))
+        chosen, _ = driver.search(p, ev, lambda want, t=table: [t[q] for q in want], s,
+                                  driver.cap(p, C, k, budget))
         exhaustive = np.argmax(table.mean(axis=2), axis=1)
         for j, cell in enumerate(p.cells):
             out["tuner"][cell], out["exhaustive"][cell] = int(chosen[j]), int(exhaustive[j])
@@ -149,8 +149,11 @@ def _spread(g, lam, budget, k, splits, first: dict) -> dict:
                       for j in range(1, splits)]
     scores = [_score(r, g.cells(), g.n_caut, k) for r in runs]
     w, b = np.array(scores).T
+    regret = np.concatenate([[r["regret"][c] for c in g.cells()] for r in runs])
     return {"n": splits, "within_0_02_mean": float(w.mean()), "within_0_02_min": float(w.min()),
-            "within_0_02_max": float(w.max()), "budget_mean": float(b.mean())}
+            "within_0_02_max": float(w.max()), "budget_mean": float(b.mean()),
+            "median_regret": float(np.median(regret)), "p95_regret": float(np.percentile(regret, 95)),
+            "mean_regret": float(regret.mean())}
 
 
 def format_replay(s: dict) -> str:
