@@ -124,6 +124,14 @@ def _init(ti, arch, kwargs):
             os.environ["TI_OFFLINE_CACHE_FILE_PATH"] = saved
 
 
+def cpu_thread_count() -> int | None:
+    """Threads of Taichi's CPU backend (after ``ensure``); None when it runs on a GPU."""
+    import taichi as ti
+
+    cfg = ti.lang.impl.current_cfg()
+    return int(cfg.cpu_max_num_threads) if cfg.arch in (ti.x64, ti.arm64) else None
+
+
 def current() -> tuple[str, str] | None:
     return _current
 

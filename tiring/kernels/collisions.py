@@ -86,15 +86,22 @@ def scan_due(sw: ti.template(), s):
 
 
 @ti.func
+def closest_after(sw: ti.template(), s, i, best):
+    """min(best, the smallest squared distance from agent i to the agents j > i)."""
+    p = sw.pos[s, i]
+    out = best
+    for j in range(i + 1, ti.static(sw.N)):
+        dp = p - sw.pos[s, j]
+        out = ti.min(out, dp.dot(dp))
+    return out
+
+
+@ti.func
 def closest_pair_d2(sw: ti.template(), s):
     """The smallest squared distance over all pairs of swarm s (before any respawn of the step)."""
-    N = ti.static(sw.N)
     best = sw.min_d2[s] * 0.0 + (1e300 if ti.static(sw.is64) else 1e38)
-    for i in range(N):
-        p = sw.pos[s, i]
-        for j in range(i + 1, N):
-            dp = p - sw.pos[s, j]
-            best = ti.min(best, dp.dot(dp))
+    for i in range(ti.static(sw.N)):
+        best = closest_after(sw, s, i, best)
     return best
 
 
@@ -118,16 +125,22 @@ def respawn_ordered(sw: ti.template(), s, k):
 def all_pairs_pass(sw: ti.template(), s, k):
     """Collision pass over all pairs: a closest-pair scan (which also tracks the smallest distance
     seen), and the ordered respawn pass only when some pair is closer than 2r."""
-    r = sw.radius[s]
-    if r > 0:
+    if sw.radius[s] > 0:
         if scan_due(sw, s):
-            closest = closest_pair_d2(sw, s)
-            sw.min_d2[s] = ti.min(sw.min_d2[s], closest)
-            sw.scan_d[s] = ti.sqrt(closest)
-            sw.travel[s] = 0.0
-            if closest < 4.0 * r * r and sw.collide[s] != 0:
-                respawn_ordered(sw, s, k)
-                sw.scan_d[s] = 0.0  # agents jumped: scan again next step
+            all_pairs_respawns(sw, s, k, closest_pair_d2(sw, s))
+
+
+@ti.func
+def all_pairs_respawns(sw: ti.template(), s, k, closest):
+    """After the all-pairs scan found ``closest`` (squared length): min_distance, the scan's
+    bound, and the ordered respawn pass when some pair is closer than 2r."""
+    r = sw.radius[s]
+    sw.min_d2[s] = ti.min(sw.min_d2[s], closest)
+    sw.scan_d[s] = ti.sqrt(closest)
+    sw.travel[s] = 0.0
+    if closest < 4.0 * r * r and sw.collide[s] != 0:
+        respawn_ordered(sw, s, k)
+        sw.scan_d[s] = 0.0  # agents jumped: scan again next step
 
 
 @ti.func
@@ -156,50 +169,73 @@ def listed_pass(sw: ti.template(), s, k, lists: ti.template()):
 
 
 @ti.func
-def scan_grid(sw: ti.template(), s, lists):
-    """One pass over the agents in bucket order along the half walk, which meets every pair of
-    agents in neighbouring cells once: keeps the minimum distance (into ``min_d2``, ``scan_d``),
-    stores the pairs closer than 2r in ``grid_pairs`` (up to ``grid_pairs_cap``) and, with
-    ``lists``, adds the pairs within l_r to the next step's neighbour lists. Returns the number
-    of colliding pairs met (it may pass the cap)."""
-    N = ti.static(sw.N)
+def scan_entry(sw: ti.template(), s, a, lists, closest, n_pairs, shared: ti.template()):
+    """The half walk from bucket-ordered entry a: every pair it meets lowers ``closest`` (squared
+    length, starting at max(l_r, 2r)^2), goes into ``grid_pairs`` when closer than 2r (at slot
+    ``n_pairs``, or, with ``shared``, at a slot taken from the swarm's count ``sw.wide_pairs[s]``
+    so that entries can be scanned in parallel; the pairs are sorted before use) and, with
+    ``lists``, into the next step's neighbour lists when within l_r. Returns (closest, n_pairs)."""
     CAP = ti.static(sw.grid_pairs_cap)
     r = sw.radius[s]
     limit2 = 4.0 * r * r
     base = grid.base_cell(sw, s)
     base2 = base * base
-    closest = base2  # the closest pair of the step if closer than max(l_r, 2r)
-    n_pairs = 0
     l_r = sw.sensing[s]
     l_r2 = l_r * l_r
-    for a in range(N):
-        p = sw.grid_pos[s, a]
-        key = sw.grid_bucket[s, a]
-        cell = grid.cell_xy(sw, s, key)
-        for c in range(grid.HALF_WALK):
-            part = grid.walk_part(sw, s, key, cell, c, True)
-            for idx in range(part[0], part[1]):
-                if grid.in_walk(part, key, a, sw.grid_bucket[s, idx], idx, True):
-                    dp = p - sw.grid_pos[s, idx]
-                    d2 = dp.dot(dp)
-                    if lists and d2 <= l_r2:
-                        # d2 is the same number from either side: a - b = -(b - a) exactly
-                        grid.add_pair(sw, s, sw.grid_sorted[s, a], sw.grid_sorted[s, idx])
-                    if d2 < base2:
-                        closest = ti.min(closest, d2)
-                        if d2 < limit2:
-                            if n_pairs < CAP:
-                                i = sw.grid_sorted[s, a]
-                                j = sw.grid_sorted[s, idx]
-                                sw.grid_pairs[s, n_pairs] = ti.math.ivec2(ti.min(i, j),
-                                                                          ti.max(i, j))
-                            n_pairs += 1
-    if closest < base2:
+    out = closest
+    count = n_pairs
+    p = sw.grid_pos[s, a]
+    key = sw.grid_bucket[s, a]
+    cell = grid.cell_xy(sw, s, key)
+    for c in range(grid.HALF_WALK):
+        part = grid.walk_part(sw, s, key, cell, c, True)
+        for idx in range(part[0], part[1]):
+            if grid.in_walk(part, key, a, sw.grid_bucket[s, idx], idx, True):
+                dp = p - sw.grid_pos[s, idx]
+                d2 = dp.dot(dp)
+                if lists and d2 <= l_r2:
+                    # d2 is the same number from either side: a - b = -(b - a) exactly
+                    grid.add_pair(sw, s, sw.grid_sorted[s, a], sw.grid_sorted[s, idx])
+                if d2 < base2:
+                    out = ti.min(out, d2)
+                    if d2 < limit2:
+                        slot = count
+                        if ti.static(shared):
+                            slot = ti.atomic_add(sw.wide_pairs[s], 1)
+                        if slot < CAP:
+                            i = sw.grid_sorted[s, a]
+                            j = sw.grid_sorted[s, idx]
+                            sw.grid_pairs[s, slot] = ti.math.ivec2(ti.min(i, j), ti.max(i, j))
+                        count += 1
+    return out, count
+
+
+@ti.func
+def scan_grid(sw: ti.template(), s, lists):
+    """One pass over the agents in bucket order along the half walk, which meets every pair of
+    agents in neighbouring cells once (``scan_entry``): keeps the minimum distance
+    (``record_closest``), stores the pairs closer than 2r in ``grid_pairs`` (up to
+    ``grid_pairs_cap``) and, with ``lists``, adds the pairs within l_r to the next step's
+    neighbour lists. Returns the number of colliding pairs met (it may pass the cap)."""
+    base = grid.base_cell(sw, s)
+    closest = base * base  # the closest pair of the step if closer than max(l_r, 2r)
+    n_pairs = 0
+    for a in range(ti.static(sw.N)):
+        closest, n_pairs = scan_entry(sw, s, a, lists, closest, n_pairs, False)
+    record_closest(sw, s, closest)
+    return n_pairs
+
+
+@ti.func
+def record_closest(sw: ti.template(), s, closest):
+    """After the grid scan found ``closest`` (squared, max(l_r, 2r)^2 when no pair was closer):
+    min_distance and the scan's bound (every pair is at least sqrt(closest) apart, since pairs
+    closer than max(l_r, 2r) were all seen)."""
+    base = grid.base_cell(sw, s)
+    if closest < base * base:
         sw.min_d2[s] = ti.min(sw.min_d2[s], closest)
-    # every pair is at least this far apart (pairs closer than max(l_r, 2r) were all seen)
     sw.scan_d[s] = ti.sqrt(closest)
     sw.travel[s] = 0.0
-    return n_pairs
 
 
 @ti.func
@@ -258,17 +294,33 @@ def hash_pass(sw: ti.template(), s, k):
     grid finds them again (exact either way). When the scan is not due the next neighbour search
     bins the agents itself; without respawns the grid still bins the state the next step starts
     from (``grid_tag``)."""
-    if sw.radius[s] > 0 and scan_due(sw, s):
-        grid.build_grid(sw, s)
-        clear_respawned(sw, s)
+    if hash_scan_due(sw, s):
         lists = grid.start_pair_lists(sw, s, k)
         n_pairs = scan_grid(sw, s, lists)
-        respawns = n_pairs > 0 and sw.collide[s] != 0
-        grid.finish_pair_lists(sw, s, k, lists, respawns)
-        if respawns:
-            if n_pairs <= ti.static(sw.grid_pairs_cap):
-                respawn_in_order(sw, s, k, n_pairs)
-            else:
-                respawn_scan(sw, s, k)
-            sw.scan_d[s] = 0.0  # agents jumped: scan again next step
-        sw.grid_tag[s] = 0 if respawns else k + 2
+        hash_respawns(sw, s, k, lists, n_pairs)
+
+
+@ti.func
+def hash_scan_due(sw: ti.template(), s):
+    """Whether the grid scan runs in this step; if so, bins the moved agents and clears the
+    respawn marks."""
+    due = sw.radius[s] > 0 and scan_due(sw, s)
+    if due:
+        grid.build_grid(sw, s)
+        clear_respawned(sw, s)
+    return due
+
+
+@ti.func
+def hash_respawns(sw: ti.template(), s, k, lists, n_pairs):
+    """After the grid scan met ``n_pairs`` colliding pairs: the respawn rule, the next step's
+    lists (``lists``) and the grid's tag."""
+    respawns = n_pairs > 0 and sw.collide[s] != 0
+    grid.finish_pair_lists(sw, s, k, lists, respawns)
+    if respawns:
+        if n_pairs <= ti.static(sw.grid_pairs_cap):
+            respawn_in_order(sw, s, k, n_pairs)
+        else:
+            respawn_scan(sw, s, k)
+        sw.scan_d[s] = 0.0  # agents jumped: scan again next step
+    sw.grid_tag[s] = 0 if respawns else k + 2

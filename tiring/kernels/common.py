@@ -47,21 +47,36 @@ def delay_slot(sw: ti.template(), s, k):
 
 
 @ti.func
+def delayed_sum(sw: ti.template(), s, slot):
+    """S(t - t_d): the sum of swarm s's delayed positions in history slot ``slot`` (vec2, length
+    units), summed in index order."""
+    total = vec2(0.0, 0.0)
+    for j in range(ti.static(sw.N)):
+        total += sw.hist[s, slot, j]
+    return total
+
+
+@ti.func
+def desired_input(sw: ti.template(), s, i, slot, total):
+    """u*_i from the delayed sum ``total`` of ``delayed_sum`` (``desired_inputs``); writes
+    ``sw.ustar[s, i]``."""
+    N = ti.static(sw.N)
+    beta, v0, alpha = sw.beta[s], sw.v0[s], sw.alpha[s]
+    gain = alpha / (N - 1)
+    v = sw.vel[s, i]
+    p = sw.pos[s, i]
+    attraction = total - sw.hist[s, slot, i] - (N - 1) * p
+    sw.ustar[s, i] = beta * (v0 * v0 - v.dot(v)) * v + gain * attraction
+
+
+@ti.func
 def desired_inputs(sw: ti.template(), s, k):
     """u*_i = beta (v0^2 - |v_i|^2) v_i + alpha/(N-1) sum_{j != i} (p_j(t - t_d) - p_i(t)).
 
     The sum uses the delayed-sum identity S(t - t_d) - p_i(t - t_d) - (N-1) p_i(t), O(N) per swarm.
     Writes ``sw.ustar[s, :]``.
     """
-    N = ti.static(sw.N)
     slot = delay_slot(sw, s, k)
-    delayed_sum = vec2(0.0, 0.0)
-    for j in range(N):
-        delayed_sum += sw.hist[s, slot, j]
-    beta, v0, alpha = sw.beta[s], sw.v0[s], sw.alpha[s]
-    gain = alpha / (N - 1)
-    for i in range(N):
-        v = sw.vel[s, i]
-        p = sw.pos[s, i]
-        attraction = delayed_sum - sw.hist[s, slot, i] - (N - 1) * p
-        sw.ustar[s, i] = beta * (v0 * v0 - v.dot(v)) * v + gain * attraction
+    total = delayed_sum(sw, s, slot)
+    for i in range(ti.static(sw.N)):
+        desired_input(sw, s, i, slot, total)

@@ -28,23 +28,33 @@ def all_pairs_mode(sw: ti.template(), s):
 
 
 @ti.func
-def all_pairs(sw: ti.template(), s):
+def all_pairs_agent(sw: ti.template(), s, i, l_r2):
+    """Agent i's list by checking every other agent (l_r > 0); returns the uncapped count.
+    Writes only agent i's list: agents can be listed in any order."""
     N = ti.static(sw.N)
     K = ti.static(sw.K)
+    count = 0
+    p = sw.pos[s, i]
+    for j in range(N):
+        if j != i:
+            dp = p - sw.pos[s, j]
+            if dp.dot(dp) <= l_r2:
+                if count < K:
+                    sw.nbr[s, i, count] = j
+                count += 1
+    sw.nbr_count[s, i] = ti.min(count, K)
+    return count
+
+
+@ti.func
+def all_pairs(sw: ti.template(), s):
+    N = ti.static(sw.N)
     l_r = sw.sensing[s]
     l_r2 = l_r * l_r
     need = sw.nbr_need[s]
     for i in range(N):
-        count = 0
         if l_r > 0:
-            p = sw.pos[s, i]
-            for j in range(N):
-                if j != i:
-                    dp = p - sw.pos[s, j]
-                    if dp.dot(dp) <= l_r2:
-                        if count < K:
-                            sw.nbr[s, i, count] = j
-                        count += 1
-        need = ti.max(need, count)
-        sw.nbr_count[s, i] = ti.min(count, K)
+            need = ti.max(need, all_pairs_agent(sw, s, i, l_r2))
+        else:
+            sw.nbr_count[s, i] = 0
     sw.nbr_need[s] = need

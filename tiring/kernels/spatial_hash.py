@@ -215,13 +215,44 @@ def insert_sorted(sw: ti.template(), s, i, count, j):
 
 
 @ti.func
+def prepare_grid(sw: ti.template(), s):
+    """Bin the state at the start of the step unless the last collision pass left its grid."""
+    if sw.grid_tag[s] != sw.step[s] + 1:
+        build_grid(sw, s)
+    sw.grid_tag[s] = 0
+
+
+@ti.func
+def query_entry(sw: ti.template(), s, a, l_r2):
+    """The neighbour list of the agent at bucket-ordered entry a (i = grid_sorted[s, a]) into
+    sw.nbr[s, i, :] (ascending), sw.nbr_count[s, i] capped at K; returns the uncapped count.
+    Reads only the grid and writes only agent i's list: entries can be queried in any order."""
+    K = ti.static(sw.K)
+    i = sw.grid_sorted[s, a]
+    p = sw.grid_pos[s, a]
+    key = sw.grid_bucket[s, a]
+    cell = cell_xy(sw, s, key)
+    count = 0
+    for c in range(FULL_WALK):
+        part = walk_part(sw, s, key, cell, c, False)
+        for idx in range(part[0], part[1]):
+            dp = p - sw.grid_pos[s, idx]
+            if dp.dot(dp) <= l_r2:
+                if in_walk(part, key, a, sw.grid_bucket[s, idx], idx, False) and idx != a:
+                    if count < K:
+                        insert_sorted(sw, s, i, count, sw.grid_sorted[s, idx])
+                    count += 1
+    sw.nbr_count[s, i] = ti.min(count, K)
+    return count
+
+
+@ti.func
 def neighbours(sw: ti.template(), s):
     """sw.nbr[s, i, :] = { j != i : |p_i - p_j| <= l_r } ascending, as ``neighbours.all_pairs``.
 
     Agents are visited in bucket order (each list is independent of the others) and candidates
     come from the bucket-ordered copies, so that memory is read nearly in sequence."""
     N = ti.static(sw.N)
-    K = ti.static(sw.K)
     l_r = sw.sensing[s]
     l_r2 = l_r * l_r
     need = sw.nbr_need[s]
@@ -230,26 +261,9 @@ def neighbours(sw: ti.template(), s):
     if l_r > 0 and sw.grid_nbr_tag[s] == k + 1:
         sw.grid_nbr_tag[s] = 0  # the collision pass of the last step built them (need counted)
     elif l_r > 0:
-        if sw.grid_tag[s] != k + 1:
-            build_grid(sw, s)
-        sw.grid_tag[s] = 0
+        prepare_grid(sw, s)
         for a in range(N):
-            i = sw.grid_sorted[s, a]
-            p = sw.grid_pos[s, a]
-            key = sw.grid_bucket[s, a]
-            cell = cell_xy(sw, s, key)
-            count = 0
-            for c in range(FULL_WALK):
-                part = walk_part(sw, s, key, cell, c, False)
-                for idx in range(part[0], part[1]):
-                    dp = p - sw.grid_pos[s, idx]
-                    if dp.dot(dp) <= l_r2:
-                        if in_walk(part, key, a, sw.grid_bucket[s, idx], idx, False) and idx != a:
-                            if count < K:
-                                insert_sorted(sw, s, i, count, sw.grid_sorted[s, idx])
-                            count += 1
-            need = ti.max(need, count)
-            sw.nbr_count[s, i] = ti.min(count, K)
+            need = ti.max(need, query_entry(sw, s, a, l_r2))
     else:
         for i in range(N):
             sw.nbr_count[s, i] = 0

@@ -13,21 +13,27 @@ from . import collisions, neighbours
 
 
 @ti.func
-def integrate(sw: ti.template(), s, k):
-    """Semi-implicit Euler: v <- v + dt u, then p <- p + dt v (SPEC 2.4)."""
-    N = ti.static(sw.N)
+def move(sw: ti.template(), s, i, k):
+    """Semi-implicit Euler for agent i: v <- v + dt u, then p <- p + dt v (SPEC 2.4); a
+    non-finite result marks the swarm failed at step k. Returns |v|^2 after the move."""
     dt = sw.dt[s]
+    v = sw.vel[s, i] + dt * sw.u[s, i]
+    p = sw.pos[s, i] + dt * v
+    sw.vel[s, i] = v
+    sw.pos[s, i] = p
+    if nonfinite(sw, p[0]) or nonfinite(sw, p[1]) or nonfinite(sw, v[0]) or nonfinite(sw, v[1]):
+        if sw.failed_step[s] < 0:
+            sw.failed_step[s] = k
+    return v.dot(v)
+
+
+@ti.func
+def integrate(sw: ti.template(), s, k):
+    """Every agent of swarm s moves (``move``); ``travel`` grows by the largest step taken."""
     fastest2 = 0.0
-    for i in range(N):
-        v = sw.vel[s, i] + dt * sw.u[s, i]
-        p = sw.pos[s, i] + dt * v
-        sw.vel[s, i] = v
-        sw.pos[s, i] = p
-        fastest2 = ti.max(fastest2, v.dot(v))
-        if nonfinite(sw, p[0]) or nonfinite(sw, p[1]) or nonfinite(sw, v[0]) or nonfinite(sw, v[1]):
-            if sw.failed_step[s] < 0:
-                sw.failed_step[s] = k
-    sw.travel[s] += dt * ti.sqrt(fastest2)  # the farthest any agent moved since the last scan
+    for i in range(ti.static(sw.N)):
+        fastest2 = ti.max(fastest2, move(sw, s, i, k))
+    sw.travel[s] += sw.dt[s] * ti.sqrt(fastest2)  # the farthest any agent moved since the last scan
 
 
 @ti.func
@@ -80,6 +86,22 @@ def sample_metrics(sw: ti.template(), s, k):
         sw.n_samples[s] += 1
 
 
+@ti.func
+def finish_step(sw: ti.template(), s, k, record_every, record_base):
+    """The end of step k after the collision pass: the delay buffer, metrics, records (with
+    ``record_every > 0``, the state after every step whose number is a multiple of it, in slot
+    (k+1) // record_every - record_base) and the step counter."""
+    push_history(sw, s, k)
+    sample_metrics(sw, s, k)
+    if record_every > 0:
+        if (k + 1) % record_every == 0:
+            slot = (k + 1) // record_every - record_base
+            for i in range(sw.N):
+                sw.rec_pos[s, slot, i] = sw.pos[s, i]
+                sw.rec_vel[s, slot, i] = sw.vel[s, i]
+    sw.step[s] = k + 1
+
+
 def make_advance(mode: str, lists: bool = True):
     """The second pass of a step, ``advance(sw, s, k, record_every, record_base)``: integrate the
     inputs in ``sw.u``, collisions, the delay buffer, metrics, records, and the step counter.
@@ -90,15 +112,7 @@ def make_advance(mode: str, lists: bool = True):
     def advance(sw: ti.template(), s, k, record_every, record_base):
         integrate(sw, s, k)
         collide(sw, s, k)
-        push_history(sw, s, k)
-        sample_metrics(sw, s, k)
-        if record_every > 0:
-            if (k + 1) % record_every == 0:
-                slot = (k + 1) // record_every - record_base
-                for i in range(sw.N):
-                    sw.rec_pos[s, slot, i] = sw.pos[s, i]
-                    sw.rec_vel[s, slot, i] = sw.vel[s, i]
-        sw.step[s] = k + 1
+        finish_step(sw, s, k, record_every, record_base)
 
     return advance
 

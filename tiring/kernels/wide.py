@@ -1,0 +1,208 @@
+"""The wide path: the agents of a swarm in parallel, one kernel launch per step.
+
+``tiring.kernels.step`` gives each swarm to one thread for many steps, which leaves cores idle when
+a batch has fewer swarms than threads (one N = 10 000 swarm runs on one core). Here a launch
+advances every swarm by one step in phases; each phase is a top-level loop of the kernel, which
+Taichi runs as its own parallel task, the phases in order, so each sees what the last one wrote:
+
+  1. per swarm: whether it takes the step (``wide_active``), the neighbour search's grid (hash
+     mode; the pair-list lists in the all-pairs mode with pair lists), the delayed sum of positions;
+  2. per block of agents: each agent's neighbour list (its own query through the grid, or over all
+     agents);
+  3. per block: each agent's desired input, the method's avoid and the clip;
+  4. per block: the move; the largest speed (a max, exact in any order);
+  5. per swarm: whether the collision scan is due (and, for the hash, its grid);
+  6. per block: the scan from each agent (closest pair: a min; colliding pairs: a shared count);
+  7. per swarm: the respawn rule in (i, j) order, delay buffer, metrics, records, step counter.
+
+A block is a run of consecutive agents (bucket-ordered grid entries in the grid's phases), ``blocks``
+(``sw.blocks``) per swarm; a method whose ``avoid`` needs scratch rows (ORCA's ``avoid_lane``) gets
+row s * blocks + b for block b, so blocks never share one. Per agent the arithmetic is the default
+path's (the same functions); what depends on order (the sums of delayed positions and of metrics,
+the respawns) stays serial in the same order, and the parallel reductions are max, min and integer
+counts. So results are bit-identical to the default path (tests/test_wide.py).
+
+One difference in work, not in results: the default hash mode builds the next step's neighbour
+lists inside the (serial) collision pass when it can; here every step queries them per agent (the
+same lists).
+"""
+
+import taichi as ti
+
+from .common import clip, delay_slot, delayed_sum, desired_input
+from . import collisions, neighbours, pairs, spatial_hash
+from .step import move, finish_step
+
+BLOCK = 64  # agents per block at least
+MAX_BLOCKS = 256  # blocks per swarm at most (scratch rows of ORCA: blocks x N marks)
+
+
+def blocks_for(N: int) -> int:
+    """Blocks per swarm for N agents: ceil(N / BLOCK), at most MAX_BLOCKS."""
+    return max(1, min(-(-N // BLOCK), MAX_BLOCKS))
+
+
+@ti.func
+def block_range(sw: ti.template(), b):
+    """Agents (or grid entries) [lo, hi) of block b."""
+    width = ti.static(-(-sw.N // sw.blocks))
+    lo = b * width
+    return ti.math.ivec2(lo, ti.min(lo + width, ti.static(sw.N)))
+
+
+def _lane_avoid(module):
+    """The method's avoid with a scratch row argument: ``avoid_lane(sw, s, i, u_star, lane)``."""
+    if hasattr(module, "avoid_lane"):
+        return module.avoid_lane
+    plain = module.avoid
+
+    @ti.func
+    def avoid_lane(sw: ti.template(), s, i, u_star, lane):
+        return plain(sw, s, i, u_star)
+
+    return avoid_lane
+
+
+def _agent_phases(mode: str, avoid_lane, needs_neighbours: bool):
+    """Phases 1-4 of a step: ``begin(sw, s)``, ``query(sw, s, b)``, ``inputs(sw, s, b)``,
+    ``moves(sw, s, b)``."""
+    grid = mode == "hash"
+
+    @ti.func
+    def begin(sw: ti.template(), s):
+        k = sw.step[s]
+        active = k < sw.n_steps[s] and sw.failed_step[s] < 0
+        sw.wide_active[s] = 1 if active else 0
+        if active:
+            if ti.static(needs_neighbours and grid):
+                if sw.sensing[s] > 0:
+                    spatial_hash.prepare_grid(sw, s)
+            if ti.static(needs_neighbours and not grid and sw.pair_lists):
+                pairs.neighbours(sw, s)
+            sw.wide_sum[s] = delayed_sum(sw, s, delay_slot(sw, s, k))
+            sw.wide_fast2[s] = 0.0
+
+    @ti.func
+    def query(sw: ti.template(), s, b):
+        if ti.static(needs_neighbours and (grid or not sw.pair_lists)):
+            rng = block_range(sw, b)
+            l_r = sw.sensing[s]
+            l_r2 = l_r * l_r
+            need = 0
+            for a in range(rng[0], rng[1]):
+                if l_r > 0:
+                    if ti.static(grid):
+                        need = ti.max(need, spatial_hash.query_entry(sw, s, a, l_r2))
+                    else:
+                        need = ti.max(need, neighbours.all_pairs_agent(sw, s, a, l_r2))
+                else:
+                    sw.nbr_count[s, a] = 0
+            ti.atomic_max(sw.nbr_need[s], need)
+
+    @ti.func
+    def inputs(sw: ti.template(), s, b):
+        rng = block_range(sw, b)
+        slot = delay_slot(sw, s, sw.step[s])
+        total = sw.wide_sum[s]
+        lane = s * ti.static(sw.blocks) + b
+        for i in range(rng[0], rng[1]):
+            desired_input(sw, s, i, slot, total)
+            sw.u[s, i] = clip(avoid_lane(sw, s, i, sw.ustar[s, i], lane), sw.a_max[s])
+
+    @ti.func
+    def moves(sw: ti.template(), s, b):
+        rng = block_range(sw, b)
+        k = sw.step[s]
+        fastest2 = 0.0
+        for i in range(rng[0], rng[1]):
+            fastest2 = ti.max(fastest2, move(sw, s, i, k))
+        ti.atomic_max(sw.wide_fast2[s], fastest2)
+
+    return begin, query, inputs, moves
+
+
+def _scan_phases(mode: str, collide):
+    """Phases 5-7's collision parts: ``scan_begin(sw, s)``, ``scan_block(sw, s, b)``,
+    ``scan_end(sw, s, k)``. ``collide``: the default pass (the pair-list mode runs it whole)."""
+    grid = mode == "hash"
+
+    @ti.func
+    def scan_begin(sw: ti.template(), s):
+        """Whether the collision scan of this step runs in blocks (``wide_scan``)."""
+        scan = False
+        if ti.static(grid):
+            scan = collisions.hash_scan_due(sw, s)
+            base = spatial_hash.base_cell(sw, s)
+            sw.wide_closest[s] = base * base
+        elif ti.static(sw.pair_lists):
+            collide(sw, s, sw.step[s])
+        else:
+            scan = sw.radius[s] > 0 and collisions.scan_due(sw, s)
+            sw.wide_closest[s] = 1e300 if ti.static(sw.is64) else 1e38
+        sw.wide_pairs[s] = 0
+        sw.wide_scan[s] = 1 if scan else 0
+
+    @ti.func
+    def scan_block(sw: ti.template(), s, b):
+        """The collision scan from the agents (grid entries) of block b."""
+        rng = block_range(sw, b)
+        closest = sw.wide_closest[s]
+        n_pairs = 0
+        for a in range(rng[0], rng[1]):
+            if ti.static(grid):
+                closest, n_pairs = collisions.scan_entry(sw, s, a, False, closest, n_pairs, True)
+            else:
+                closest = collisions.closest_after(sw, s, a, closest)
+        ti.atomic_min(sw.wide_closest[s], closest)
+
+    @ti.func
+    def scan_end(sw: ti.template(), s, k):
+        """min_distance, the scan's bound and the respawns, from what the blocks found."""
+        if ti.static(grid):
+            collisions.record_closest(sw, s, sw.wide_closest[s])
+            collisions.hash_respawns(sw, s, k, False, sw.wide_pairs[s])
+        else:
+            collisions.all_pairs_respawns(sw, s, k, sw.wide_closest[s])
+
+    return scan_begin, scan_block, scan_end
+
+
+def make_step_kernel(algorithm: str, mode: str):
+    """Kernel ``step(sw, record_every, record_base)``: every unfinished swarm advances one step
+    (records as ``tiring.kernels.step.make_run_kernel``'s)."""
+    from tiring import registry
+
+    module = registry.get(algorithm).module()
+    needs_neighbours = module.NEEDS_NEIGHBOURS
+    begin, query, inputs, moves = _agent_phases(mode, _lane_avoid(module), needs_neighbours)
+    scan_begin, scan_block, scan_end = _scan_phases(
+        mode, collisions.for_mode(mode, needs_neighbours))
+
+    @ti.kernel
+    def step(sw: ti.template(), record_every: ti.i32, record_base: ti.i32):
+        for s in range(sw.S):
+            begin(sw, s)
+        for s, b in ti.ndrange(sw.S, sw.blocks):
+            if sw.wide_active[s] != 0:
+                query(sw, s, b)
+        for s, b in ti.ndrange(sw.S, sw.blocks):
+            if sw.wide_active[s] != 0:
+                inputs(sw, s, b)
+        for s, b in ti.ndrange(sw.S, sw.blocks):
+            if sw.wide_active[s] != 0:
+                moves(sw, s, b)
+        for s in range(sw.S):
+            if sw.wide_active[s] != 0:
+                sw.travel[s] += sw.dt[s] * ti.sqrt(sw.wide_fast2[s])
+                scan_begin(sw, s)
+        for s, b in ti.ndrange(sw.S, sw.blocks):
+            if sw.wide_active[s] != 0 and sw.wide_scan[s] != 0:
+                scan_block(sw, s, b)
+        for s in range(sw.S):
+            if sw.wide_active[s] != 0:
+                k = sw.step[s]
+                if sw.wide_scan[s] != 0:
+                    scan_end(sw, s, k)
+                finish_step(sw, s, k, record_every, record_base)
+
+    return step
