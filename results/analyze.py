@@ -8,7 +8,8 @@
     python results/analyze.py fill results/REPORT.md
 
 ``numbers`` writes every number the report quotes as JSON beside the report; ``tune`` the numbers
-of the tuner's section (a tune store against the exhaustive sweep of the same grid). ``table`` prints one
+of the tuner's section (a tune store made with ``--tuning-seeds K`` against the exhaustive sweep of
+the same grid, both scored on the held-out seeds). ``table`` prints one
 of the report's markdown tables (TABLES) from such a JSON file; the tables that compare two run
 lengths take the quick numbers as the second file. ``check`` verifies that every table in the
 report that follows its ``table`` command is exactly what that command prints now; ``fill`` writes

@@ -21,9 +21,9 @@ tuning seeds. The method estimates that mean for every (cell, c) (``estimates``)
 
 One round, for every cell still open (``round_requests``):
 
-1. round 0, the *screen*: ``screen`` values spread evenly over the index range, on seed 0,
-   shifted by half a step in every other cell (a checkerboard over the grid) so that neighbouring
-   cells screen different values and the surrogate sees twice as many. A cell whose screened
+1. round 0, the *screen*: ``screen`` values spread evenly over the index range, on seed 0; in
+   every other cell (a checkerboard over the grid) the lowest value and the midpoints between
+   those, so that neighbouring cells screen different values and the surrogate sees twice as many. A cell whose screened
    values all give the same lambda is flat (c_r has no effect there, e.g. l_r = 0) and closes.
 2. later rounds, *top two*: the leader is the value with the best estimate; the challenger the
    value not yet run on every seed with the best upper bound (estimate + ``kappa`` standard
@@ -51,8 +51,9 @@ from scipy.special import ndtr
 
 @dataclass(frozen=True)
 class Setting:
+    version: int = 2  # of the method's rules: a store tuned by other rules is not resumed
     screen: int = 6  # values spread over the index range, on seed 0
-    stagger: bool = True  # every other cell screens values shifted by half a step
+    stagger: bool = True  # every other cell screens the midpoints (see screen_values)
     weight: float = 1.5  # pseudo-seeds of the surrogate in a value's estimate of its true mean
     kappa: float = 1.0  # standard deviations in the challenger's upper bound
     stop: float = 0.02  # a cell closes when no value beats its leader with this probability
@@ -135,9 +136,13 @@ def estimates(ev: np.ndarray, coords: np.ndarray, s: Setting):
 
 
 def screen_values(C: int, screen: int, shifted: bool) -> list[int]:
-    """The screened indices: ``screen`` evenly spaced over [0, C - 1], or shifted half a step."""
+    """The screened indices: ``screen`` evenly spaced over [0, C - 1]; or, shifted, the lowest
+    index and ``screen - 1`` midpoints between those (the range's low end stays in every screen:
+    for potential and gyro it is c_r = 0, often far better or far worse than any other value)."""
     step = (C - 1) / max(screen - 1, 1)
-    return sorted({min(C - 1, int(round((i + 0.5 * shifted) * step))) for i in range(min(screen, C))})
+    if not shifted:
+        return sorted({int(round(i * step)) for i in range(min(screen, C))})
+    return sorted({0, *(int(round((i + 0.5) * step)) for i in range(min(screen, C) - 1))})
 
 
 def round_requests(ev: np.ndarray, coords: np.ndarray, s: Setting, rnd: int, open_: np.ndarray) -> list:
