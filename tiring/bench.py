@@ -17,6 +17,11 @@ default splitting of the swarm loop. Per run: agent-steps per wall second and pe
 CPU seconds per wall second, and the thread balance (the CPU time of all threads over that of
 the busiest, over Taichi's worker threads: how many cores the launches would keep busy on an idle
 machine, whatever the load).
+
+``--workload large`` (``run_large``): one swarm of N = 10 000 from the SPEC start, potential, gyro
+and orca at the paper's c_r, r = 0.15, l_r = 1, the spatial hash, 300 steps, on the default path
+(one thread per swarm) and on the wide path (``tiring.kernels.wide``: the agents in parallel),
+with every thread and with one, each in a fresh process (the same worker).
 """
 from __future__ import annotations
 
@@ -354,9 +359,84 @@ def format_paper(rep: dict) -> str:
     return "\n".join(lines)
 
 
+# one large swarm (tiring bench --workload large): the default path against the wide path
+
+LARGE_METHODS = ("potential", "gyro", "orca")
+LARGE_BASE = dict(n_agents=10000, radius=0.15, sensing=1.0, neighbours="hash")
+LARGE_STEPS = 300
+PATHS = ("default", "wide")
+
+
+def large_spec(method: str, steps: int = LARGE_STEPS, n_agents: int = LARGE_BASE["n_agents"],
+               swarms: int = 1) -> dict:
+    """One swarm (or ``swarms``) of ``n_agents`` from the SPEC start for ``steps`` steps, the
+    paper's c_r, r = 0.15, l_r = 1, the spatial hash (what the worker reads)."""
+    params = dict(LARGE_BASE, n_agents=n_agents, algorithm=method,
+                  cautiousness=PAPER_C_R[method])
+    dt = Params(**params).time_step
+    params.update(t_end=steps * dt, window=steps * dt / 4)
+    return {"method": method, "start": "spec", "swarms": swarms, "params": params}
+
+
+def run_path(spec: dict, path: str, threads: int | None = None) -> dict:
+    """``run_worker`` on the default path or the wide path (TIRING_WIDE off / on)."""
+    row = run_worker(spec, env={"TIRING_WIDE": "on" if path == "wide" else "off"},
+                     threads=threads)
+    row["path"] = path
+    return row
+
+
+def run_large(quick: bool = False, algorithm: str | None = None) -> dict:
+    """Per method, one N = 10 000 swarm on the default and the wide path, with every thread and
+    with one (the wide path's overhead). ``quick``: 60 steps instead of 300."""
+    methods = list(LARGE_METHODS)
+    if algorithm is not None:
+        registry.get(algorithm)
+        methods = [m for m in methods if m == algorithm]
+    steps = LARGE_STEPS // 5 if quick else LARGE_STEPS
+    rows = []
+    for method in methods:
+        spec = large_spec(method, steps)
+        row = {"method": method}
+        for path in PATHS:
+            row[path] = run_path(spec, path)
+            row[path + "_one"] = run_path(spec, path, threads=1)
+        row["speedup"] = row["wide"]["agent_steps_per_s"] / row["default"]["agent_steps_per_s"]
+        row["one_thread"] = (row["wide_one"]["agent_steps_per_s"]
+                             / row["default_one"]["agent_steps_per_s"])
+        row["identical"] = len({(row[k]["lam_mean"], row[k]["collisions"]) for k in
+                                ("default", "wide", "default_one", "wide_one")}) == 1
+        rows.append(row)
+    return {"date": time.strftime("%Y-%m-%d %H:%M"), "commit": _commit(),
+            "machine": f"{platform.machine()} cpus={os.cpu_count()}",
+            "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None,
+            "agents": LARGE_BASE["n_agents"], "steps": steps, "rows": rows}
+
+
+def format_large(rep: dict) -> str:
+    la = rep.get("load_average")
+    lines = [f"tiring bench --workload large  {rep['date']}  commit {rep['commit']}  "
+             f"{rep['machine']}  f64  1 swarm x {rep['agents']} agents, {rep['steps']} steps"
+             + (f"  load {la[0]:.1f}" if la else ""),
+             f"{'method':<10}{'path':<8}{'threads':>8}{'agent-steps/s':>15}{'per CPU-s':>11}"
+             f"{'CPU-s/s':>8}{'balance':>8}"]
+    for r in rep["rows"]:
+        for key in ("default", "wide", "default_one", "wide_one"):
+            x = r[key]
+            lines.append(f"{r['method']:<10}{x['path']:<8}{x['threads']:>8}"
+                         f"{x['agent_steps_per_s']:>15.3g}{x['agent_steps_per_cpu_s']:>11.3g}"
+                         f"{x['cpu_per_wall']:>8.2f}{x.get('thread_balance') or float('nan'):>8.2f}")
+        lines.append(f"{'':<10}wide / default: {r['speedup']:.2f}x with every thread, "
+                     f"{r['one_thread']:.2f}x with one; same results: {r['identical']}")
+    lines.append("balance: CPU time of all threads / the busiest thread's (cores a launch keeps "
+                 "busy on an idle machine); CPU-s/s: as measured, under the machine's load")
+    return "\n".join(lines)
+
+
 def run_workload(workload: str, arch=None, precision="f32", algorithm=None, quick=False):
-    """(report, text) of ``tiring bench --workload``: 'anchors' (``run``) or 'paper' (``run_paper``,
-    f64 on CPU: the arch and precision options do not apply)."""
+    """(report, text) of ``tiring bench --workload``: 'anchors' (``run``), 'paper' (``run_paper``)
+    or 'large' (``run_large``); the last two run f64 on CPU: the arch and precision options do
+    not apply."""
     from .errors import ConfigError
 
     if workload == "anchors":
@@ -365,7 +445,10 @@ def run_workload(workload: str, arch=None, precision="f32", algorithm=None, quic
     if workload == "paper":
         rep = run_paper(quick=quick, algorithm=algorithm)
         return rep, format_paper(rep)
-    raise ConfigError(f"workload: {workload!r} is not one of anchors, paper")
+    if workload == "large":
+        rep = run_large(quick=quick, algorithm=algorithm)
+        return rep, format_large(rep)
+    raise ConfigError(f"workload: {workload!r} is not one of anchors, paper, large")
 
 
 if __name__ == "__main__" and len(sys.argv) == 3 and sys.argv[1] == "--worker":

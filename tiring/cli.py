@@ -241,8 +241,9 @@ def bench(
     algorithm: Annotated[Optional[str], typer.Option(help="one method (default: all available)")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False,
     quick: Annotated[bool, typer.Option(help="shorter workloads (less stable figures)")] = False,
-    workload: Annotated[str, typer.Option(help="'anchors' (beside numpy, RVO2, OSQP) or 'paper' "
-                                              "(the paper's workloads, f64, threads)")] = "anchors",
+    workload: Annotated[str, typer.Option(help="'anchors' (beside numpy, RVO2, OSQP), 'paper' "
+                                              "(the paper's workloads, f64, threads) or 'large' "
+                                              "(one N = 10 000 swarm, default vs wide path)")] = "anchors",
 ):
     """Agent-steps per second per method, beside anchors measured in the same run."""
     from . import bench as b
