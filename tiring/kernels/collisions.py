@@ -169,19 +169,24 @@ def listed_pass(sw: ti.template(), s, k, lists: ti.template()):
 
 
 @ti.func
+def scan_limits(sw: ti.template(), s):
+    """The grid scan's squared thresholds: (2r)^2 (collision), max(l_r, 2r)^2 (pairs the scan
+    is sure to meet), l_r^2 (neighbours), as a vec3."""
+    r = sw.radius[s]
+    base = grid.base_cell(sw, s)
+    l_r = sw.sensing[s]
+    return ti.math.vec3(4.0 * r * r, base * base, l_r * l_r)
+
+
+@ti.func
 def scan_entry(sw: ti.template(), s, a, lists, closest, n_pairs, shared: ti.template()):
     """The half walk from bucket-ordered entry a: every pair it meets lowers ``closest`` (squared
     length, starting at max(l_r, 2r)^2), goes into ``grid_pairs`` when closer than 2r (at slot
     ``n_pairs``, or, with ``shared``, at a slot taken from the swarm's count ``sw.wide_pairs[s]``
     so that entries can be scanned in parallel; the pairs are sorted before use) and, with
     ``lists``, into the next step's neighbour lists when within l_r. Returns (closest, n_pairs)."""
-    CAP = ti.static(sw.grid_pairs_cap)
-    r = sw.radius[s]
-    limit2 = 4.0 * r * r
-    base = grid.base_cell(sw, s)
-    base2 = base * base
-    l_r = sw.sensing[s]
-    l_r2 = l_r * l_r
+    limits = scan_limits(sw, s)
+    limit2, base2, l_r2 = limits[0], limits[1], limits[2]
     out = closest
     count = n_pairs
     p = sw.grid_pos[s, a]
@@ -202,11 +207,53 @@ def scan_entry(sw: ti.template(), s, a, lists, closest, n_pairs, shared: ti.temp
                         slot = count
                         if ti.static(shared):
                             slot = ti.atomic_add(sw.wide_pairs[s], 1)
-                        if slot < CAP:
-                            i = sw.grid_sorted[s, a]
-                            j = sw.grid_sorted[s, idx]
-                            sw.grid_pairs[s, slot] = ti.math.ivec2(ti.min(i, j), ti.max(i, j))
+                        keep_pair(sw, s, a, idx, slot)
                         count += 1
+    return out, count
+
+
+@ti.func
+def keep_pair(sw: ti.template(), s, a, idx, slot):
+    """The colliding pair of bucket-ordered entries a and idx, as (i, j) with i < j, into
+    ``grid_pairs[s, slot]`` while slot is below the buffer's capacity."""
+    if slot < ti.static(sw.grid_pairs_cap):
+        i = sw.grid_sorted[s, a]
+        j = sw.grid_sorted[s, idx]
+        sw.grid_pairs[s, slot] = ti.math.ivec2(ti.min(i, j), ti.max(i, j))
+
+
+@ti.func
+def scan_listing_entry(sw: ti.template(), s, a, closest):
+    """The full walk from bucket-ordered entry a, for entries scanned in parallel: the next
+    step's neighbour list of agent i = grid_sorted[s, a] (within l_r, ascending, capped at K:
+    the list ``spatial_hash.query_entry`` gives), and, over the pairs (a, idx) with idx > a (each
+    pair in neighbouring cells once, as the half walk meets them), ``closest`` (as
+    ``scan_entry``) and the colliding pairs (slots from ``sw.wide_pairs[s]``). Returns
+    (closest, the uncapped neighbour count)."""
+    K = ti.static(sw.K)
+    limits = scan_limits(sw, s)
+    limit2, base2, l_r2 = limits[0], limits[1], limits[2]
+    out = closest
+    count = 0
+    i = sw.grid_sorted[s, a]
+    p = sw.grid_pos[s, a]
+    key = sw.grid_bucket[s, a]
+    cell = grid.cell_xy(sw, s, key)
+    for c in range(grid.FULL_WALK):
+        part = grid.walk_part(sw, s, key, cell, c, False)
+        for idx in range(part[0], part[1]):
+            if grid.in_walk(part, key, a, sw.grid_bucket[s, idx], idx, False) and idx != a:
+                dp = p - sw.grid_pos[s, idx]
+                d2 = dp.dot(dp)
+                if d2 <= l_r2:
+                    if count < K:
+                        grid.insert_sorted(sw, s, i, count, sw.grid_sorted[s, idx])
+                    count += 1
+                if idx > a and d2 < base2:
+                    out = ti.min(out, d2)
+                    if d2 < limit2:
+                        keep_pair(sw, s, a, idx, ti.atomic_add(sw.wide_pairs[s], 1))
+    sw.nbr_count[s, i] = ti.min(count, K)
     return out, count
 
 
@@ -314,7 +361,7 @@ def hash_scan_due(sw: ti.template(), s):
 @ti.func
 def hash_respawns(sw: ti.template(), s, k, lists, n_pairs):
     """After the grid scan met ``n_pairs`` colliding pairs: the respawn rule, the next step's
-    lists (``lists``) and the grid's tag."""
+    lists (``lists``) and the grid's tag. Returns whether agents respawned."""
     respawns = n_pairs > 0 and sw.collide[s] != 0
     grid.finish_pair_lists(sw, s, k, lists, respawns)
     if respawns:
@@ -324,3 +371,4 @@ def hash_respawns(sw: ti.template(), s, k, lists, n_pairs):
             respawn_scan(sw, s, k)
         sw.scan_d[s] = 0.0  # agents jumped: scan again next step
     sw.grid_tag[s] = 0 if respawns else k + 2
+    return respawns

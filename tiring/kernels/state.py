@@ -86,9 +86,13 @@ class SwarmState:
         # the wide path's per-swarm values passed between the phases of one step
         # (tiring/kernels/wide.py): wide_active [S] i32 (1: the swarm takes this step),
         # wide_sum [S] vec2 the delayed sum of positions, wide_fast2 [S] float the largest
-        # squared speed after the move, wide_scan [S] i32 (1: the collision scan runs),
+        # squared speed after the move, wide_scan [S] i32 (1: the collision scan runs, 2: and
+        # builds the next step's lists),
         # wide_closest [S] float the closest squared distance the scan met, wide_pairs [S] i32
-        # the colliding pairs it met
+        # the colliding pairs it met; wide_query [S] i32 (1: the agents query their neighbour
+        # lists), wide_need [S] i32 the largest neighbour count the scan met
+        self.wide_query = ti.field(ti.i32, shape=S)
+        self.wide_need = ti.field(ti.i32, shape=S)
         self.wide_active = ti.field(ti.i32, shape=S)
         self.wide_sum = ti.math.vec2.field(shape=S)
         self.wide_fast2 = ti.field(float, shape=S)

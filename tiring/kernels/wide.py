@@ -5,14 +5,16 @@ a batch has fewer swarms than threads (one N = 10 000 swarm runs on one core). H
 advances every swarm by one step in phases; each phase is a top-level loop of the kernel, which
 Taichi runs as its own parallel task, the phases in order, so each sees what the last one wrote:
 
-  1. per swarm: whether it takes the step (``wide_active``), the neighbour search's grid (hash
+  1. per swarm: whether it takes the step (``wide_active``), whether its agents query their
+     neighbour lists (not when the last collision scan built them) and the grid they query (hash
      mode; the pair-list lists in the all-pairs mode with pair lists), the delayed sum of positions;
   2. per block of agents: each agent's neighbour list (its own query through the grid, or over all
-     agents);
+     agents), where due;
   3. per block: each agent's desired input, the method's avoid and the clip;
   4. per block: the move; the largest speed (a max, exact in any order);
   5. per swarm: whether the collision scan is due (and, for the hash, its grid);
-  6. per block: the scan from each agent (closest pair: a min; colliding pairs: a shared count);
+  6. per block: the scan from each agent (closest pair: a min; colliding pairs: a shared count;
+     in hash mode also the next step's neighbour lists, as the default path's scan builds them);
   7. per swarm: the respawn rule in (i, j) order, delay buffer, metrics, records, step counter.
 
 A block is a run of consecutive agents (bucket-ordered grid entries in the grid's phases), ``blocks``
@@ -22,9 +24,10 @@ path's (the same functions); what depends on order (the sums of delayed position
 the respawns) stays serial in the same order, and the parallel reductions are max, min and integer
 counts. So results are bit-identical to the default path (tests/test_wide.py).
 
-One difference in work, not in results: the default hash mode builds the next step's neighbour
-lists inside the (serial) collision pass when it can; here every step queries them per agent (the
-same lists).
+The hash's collision scan builds the next step's neighbour lists where the default path's does:
+there along the half walk, adding each pair to both agents' lists (serial); here each agent walks
+the 3x3 cells and writes only its own list (the same list), taking each colliding pair from its
+lower entry only.
 """
 
 import taichi as ti
@@ -63,6 +66,21 @@ def _lane_avoid(module):
     return avoid_lane
 
 
+@ti.func
+def lists_due(sw: ti.template(), s, k):
+    """Hash mode, phase 1 of step k: whether the agents query their neighbour lists (the last
+    step's collision scan did not leave them: ``grid_nbr_tag``), binning the state if needed;
+    as ``spatial_hash.neighbours``."""
+    query = True
+    sw.grid_nbr_want[s] = k + 1
+    if sw.sensing[s] > 0 and sw.grid_nbr_tag[s] == k + 1:
+        sw.grid_nbr_tag[s] = 0  # the collision scan of the last step built them (need counted)
+        query = False
+    elif sw.sensing[s] > 0:
+        spatial_hash.prepare_grid(sw, s)
+    return query
+
+
 def _agent_phases(mode: str, avoid_lane, needs_neighbours: bool):
     """Phases 1-4 of a step: ``begin(sw, s)``, ``query(sw, s, b)``, ``inputs(sw, s, b)``,
     ``moves(sw, s, b)``."""
@@ -74,17 +92,19 @@ def _agent_phases(mode: str, avoid_lane, needs_neighbours: bool):
         active = k < sw.n_steps[s] and sw.failed_step[s] < 0
         sw.wide_active[s] = 1 if active else 0
         if active:
+            query = needs_neighbours
             if ti.static(needs_neighbours and grid):
-                if sw.sensing[s] > 0:
-                    spatial_hash.prepare_grid(sw, s)
+                query = lists_due(sw, s, k)
             if ti.static(needs_neighbours and not grid and sw.pair_lists):
                 pairs.neighbours(sw, s)
+                query = False
+            sw.wide_query[s] = 1 if query else 0
             sw.wide_sum[s] = delayed_sum(sw, s, delay_slot(sw, s, k))
             sw.wide_fast2[s] = 0.0
 
     @ti.func
     def query(sw: ti.template(), s, b):
-        if ti.static(needs_neighbours and (grid or not sw.pair_lists)):
+        if sw.wide_query[s] != 0:
             rng = block_range(sw, b)
             l_r = sw.sensing[s]
             l_r2 = l_r * l_r
@@ -130,8 +150,10 @@ def _scan_phases(mode: str, collide):
     def scan_begin(sw: ti.template(), s):
         """Whether the collision scan of this step runs in blocks (``wide_scan``)."""
         scan = False
+        lists = False
         if ti.static(grid):
             scan = collisions.hash_scan_due(sw, s)
+            lists = scan and sw.sensing[s] > 0 and sw.grid_nbr_want[s] == sw.step[s] + 1
             base = spatial_hash.base_cell(sw, s)
             sw.wide_closest[s] = base * base
         elif ti.static(sw.pair_lists):
@@ -140,7 +162,8 @@ def _scan_phases(mode: str, collide):
             scan = sw.radius[s] > 0 and collisions.scan_due(sw, s)
             sw.wide_closest[s] = 1e300 if ti.static(sw.is64) else 1e38
         sw.wide_pairs[s] = 0
-        sw.wide_scan[s] = 1 if scan else 0
+        sw.wide_need[s] = 0
+        sw.wide_scan[s] = 2 if lists else (1 if scan else 0)
 
     @ti.func
     def scan_block(sw: ti.template(), s, b):
@@ -148,19 +171,32 @@ def _scan_phases(mode: str, collide):
         rng = block_range(sw, b)
         closest = sw.wide_closest[s]
         n_pairs = 0
+        need = 0
+        lists = sw.wide_scan[s] == 2
         for a in range(rng[0], rng[1]):
             if ti.static(grid):
-                closest, n_pairs = collisions.scan_entry(sw, s, a, False, closest, n_pairs, True)
+                if lists:
+                    closest, count = collisions.scan_listing_entry(sw, s, a, closest)
+                    need = ti.max(need, count)
+                else:
+                    closest, n_pairs = collisions.scan_entry(sw, s, a, False, closest, n_pairs,
+                                                             True)
             else:
                 closest = collisions.closest_after(sw, s, a, closest)
         ti.atomic_min(sw.wide_closest[s], closest)
+        if lists:
+            ti.atomic_max(sw.wide_need[s], need)
 
     @ti.func
     def scan_end(sw: ti.template(), s, k):
         """min_distance, the scan's bound and the respawns, from what the blocks found."""
         if ti.static(grid):
             collisions.record_closest(sw, s, sw.wide_closest[s])
-            collisions.hash_respawns(sw, s, k, False, sw.wide_pairs[s])
+            respawns = collisions.hash_respawns(sw, s, k, False, sw.wide_pairs[s])
+            if sw.wide_scan[s] == 2 and not respawns:
+                # the lists the scan built hold for the next step (as finish_pair_lists)
+                sw.nbr_need[s] = ti.max(sw.nbr_need[s], sw.wide_need[s])
+                sw.grid_nbr_tag[s] = k + 2
         else:
             collisions.all_pairs_respawns(sw, s, k, sw.wide_closest[s])
 
