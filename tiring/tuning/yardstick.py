@@ -144,7 +144,7 @@ def replay(grid_or_path, store_path, *, budget: float = 0.1, tuning_seeds=None,
 
 def _spread(g, lam, budget, k, splits, first: dict) -> dict:
     """within_0_02 and budget over ``splits`` seed splits (``first``: split 0's replay): mean,
-    min, max."""
+    min, max; and the regret of every cell of every split pooled: median, 95th percentile, mean."""
     runs = [first] + [_replay_split(g, lam, budget, k, split_order(len(g.seeds), j))
                       for j in range(1, splits)]
     scores = [_score(r, g.cells(), g.n_caut, k) for r in runs]
@@ -169,7 +169,8 @@ def format_replay(s: dict) -> str:
     if sp["n"] > 1:
         lines.append(f"  over {sp['n']} seed splits: within 0.02 {sp['within_0_02_mean']:.1%} on average "
                      f"({sp['within_0_02_min']:.1%} to {sp['within_0_02_max']:.1%}), budget "
-                     f"{sp['budget_mean']:.1%}")
+                     f"{sp['budget_mean']:.1%}; regret over every cell of every split: median "
+                     f"{sp['median_regret']:.3f}, 95% {sp['p95_regret']:.3f}, mean {sp['mean_regret']:.3f}")
     for alg, a in s["per_algorithm"].items():
         lines.append(f"  {alg:>9}: {a['cells']:3d} cells, within 0.02 {a['within_0_02']:.0%}, "
                      f"budget {a['budget']:.1%}, median regret {a['median_regret']:.3f}")
