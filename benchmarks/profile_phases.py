@@ -32,6 +32,7 @@ def build(algorithm, phases):
     import taichi as ti
 
     from tiring.kernels import collisions, neighbours, step
+    from tiring.kernels.avoid import cbc
     from tiring.kernels.common import clip, desired_inputs
 
     avoid = registry.get(algorithm).module().avoid
@@ -48,8 +49,15 @@ def build(algorithm, phases):
                 if ti.static("inputs" in phases):
                     desired_inputs(sw, s, k)
                 if ti.static("avoid" in phases):
-                    for i in range(sw.N):
-                        sw.u[s, i] = clip(avoid(sw, s, i, sw.ustar[s, i]), sw.a_max[s])
+                    if ti.static(algorithm == "cbc"):
+                        # as tiring.kernels.cbc_hold does: each pair's constraint once
+                        cbc.begin_swarm(sw, s)
+                        for i in range(sw.N):
+                            sw.u[s, i] = clip(cbc.avoid_in_order(sw, s, i, sw.ustar[s, i]),
+                                              sw.a_max[s])
+                    else:
+                        for i in range(sw.N):
+                            sw.u[s, i] = clip(avoid(sw, s, i, sw.ustar[s, i]), sw.a_max[s])
                 if ti.static("move" in phases):
                     step.integrate(sw, s, k)
                     step.push_history(sw, s, k)

@@ -23,6 +23,12 @@ API (all `@ti.func`, inlined; `lines` and `proj_lines` are `ti.template()` field
       internal: the best point on line `line_no` subject to lines 0 .. line_no-1 and the disc
       |v| <= radius. ok (i32) is 0 when infeasible (then `result` is returned unchanged).
 
+  linear_program1_box(lines, s, line_no, line, half_width, opt_velocity, result) -> (ok, result)
+      linear_program1 (closest point, radius 2 * half_width) on line `line_no` (its vec4 `line`)
+      when lines 0-3 are `box_lines(lines, s, 0, half_width)`: the box's four bounds are
+      computed analytically, with bit for bit the operations linear_program1 does on them, and
+      the disc is left out (it never binds inside the box); the same (ok, result), see its doc.
+
   linear_program2(lines, s, n_lines, radius, opt_velocity, direction_opt) -> (result, line_fail)
       The point of the disc |v| <= radius inside half-planes 0 .. n_lines-1 that is closest to
       `opt_velocity` (direction_opt = False), or extreme in the unit direction `opt_velocity`
@@ -33,6 +39,11 @@ API (all `@ti.func`, inlined; `lines` and `proj_lines` are `ti.template()` field
       With direction_opt = False this is the exact Euclidean projection of `opt_velocity` onto
       the convex polygon (half-planes and disc): for CBC, add `box_lines` and pass a radius
       larger than the box's half-diagonal (e.g. 2 * half_width), so that the disc never binds.
+
+  linear_program2_box(lines, s, n_lines, half_width, opt_velocity) -> (result, line_fail)
+      linear_program2 (closest point, radius 2 * half_width) when lines 0-3 are `box_lines(lines,
+      s, 0, half_width)` and the other lines' points are their feet from the origin: the same
+      (result, line_fail) bit for bit, the box handled analytically (CBC's program).
 
   linear_program3(lines, proj_lines, s, n_lines, begin_line, radius, result) -> result
       When linear_program2 fails at `begin_line`: the velocity that minimises the largest
@@ -95,6 +106,53 @@ def box_lines(lines: ti.template(), s, first, half_width):
 
 
 @ti.func
+def bound_by_lines(lines: ti.template(), s, first, line_no, point, direction, t_left, t_right):
+    """Linear program 1's pass over lines first .. line_no-1: the interval [t_left, t_right] of
+    point + t direction narrowed by each of them. -> (ok, t_left, t_right), ok = 0 when empty."""
+    ok = 1
+    lo = t_left
+    hi = t_right
+    for i in range(first, line_no):
+        other = lines[s, i]
+        denominator = det(direction, other.zw)
+        numerator = det(other.zw, point - other.xy)
+        if ti.abs(denominator) <= RVO_EPSILON:
+            # lines line_no and i are (almost) parallel
+            if numerator < 0.0:
+                ok = 0
+                break
+        else:
+            t = numerator / denominator
+            if denominator >= 0.0:
+                # line i bounds line line_no on the right
+                hi = ti.min(hi, t)
+            else:
+                # line i bounds line line_no on the left
+                lo = ti.max(lo, t)
+            if lo > hi:
+                ok = 0
+                break
+    return ok, lo, hi
+
+
+@ti.func
+def closest_on_segment(point, direction, opt_velocity, t_left, t_right):
+    """The point of point + t direction, t in [t_left, t_right], closest to opt_velocity."""
+    out = point
+    t = direction.dot(opt_velocity - point)
+    if t < t_left:
+        # closest point clamped to the left end
+        out = point + t_left * direction
+    elif t > t_right:
+        # closest point clamped to the right end
+        out = point + t_right * direction
+    else:
+        # closest point: the foot of the perpendicular
+        out = point + t * direction
+    return out
+
+
+@ti.func
 def linear_program1(lines: ti.template(), s, line_no, radius, opt_velocity,
                     direction_opt: ti.template(), result):
     """The optimum on line `line_no` within lines 0 .. line_no-1 and the disc. -> (ok, result)."""
@@ -110,28 +168,9 @@ def linear_program1(lines: ti.template(), s, line_no, radius, opt_velocity,
         ok = 0
     else:
         sqrt_discriminant = ti.sqrt(discriminant)
-        t_left = -dot_product - sqrt_discriminant
-        t_right = -dot_product + sqrt_discriminant
-        for i in range(line_no):
-            other = lines[s, i]
-            denominator = det(direction, other.zw)
-            numerator = det(other.zw, point - other.xy)
-            if ti.abs(denominator) <= RVO_EPSILON:
-                # lines line_no and i are (almost) parallel
-                if numerator < 0.0:
-                    ok = 0
-                    break
-            else:
-                t = numerator / denominator
-                if denominator >= 0.0:
-                    # line i bounds line line_no on the right
-                    t_right = ti.min(t_right, t)
-                else:
-                    # line i bounds line line_no on the left
-                    t_left = ti.max(t_left, t)
-                if t_left > t_right:
-                    ok = 0
-                    break
+        ok, t_left, t_right = bound_by_lines(lines, s, 0, line_no, point, direction,
+                                             -dot_product - sqrt_discriminant,
+                                             -dot_product + sqrt_discriminant)
         if ok != 0:
             if ti.static(direction_opt):
                 if opt_velocity.dot(direction) > 0.0:
@@ -141,16 +180,72 @@ def linear_program1(lines: ti.template(), s, line_no, radius, opt_velocity,
                     # optimise direction: take the left extreme
                     out = point + t_left * direction
             else:
-                t = direction.dot(opt_velocity - point)
-                if t < t_left:
-                    # closest point clamped to the left end
-                    out = point + t_left * direction
-                elif t > t_right:
-                    # closest point clamped to the right end
-                    out = point + t_right * direction
-                else:
-                    # closest point: the foot of the perpendicular
-                    out = point + t * direction
+                out = closest_on_segment(point, direction, opt_velocity, t_left, t_right)
+    return ok, out
+
+
+@ti.func
+def slab_bounds(p, d, w, t_left, t_right, ok):
+    """One axis of linear_program1_box: the bounds that the box lines |x| <= w (p, d: the line's
+    point and direction component on that axis) put on t. -> (t_left, t_right, ok).
+
+    linear_program1 on the box lines x <= w (through (w, 0), direction (0, 1)) and x >= -w
+    (through (-w, 0), direction (0, -1)) computes denominators d and -d, numerators
+    0 (p_y - 0) - 1 (p_x - w) = w - p_x and 0 (p_y - 0) + 1 (p_x + w) = p_x + w exactly (the
+    products by 0 and 1 are exact, fl(-(p - w)) = fl(w - p)), hence t = (w - p)/d and
+    (p + w)/(-d): the same divisions as here (likewise the y lines)."""
+    lo = t_left
+    hi = t_right
+    good = ok
+    if ti.abs(d) <= RVO_EPSILON:
+        # the line is (almost) parallel to both sides: outside one of them, no point
+        if w - p < 0.0 or p + w < 0.0:
+            good = 0
+    else:
+        t_a = (w - p) / d
+        t_b = (p + w) / (-d)
+        if d >= 0.0:
+            hi = ti.min(hi, t_a)
+            lo = ti.max(lo, t_b)
+        else:
+            lo = ti.max(lo, t_a)
+            hi = ti.min(hi, t_b)
+    return lo, hi, good
+
+
+@ti.func
+def linear_program1_box(lines: ti.template(), s, line_no, line, half_width, opt_velocity, result):
+    """linear_program1(lines, s, line_no, 2 half_width, opt_velocity, False, result) when lines
+    0-3 are box_lines(lines, s, 0, half_width) and `line` is line `line_no`, its point the foot
+    of the perpendicular from the origin (as CBC's lines are). -> (ok, result).
+
+    The same answer bit for bit: linear_program1's bounds from the box lines are those of
+    slab_bounds, and min/max do not depend on the order they come in (its early breaks only stop
+    once the answer is known). Its disc bounds never decide: the box lies inside the disc
+    |v| <= 2 w with a margin of (2 - sqrt 2) w, so on a line that meets the box the box's
+    bounds are the tighter ones (here as there the disc's chord, or the wider interval that
+    replaces it, holds the box's chord), and on a line that misses the disc (discriminant < 0:
+    its distance from the origin is at least about 2 w) the box's bounds are empty too, or,
+    when the line is within RVO_EPSILON of parallel to a side, it lies beyond that side (the
+    parallel test fails). Lines 4 .. line_no-1 are treated exactly as linear_program1 treats
+    them."""
+    w = half_width
+    point = line.xy
+    direction = line.zw
+    ok = 1
+    out = result
+    # start from the chord of the disc |v| <= 2 w widened to -dot +- 2 w (no square root): it
+    # holds the box's chord, so it never decides either
+    dot_product = point.dot(direction)
+    t_left, t_right, ok = slab_bounds(point[0], direction[0], w, -dot_product - 2.0 * w,
+                                      -dot_product + 2.0 * w, ok)
+    t_left, t_right, ok = slab_bounds(point[1], direction[1], w, t_left, t_right, ok)
+    if t_left > t_right:
+        ok = 0
+    if ok != 0:
+        ok, t_left, t_right = bound_by_lines(lines, s, 4, line_no, point, direction, t_left, t_right)
+    if ok != 0:
+        out = closest_on_segment(point, direction, opt_velocity, t_left, t_right)
     return ok, out
 
 
@@ -175,6 +270,31 @@ def linear_program2(lines: ti.template(), s, n_lines, radius, opt_velocity,
             # the result violates line i: the new optimum lies on line i
             ok, new_result = linear_program1(lines, s, i, radius, opt_velocity, direction_opt,
                                              result)
+            if ok == 0:
+                line_fail = i
+                break
+            result = new_result
+    return result, line_fail
+
+
+@ti.func
+def linear_program2_box(lines: ti.template(), s, n_lines, half_width, opt_velocity):
+    """linear_program2(lines, s, n_lines, 2 half_width, opt_velocity, False) when lines 0-3 are
+    box_lines(lines, s, 0, half_width) and every other line's point is its foot from the origin.
+    -> (result, line_fail), the same bit for bit.
+
+    After the box lines linear_program2's result is the clamp of opt_velocity to the box, bit for
+    bit (up to the sign of a zero): on those lines every product is by 0 or +-1 and every sum
+    with 0 or +-w, so its arithmetic is exact and gives the exact projection. The later lines go
+    through linear_program1_box."""
+    w = half_width
+    result = ti.min(ti.max(opt_velocity, -w), w)
+    line_fail = n_lines
+    for i in range(4, n_lines):
+        line = lines[s, i]
+        if det(line.zw, line.xy - result) > 0.0:
+            # the result violates line i: the new optimum lies on line i
+            ok, new_result = linear_program1_box(lines, s, i, line, w, opt_velocity, result)
             if ok == 0:
                 line_fail = i
                 break

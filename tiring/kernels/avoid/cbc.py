@@ -15,7 +15,14 @@ polygon, which RVO2's incremental linear program 2 (tiring.kernels.halfplane, di
 False) computes exactly: the box is 4 half-planes (lines 0-3), each neighbour's constraint one
 more, and the disc |u| <= 2 a_max never binds (the box lies inside it). Two exact shortcuts:
 a constraint with bn >= sqrt(2) a_max holds on the whole box and is left out; one with
-bn < -2 a_max excludes the whole box, so the QP is infeasible.
+bn < -2 a_max excludes the whole box, so the QP is infeasible. The box lines are handled
+analytically (halfplane.linear_program2_box: the same result bit for bit, its doc proves it).
+
+Each pair's constraint once: bn and 1/d do not change when dp, dv change sign (every operation
+on them is even in (dp, dv) or a product of two odd terms), so in the engine's step
+(avoid_in_order, agents in index order) the lower agent of each pair computes them and leaves
+them in a slot for the other; each agent makes its line from them with its own dp, the same
+values avoid (the agent alone) computes.
 
 Fast path (exact): with S1 = cbrt(4.571 a_max c_r), a neighbour at d >= D1 = D_s + S1^2/(4 a_max)
 whose radial speed dp.dv/d >= -S1/4 has sqrt(4 a_max (d - D_s)) >= S1, h >= 3/4 S1 and so
@@ -47,7 +54,7 @@ for a checked solution and 2 for a brake. With `sw.cbc_tol[s] < 0` every QP is l
 import taichi as ti
 
 from ..common import vec2, cross, safety_distance
-from ..halfplane import box_lines, check_capacity, linear_program2
+from ..halfplane import box_lines, check_capacity, linear_program2_box as project
 
 NEEDS_NEIGHBOURS = True
 
@@ -151,60 +158,68 @@ def certify_infeasible(sw: ti.template(), s, fail, u_prev, tol):
 
 
 @ti.func
-def avoid(sw: ti.template(), s, i, u_star):
-    K = ti.static(sw.K)
-    check_capacity(sw.lines, K + 4)
+def constraint(sw: ti.template(), s, dp, dv):
+    """(bn, 1/d) of one neighbour pair (dp = p_i - p_j, dv = v_i - v_j; module doc).
+
+    Codes in bn: -3 a_max for a neighbour at d <= D_s (a brake, as bn < -2 a_max is), 2 a_max
+    for one the fast path leaves out (bn >= sqrt(2) a_max: no line); 1/d is then 0. Both agents of
+    a pair get the same (bn, 1/d): every operation here gives the same result for (-dp, -dv)."""
     a = sw.a_max[s]
-    tol = sw.cbc_tol[s] * a
     d_s = safety_distance(sw, s)
-    inv_c = 1.0 / sw.caut[s]
-    skip = 1.4142135623730951 * a  # bn >= skip: the half-plane contains the whole box
-    p = sw.pos[s, i]
-    v = sw.vel[s, i]
-    n_lines = box_lines(sw.lines, s, 0, a)
-    brake = False
-    count = sw.nbr_count[s, i]
     skip_d2 = sw.cbc_skip_d2[s]
     skip_q2 = sw.cbc_skip_q2[s]
-    for k in range(count):
-        j = sw.nbr[s, i, k]
-        dp = p - sw.pos[s, j]
-        dv = v - sw.vel[s, j]
-        d2 = dp.dot(dp)
-        q = dp.dot(dv)
-        if skip_d2 > 0.0 and d2 >= skip_d2 and (q >= 0.0 or q * q <= skip_q2 * d2):
-            continue  # far and not approaching fast: provably bn >= sqrt(2) a_max (module doc)
+    d2 = dp.dot(dp)
+    q = dp.dot(dv)
+    bn = 2.0 * a
+    inv_d = 0.0
+    if skip_d2 > 0.0 and d2 >= skip_d2 and (q >= 0.0 or q * q <= skip_q2 * d2):
+        pass  # far and not approaching fast: provably bn >= sqrt(2) a_max (module doc)
+    else:
         d = ti.sqrt(d2)
         g = 4.0 * a * (d - d_s)
         if d <= d_s or g <= 0.0:
-            brake = True
-            break
-        sq = ti.sqrt(g)
-        inv_d = 1.0 / d
-        radial = q * inv_d
-        w = cross(dp, dv) * inv_d
-        h = ti.min(ti.max(radial + sq, -H_CLAMP), H_CLAMP)
-        bn = h * h * h * inv_c + w * w * inv_d + 2.0 * a * radial / sq
-        if bn < -2.0 * a:
-            brake = True  # no point of the box satisfies this constraint
-            break
-        if bn < skip:
-            n = -dp * inv_d
-            sw.lines[s, n_lines] = ti.math.vec4(bn * n[0], bn * n[1], -n[1], n[0])
-            n_lines += 1
+            bn = -3.0 * a
+        else:
+            sq = ti.sqrt(g)
+            inv_d = 1.0 / d
+            radial = q * inv_d
+            w = cross(dp, dv) * inv_d
+            h = ti.min(ti.max(radial + sq, -H_CLAMP), H_CLAMP)
+            inv_c = 1.0 / sw.caut[s]
+            bn = h * h * h * inv_c + w * w * inv_d + 2.0 * a * radial / sq
+    return bn, inv_d
+
+
+@ti.func
+def add_line(sw: ti.template(), s, n_lines, dp, bn, inv_d):
+    """Store neighbour's line n.u <= bn, n = -dp/d, as line n_lines when it can bind (bn below
+    sqrt(2) a_max); -> the new line count."""
+    count = n_lines
+    if bn < 1.4142135623730951 * sw.a_max[s]:
+        n = -dp * inv_d
+        sw.lines[s, count] = ti.math.vec4(bn * n[0], bn * n[1], -n[1], n[0])
+        count += 1
+    return count
+
+
+@ti.func
+def solve(sw: ti.template(), s, i, n_lines, brake, u_star):
+    """F of agent i from its lines 0 .. n_lines-1 (the box first) or its brake; sets
+    sw.cbc_flag[s, i] and counts the brake."""
+    a = sw.a_max[s]
+    tol = sw.cbc_tol[s] * a
     out = u_star
     flag = FLAG_SOLVED
     if brake:
         flag = FLAG_BRAKE
     elif tol < 0.0:
         flag = FLAG_OSQP
-    elif n_lines == 4:
-        # only the box: the projection is the componentwise clamp (exact, nothing to check)
-        out = ti.min(ti.max(u_star, -a), a)
     else:
-        u, fail = linear_program2(sw.lines, s, n_lines, 2.0 * a, u_star, False)
+        u, fail = project(sw.lines, s, n_lines, a, u_star)
         out = u
-        if fail >= n_lines:
+        if n_lines == 4:
+            pass  # only the box: the projection is the componentwise clamp (exact, nothing to check)
+        elif fail >= n_lines:
             if not check_solution(sw, s, n_lines, u, u_star, tol):
                 flag = FLAG_OSQP
         elif certify_infeasible(sw, s, fail, u, tol):
@@ -212,7 +227,78 @@ def avoid(sw: ti.template(), s, i, u_star):
         else:
             flag = FLAG_OSQP
     if flag == FLAG_BRAKE:
-        out = -v
+        out = -sw.vel[s, i]
         sw.brakes[s] += 1
     sw.cbc_flag[s, i] = flag
     return out
+
+
+@ti.func
+def avoid(sw: ti.template(), s, i, u_star):
+    """F of agent i alone (each neighbour's constraint computed here)."""
+    check_capacity(sw.lines, ti.static(sw.K) + 4)
+    a = sw.a_max[s]
+    p = sw.pos[s, i]
+    v = sw.vel[s, i]
+    n_lines = box_lines(sw.lines, s, 0, a)
+    brake = False
+    for k in range(sw.nbr_count[s, i]):
+        j = sw.nbr[s, i, k]
+        dp = p - sw.pos[s, j]
+        bn, inv_d = constraint(sw, s, dp, v - sw.vel[s, j])
+        if bn < -2.0 * a:
+            brake = True  # no point of the box satisfies this constraint (or d <= D_s)
+            break
+        n_lines = add_line(sw, s, n_lines, dp, bn, inv_d)
+    return solve(sw, s, i, n_lines, brake, u_star)
+
+
+@ti.func
+def begin_swarm(sw: ti.template(), s):
+    """Before avoid_in_order(sw, s, i, .) for i = 0 .. N-1: no pair is computed yet, and lines
+    0-3 are the box (the same for every agent of the swarm)."""
+    for i in range(sw.N):
+        sw.cbc_pair_next[s, i] = 0
+    box_lines(sw.lines, s, 0, sw.a_max[s])
+
+
+@ti.func
+def avoid_in_order(sw: ti.template(), s, i, u_star):
+    """F of agent i, the same as avoid's, when agents 0 .. N-1 of swarm s are asked in this order
+    after begin_swarm(sw, s): each pair's constraint is computed once, by its lower agent.
+
+    Neighbour lists are symmetric and ascending, so agent i's neighbours below i come first in
+    its list and have all been visited: each left (bn, 1/d) for i in its slot
+    sw.cbc_pair[s, i, k], k = 0 .. cbc_pair_next[s, i]-1, in ascending order of the neighbour.
+    Agent i computes the rest and leaves each in the neighbour's next slot. Agent i's own lines
+    are then made from (bn, 1/d) and its own dp exactly as avoid makes them (module doc of
+    constraint: the pair's values do not depend on which agent computes them)."""
+    K = ti.static(sw.K)
+    check_capacity(sw.lines, K + 4)
+    a = sw.a_max[s]
+    p = sw.pos[s, i]
+    v = sw.vel[s, i]
+    n_lines = 4  # the box, from begin_swarm
+    brake = False
+    given = sw.cbc_pair_next[s, i]
+    for k in range(sw.nbr_count[s, i]):
+        j = sw.nbr[s, i, k]
+        dp = p - sw.pos[s, j]
+        bn = 0.0
+        inv_d = 0.0
+        if k < given:
+            e = sw.cbc_pair[s, i, k]
+            bn = e[0]
+            inv_d = e[1]
+        else:
+            assert j > i, "cbc: neighbour lists must be symmetric and ascending"
+            bn, inv_d = constraint(sw, s, dp, v - sw.vel[s, j])
+            slot = sw.cbc_pair_next[s, j]
+            if slot < K:  # (an overflowed list: the engine redoes the chunk with a larger K)
+                sw.cbc_pair[s, j, slot] = ti.math.vec2(bn, inv_d)
+                sw.cbc_pair_next[s, j] = slot + 1
+        if bn < -2.0 * a:
+            brake = True  # no point of the box satisfies this constraint (or d <= D_s)
+        elif not brake:
+            n_lines = add_line(sw, s, n_lines, dp, bn, inv_d)
+    return solve(sw, s, i, n_lines, brake, u_star)
