@@ -175,6 +175,8 @@ def test_tune_store_resumes_after_kill(tmp_path):
     assert proc.returncode == 0 and "0 simulations run" in proc.stdout
     proc = _cli(tmp_path, "tune", "--out", str(ref), "--budget", "0.3")
     assert proc.returncode == 2 and "budget" in proc.stderr
+    proc = _cli(tmp_path, "tune", "--out", str(ref), "--budget", "0.5", "--tuning-seeds", "1")
+    assert proc.returncode == 2 and "tuning_seeds" in proc.stderr and "first 2 seeds" in proc.stderr
     # Figures 4 and 5 draw from the tune store
     from tiring import plots
 
@@ -230,6 +232,9 @@ def test_tune_bad_input(tmp_path):
              "cautiousness": {"count": 4}}
     with pytest.raises(ConfigError, match="budget"):
         tuning.tune(small, tmp_path / "x.zarr", budget=2.0)
+    for bad in (0, 3, 1.5, True):
+        with pytest.raises(ConfigError, match=r"tuning_seeds: must be an integer in \[1, 2\]"):
+            tuning.tune(small, tmp_path / "x.zarr", tuning_seeds=bad)
     assert not (tmp_path / "x.zarr").exists()
     foreign = tmp_path / "foreign"
     foreign.mkdir()

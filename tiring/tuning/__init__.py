@@ -1,7 +1,7 @@
 """``tiring tune``: each cell's best cautiousness with a fraction of the exhaustive simulations.
 
-- ``method``: the search (racing over c_r in every cell at once, candidates passed between
-  neighbouring cells), a pure function of the evaluations made so far;
+- ``method``: the search (one surrogate of lambda over every cell and c_r of an algorithm, seeds
+  spent where a cell's choice is still in doubt), a pure function of the evaluations made so far;
 - ``driver``: the real run (the engine simulates what the method asks for) and the tune store;
 - ``yardstick``: the same method replayed against a complete exhaustive sweep store (lookups, no
   simulation), scored on seeds it never saw.

@@ -72,16 +72,6 @@ def setting_for(C: int, Z: int, budget: float) -> Setting:
     return Setting(screen=int(min(Setting.screen, C, max(2, budget * C * Z // 2))))
 
 
-def neighbours(coords: np.ndarray) -> list[list[int]]:
-    """For cells at integer grid positions ``coords [K, D]``: the cells one step away on one axis."""
-    coords = np.asarray(coords, dtype=np.int64)
-    out = []
-    for k in range(len(coords)):
-        diff = np.abs(coords - coords[k]).sum(axis=1)
-        out.append([int(j) for j in np.nonzero(diff == 1)[0]])
-    return out
-
-
 def depth(ev: np.ndarray) -> np.ndarray:
     """Seeds run per (cell, value): the length of its evaluated prefix. [K, C] int."""
     run = ~np.isnan(ev)
