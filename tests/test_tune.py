@@ -31,10 +31,14 @@ def landscapes(rng, K, C, Z, flat=()):
 
 
 def drive(table, s, limit, coords):
-    """Run the method against a full table; every request is checked to be new."""
+    """Run the method against a full table; every request is checked to be new, and the rounds
+    followed incrementally ask for exactly what a replay from an empty table asks for."""
     ev = np.full(table.shape, np.nan)
+    rounds = method.Rounds(table.shape)
     while True:
-        want, open_ = method.next_requests(ev, coords, s, limit)
+        want, open_ = rounds.next(ev, coords, s, limit)
+        again, open_again = method.next_requests(ev, coords, s, limit)
+        assert want == again and np.array_equal(open_, open_again)
         if not want:
             return method.answers(ev, coords, s)[0], ev
         for q in want:

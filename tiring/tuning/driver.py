@@ -78,8 +78,9 @@ def search(problem: Problem, ev: np.ndarray, evaluate, s: method.Setting, limit:
     lambda over the Z seeds [K] float). Every answer depends on the whole algorithm's
     evaluations (the surrogate), so answers exist only once the algorithm's search has ended.
     """
+    rounds = method.Rounds(ev.shape)
     while True:
-        want, _ = method.next_requests(ev, problem.coords, s, limit)
+        want, _ = rounds.next(ev, problem.coords, s, limit)
         if not want:
             return method.answers(ev, problem.coords, s)
         for q, v in zip(want, evaluate(want)):

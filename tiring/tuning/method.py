@@ -38,11 +38,11 @@ which may be a value it never ran when the surrogate puts it above everything ru
 
 Everything here is a pure function of ``ev``: ``next_requests`` replays the rounds from an empty
 table, each round seeing only the evaluations requested before it, so an interrupted tune resumes
-with exactly the requests (and the answers) of an uninterrupted one.
+with exactly the requests (and the answers) of an uninterrupted one; ``Rounds`` follows a running
+search without replaying the rounds already complete.
 """
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass, asdict
 
 import numpy as np
@@ -166,27 +166,42 @@ def round_requests(ev: np.ndarray, coords: np.ndarray, s: Setting, rnd: int, ope
     return [(k, c, z) for _, k, c, z in doubt]
 
 
-def next_requests(ev: np.ndarray, coords, s: Setting, cap: int) -> tuple[list, np.ndarray]:
-    """Replay the rounds on ``ev [K, C, Z]``.
+class Rounds:
+    """The rounds of one algorithm's search, replayed from an empty table and then followed as
+    evaluations arrive: ``ev [K, C, Z]`` only ever gains the values a round asked for, so the
+    rounds already complete never change and are not replayed again (a whole tune costs each
+    round once, not once per round before it)."""
 
-    Returns (missing, open_): the evaluations still missing from the first round that is not
-    complete, as [(cell, c, seed)] ([] when the tune is finished), and which cells that round
-    still searches ([K] bool; a closed cell's answer is final).
-    """
-    known = np.zeros(ev.shape, bool)
-    open_ = np.ones(ev.shape[0], bool)
-    for rnd in itertools.count():  # ends: every round asks for at least one new evaluation
-        seen = np.where(known, ev, np.nan)
-        room = cap - int(known.sum())
-        want = round_requests(seen, coords, s, rnd, open_)[: max(room, 0)]
-        if not want:
-            break
-        missing = [q for q in want if np.isnan(ev[q])]
-        if missing:
-            return missing, open_
-        for q in want:
-            known[q] = True
-    return [], np.zeros(ev.shape[0], bool)
+    def __init__(self, shape: tuple):
+        self.known = np.zeros(shape, bool)  # [K, C, Z] evaluations the completed rounds asked for
+        self.open_ = np.ones(shape[0], bool)  # [K] cells still searched
+        self.rnd = 0
+        self.want = None  # the requests of round rnd, once planned
+
+    def next(self, ev: np.ndarray, coords, s: Setting, cap: int) -> tuple[list, np.ndarray]:
+        """(missing, open_): the evaluations still missing from the first round that is not
+        complete, as [(cell, c, seed)] ([] when the search has ended), and which cells that round
+        still searches ([K] bool)."""
+        while True:  # ends: every round asks for at least one new evaluation
+            if self.want is None:
+                seen = np.where(self.known, ev, np.nan)
+                room = cap - int(self.known.sum())
+                self.want = round_requests(seen, coords, s, self.rnd, self.open_)[: max(room, 0)]
+            if not self.want:
+                self.open_[:] = False
+                return [], self.open_.copy()
+            missing = [q for q in self.want if np.isnan(ev[q])]
+            if missing:
+                return missing, self.open_.copy()
+            for q in self.want:
+                self.known[q] = True
+            self.rnd, self.want = self.rnd + 1, None
+
+
+def next_requests(ev: np.ndarray, coords, s: Setting, cap: int) -> tuple[list, np.ndarray]:
+    """The rounds replayed on ``ev [K, C, Z]`` from an empty table (``Rounds.next``): what an
+    interrupted tune resumes with."""
+    return Rounds(ev.shape).next(ev, coords, s, cap)
 
 
 def answers(ev: np.ndarray, coords, s: Setting) -> tuple[np.ndarray, np.ndarray]:
