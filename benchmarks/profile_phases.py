@@ -51,9 +51,9 @@ def build(algorithm, phases):
                 if ti.static("avoid" in phases):
                     if ti.static(algorithm == "cbc"):
                         # as tiring.kernels.cbc_hold does: each pair's constraint once
-                        cbc.begin_swarm(sw, s)
+                        cbc.pair_constraints(sw, s)
                         for i in range(sw.N):
-                            sw.u[s, i] = clip(cbc.avoid_in_order(sw, s, i, sw.ustar[s, i]),
+                            sw.u[s, i] = clip(cbc.avoid_paired(sw, s, i, sw.ustar[s, i]),
                                               sw.a_max[s])
                     else:
                         for i in range(sw.N):

@@ -344,6 +344,33 @@ def test_real_states_agree_with_osqp(runs):
     assert stats["active"] >= 100 and stats["brake"] >= 1
 
 
+def test_pair_constraints_give_the_agent_alone_answer(runs):
+    """The step's solver (each pair's constraint computed once, avoid_paired) and the method's
+    avoid for one agent alone (its own constraints) give the same F and flag, bit for bit, on
+    real states with binding constraints and brakes."""
+    import taichi as ti
+    from tiring.kernels.avoid import cbc
+
+    @ti.kernel
+    def alone(sw: ti.template()):
+        for s in range(sw.S):
+            for i in range(sw.N):
+                sw.u[s, i] = cbc.avoid(sw, s, i, sw.ustar[s, i])
+
+    rng = np.random.default_rng(8)
+    pos, vel, us = real_states(runs, rng)
+    for c in (1.0, 100.0):
+        p = Params(algorithm="cbc", n_agents=N_REAL, radius=0.1, sensing=1.0, cautiousness=c,
+                   a_max=A_MAX)
+        F, flag, sw = cbc_stage.kernel_solve(p, pos, vel, us)
+        alone(sw)  # on the same state and neighbour lists
+        B = pos.shape[0]
+        assert np.array_equal(sw.u.to_numpy()[:B], F)
+        assert np.array_equal(sw.cbc_flag.to_numpy()[:B], flag)
+        assert np.any(flag == 2) == (c == 100.0)  # brakes among them at c_r = 100
+        assert np.any(np.abs(F - np.clip(us, -A_MAX, A_MAX)).max(axis=-1) > 1e-9)  # lines bind
+
+
 def test_random_dense_states_large_a_max():
     """Clumps (many neighbours) with a_max so large that the clip never acts: the barrier is loose
     (h ~ sqrt(4 a_max d)), so c_r = 1e5 and large u* make constraints bind."""

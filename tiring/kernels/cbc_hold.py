@@ -35,13 +35,13 @@ def inputs(sw: ti.template(), s, force: ti.template()):
     is left to the host's OSQP (every agent with ``force``), else 0."""
     held = 0
     if ti.static(not force):
-        cbc.begin_swarm(sw, s)
+        cbc.pair_constraints(sw, s)
     for i in range(sw.N):
         if ti.static(force):
             sw.cbc_flag[s, i] = cbc.FLAG_OSQP
             held = 1
         else:
-            sw.u[s, i] = clip(cbc.avoid_in_order(sw, s, i, sw.ustar[s, i]), sw.a_max[s])
+            sw.u[s, i] = clip(cbc.avoid_paired(sw, s, i, sw.ustar[s, i]), sw.a_max[s])
             if sw.cbc_flag[s, i] == cbc.FLAG_OSQP:
                 held = 1
     return held
@@ -117,9 +117,9 @@ def make_solve_kernel(mode: str):
     def solve_only(sw: ti.template(), do_clip: ti.i32):
         for s in range(sw.S):
             build_neighbours(sw, s)
-            cbc.begin_swarm(sw, s)
+            cbc.pair_constraints(sw, s)
             for i in range(sw.N):
-                f = cbc.avoid_in_order(sw, s, i, sw.ustar[s, i])
+                f = cbc.avoid_paired(sw, s, i, sw.ustar[s, i])
                 if do_clip != 0:
                     f = clip(f, sw.a_max[s])
                 sw.u[s, i] = f

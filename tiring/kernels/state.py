@@ -112,7 +112,7 @@ class SwarmState:
         self.cbc_tol = ti.field(float, shape=S)
         self.cbc_skip_d2 = ti.field(float, shape=S)
         self.cbc_skip_q2 = ti.field(float, shape=S)
-        # each neighbour pair's constraint computed once (avoid_in_order): cbc_pair [S, N, K] vec2
+        # each neighbour pair's constraint computed once (pair_constraints, avoid_paired): cbc_pair [S, N, K] vec2
         # (bn, 1/d) left for agent i by its neighbours below i, cbc_pair_next [S, N] i32 how many
         self.cbc_pair = ti.math.vec2.field(shape=(S, N, max(self.K, 1)))
         self.cbc_pair_next = ti.field(ti.i32, shape=(S, N))

@@ -20,7 +20,7 @@ analytically (halfplane.linear_program2_box: the same result bit for bit, its do
 
 Each pair's constraint once: bn and 1/d do not change when dp, dv change sign (every operation
 on them is even in (dp, dv) or a product of two odd terms), so in the engine's step
-(avoid_in_order, agents in index order) the lower agent of each pair computes them and leaves
+(pair_constraints, then avoid_paired) the lower agent of each pair computes them and leaves
 them in a slot for the other; each agent makes its line from them with its own dp, the same
 values avoid (the agent alone) computes.
 
@@ -254,51 +254,48 @@ def avoid(sw: ti.template(), s, i, u_star):
 
 
 @ti.func
-def begin_swarm(sw: ti.template(), s):
-    """Before avoid_in_order(sw, s, i, .) for i = 0 .. N-1: no pair is computed yet, and lines
-    0-3 are the box (the same for every agent of the swarm)."""
+def pair_constraints(sw: ti.template(), s):
+    """Every neighbour pair's (bn, 1/d) of swarm s, computed once per pair, for avoid_paired: agent
+    i's k-th neighbour's in sw.cbc_pair[s, i, k]; lines 0-3 are made the box (the same for every
+    agent of the swarm).
+
+    Neighbour lists are symmetric and ascending, so agent i's neighbours below i come first in
+    its list: going through the agents in index order, each pair (i, j), i < j, is met first at
+    i, which fills its own slot k and j's next slot (cbc_pair_next[s, j], counting how many of
+    j's slots are filled). The pair's values do not depend on which agent computes them
+    (constraint's doc)."""
+    K = ti.static(sw.K)
     for i in range(sw.N):
         sw.cbc_pair_next[s, i] = 0
+    for i in range(sw.N):
+        p = sw.pos[s, i]
+        v = sw.vel[s, i]
+        for k in range(sw.cbc_pair_next[s, i], sw.nbr_count[s, i]):
+            j = sw.nbr[s, i, k]
+            assert j > i, "cbc: neighbour lists must be symmetric and ascending"
+            bn, inv_d = constraint(sw, s, p - sw.pos[s, j], v - sw.vel[s, j])
+            e = ti.math.vec2(bn, inv_d)
+            sw.cbc_pair[s, i, k] = e
+            slot = sw.cbc_pair_next[s, j]
+            if slot < K:  # (an overflowed list: the engine redoes the chunk with a larger K)
+                sw.cbc_pair[s, j, slot] = e
+                sw.cbc_pair_next[s, j] = slot + 1
     box_lines(sw.lines, s, 0, sw.a_max[s])
 
 
 @ti.func
-def avoid_in_order(sw: ti.template(), s, i, u_star):
-    """F of agent i, the same as avoid's, when agents 0 .. N-1 of swarm s are asked in this order
-    after begin_swarm(sw, s): each pair's constraint is computed once, by its lower agent.
-
-    Neighbour lists are symmetric and ascending, so agent i's neighbours below i come first in
-    its list and have all been visited: each left (bn, 1/d) for i in its slot
-    sw.cbc_pair[s, i, k], k = 0 .. cbc_pair_next[s, i]-1, in ascending order of the neighbour.
-    Agent i computes the rest and leaves each in the neighbour's next slot. Agent i's own lines
-    are then made from (bn, 1/d) and its own dp exactly as avoid makes them (module doc of
-    constraint: the pair's values do not depend on which agent computes them)."""
-    K = ti.static(sw.K)
-    check_capacity(sw.lines, K + 4)
+def avoid_paired(sw: ti.template(), s, i, u_star):
+    """F of agent i, the same as avoid's, after pair_constraints(sw, s): its lines are made from
+    the pairs' (bn, 1/d) and its own dp exactly as avoid makes them."""
+    check_capacity(sw.lines, ti.static(sw.K) + 4)
     a = sw.a_max[s]
     p = sw.pos[s, i]
-    v = sw.vel[s, i]
-    n_lines = 4  # the box, from begin_swarm
+    n_lines = 4  # the box, from pair_constraints
     brake = False
-    given = sw.cbc_pair_next[s, i]
     for k in range(sw.nbr_count[s, i]):
-        j = sw.nbr[s, i, k]
-        dp = p - sw.pos[s, j]
-        bn = 0.0
-        inv_d = 0.0
-        if k < given:
-            e = sw.cbc_pair[s, i, k]
-            bn = e[0]
-            inv_d = e[1]
-        else:
-            assert j > i, "cbc: neighbour lists must be symmetric and ascending"
-            bn, inv_d = constraint(sw, s, dp, v - sw.vel[s, j])
-            slot = sw.cbc_pair_next[s, j]
-            if slot < K:  # (an overflowed list: the engine redoes the chunk with a larger K)
-                sw.cbc_pair[s, j, slot] = ti.math.vec2(bn, inv_d)
-                sw.cbc_pair_next[s, j] = slot + 1
-        if bn < -2.0 * a:
+        e = sw.cbc_pair[s, i, k]
+        if e[0] < -2.0 * a:
             brake = True  # no point of the box satisfies this constraint (or d <= D_s)
-        elif not brake:
-            n_lines = add_line(sw, s, n_lines, dp, bn, inv_d)
+            break
+        n_lines = add_line(sw, s, n_lines, p - sw.pos[s, sw.nbr[s, i, k]], e[0], e[1])
     return solve(sw, s, i, n_lines, brake, u_star)
