@@ -25,10 +25,12 @@ One round, for every cell still open (``round_requests``):
    every other cell (a checkerboard over the grid) the lowest value and the midpoints between
    those, so that neighbouring cells screen different values and the surrogate sees twice as many. A cell whose screened
    values all give the same lambda is flat (c_r has no effect there, e.g. l_r = 0) and closes.
-2. later rounds, *top two*: the leader is the value with the best estimate; the challenger the
-   value not yet run on every seed with the best upper bound (estimate + ``kappa`` standard
-   deviations), a value never run included (its estimate is the surrogate's). The one of the two
-   with the larger variance runs its next seed. A cell closes when no value beats its leader with
+2. later rounds, *leader, then challenger*: the leader is the value with the best estimate; it
+   runs its next seed until it has every seed (its mean over the tuning seeds, the quantity the
+   exhaustive sweep picks by, is then known exactly). After that the challenger does: the value
+   not yet run on every seed with the best upper bound (estimate + ``kappa`` standard
+   deviations), a value never run included (its estimate is the surrogate's); a challenger whose
+   estimate overtakes becomes the leader. A cell closes when no value beats its leader with
    probability ``stop`` or more (normal approximation), or when nothing is left to run.
 
 Each round's requests are ordered by that probability (the most doubtful cell first), so when the
@@ -51,7 +53,7 @@ from scipy.special import ndtr
 
 @dataclass(frozen=True)
 class Setting:
-    version: int = 2  # of the method's rules: a store tuned by other rules is not resumed
+    version: int = 3  # of the method's rules: a store tuned by other rules is not resumed
     screen: int = 6  # values spread over the index range, on seed 0
     stagger: bool = True  # every other cell screens the midpoints (see screen_values)
     weight: float = 1.5  # pseudo-seeds of the surrogate in a value's estimate of its true mean
@@ -68,7 +70,7 @@ class Setting:
 
 def setting_for(C: int, Z: int, budget: float) -> Setting:
     """The default setting for C values and Z seeds, its screen cut to at most half of a cell's
-    share of the budget (``budget * C * Z``) so that the top-two rounds keep the other half."""
+    share of the budget (``budget * C * Z``) so that the later rounds keep the other half."""
     return Setting(screen=int(min(Setting.screen, C, max(2, budget * C * Z // 2))))
 
 
@@ -160,7 +162,7 @@ def round_requests(ev: np.ndarray, coords: np.ndarray, s: Setting, rnd: int, ope
         if beats.max() < s.stop or not todo.any():
             open_[k] = False
             continue
-        c = lead if todo[lead] and (var[k, lead] >= var[k, ch] or not np.isfinite(bound[ch])) else ch
+        c = lead if todo[lead] else ch
         doubt.append((-float(beats.max()), int(k), c, int(n[k, c])))
     doubt.sort()
     return [(k, c, z) for _, k, c, z in doubt]
