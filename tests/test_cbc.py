@@ -344,6 +344,20 @@ def test_real_states_agree_with_osqp(runs):
     assert stats["active"] >= 100 and stats["brake"] >= 1
 
 
+def dense_states(rng):
+    """B_REAL clumps of N_REAL agents in [-0.9, 0.9]^2, at least 0.12 apart (most of them within
+    sensing 1 of each other), velocities N(0, 0.3): positions and velocities [B_REAL, N_REAL, 2]."""
+    pos = np.empty((B_REAL, N_REAL, 2))
+    for s in range(B_REAL):
+        k = 0
+        while k < N_REAL:
+            x = rng.uniform(-0.9, 0.9, 2)
+            if k == 0 or np.min(np.linalg.norm(pos[s, :k] - x, axis=1)) > 0.12:
+                pos[s, k] = x
+                k += 1
+    return pos, rng.normal(0, 0.3, (B_REAL, N_REAL, 2))
+
+
 def test_pair_constraints_give_the_agent_alone_answer(runs):
     """The step's solver (each pair's constraint computed once, avoid_paired) and the method's
     avoid for one agent alone (its own constraints) give the same F and flag, bit for bit, on
@@ -371,21 +385,67 @@ def test_pair_constraints_give_the_agent_alone_answer(runs):
         assert np.any(np.abs(F - np.clip(us, -A_MAX, A_MAX)).max(axis=-1) > 1e-9)  # lines bind
 
 
+def test_check_shortcut_only_where_the_check_passes(runs, monkeypatch):
+    """surely_checked (the solver skips check_solution when linear program 2 never moved from the
+    clamp of u* and few lines are near) is True only where check_solution passes; with a loose
+    tolerance (many lines within tol) it declines and the check does fail there (too many active
+    lines), so the flags stay those of the full check."""
+    import taichi as ti
+    from tiring.kernels.avoid import cbc
+
+    @ti.kernel
+    def both(sw: ti.template(), out: ti.types.ndarray()):
+        for s in range(sw.S):
+            for i in range(sw.N):
+                # avoid's steps, then both decisions on its lines
+                a = sw.a_max[s]
+                n_lines = cbc.box_lines(sw.lines, s, 0, a)
+                u, fail, near, moved = cbc.start_program(sw, s, sw.ustar[s, i])
+                brake = False
+                for k in range(sw.nbr_count[s, i]):
+                    j = sw.nbr[s, i, k]
+                    dp = sw.pos[s, i] - sw.pos[s, j]
+                    bn, inv_d = cbc.constraint(sw, s, dp, sw.vel[s, i] - sw.vel[s, j])
+                    if bn < -2.0 * a:
+                        brake = True
+                    elif not brake:
+                        n_lines, u, fail, near, moved = cbc.add_line(
+                            sw, s, n_lines, dp, bn, inv_d, sw.ustar[s, i], u, fail, near, moved)
+                out[s, i, 0] = -1
+                if not brake and fail < 0 and n_lines > 4:
+                    out[s, i, 0] = 1 if cbc.surely_checked(sw, s, u, near, moved) else 0
+                    tol = sw.cbc_tol[s] * a
+                    out[s, i, 1] = 1 if cbc.check_solution(sw, s, n_lines, u, sw.ustar[s, i], tol) else 0
+
+    rng = np.random.default_rng(9)
+    pos, vel, us = real_states(runs, rng)
+    dense_pos, dense_vel = dense_states(rng)
+    # (u*, c_r, tolerance): mostly inside the box and feasible / many lines, all of them "near"
+    cases = {"real": (pos, vel, us / 10.0, 1.0, 1e-9),
+             "dense, loose tolerance": (dense_pos, dense_vel, np.zeros_like(dense_pos), 1e5, 10.0)}
+    counts = {}
+    for name, (P, V, U, c, tol) in cases.items():
+        p = Params(algorithm="cbc", n_agents=N_REAL, radius=0.05, sensing=1.0, cautiousness=c,
+                   a_max=A_MAX)
+        monkeypatch.setattr(cbc_stage, "check_tolerance", tol)
+        _, _, sw = cbc_stage.kernel_solve(p, P, V, U)
+        out = np.zeros(sw.cbc_flag.shape + (2,), dtype=np.int32)
+        both(sw, out)
+        out = out[: P.shape[0]].reshape(-1, 2)
+        sure, full = out[out[:, 0] >= 0, 0], out[out[:, 0] >= 0, 1]
+        assert np.all(full[sure == 1] == 1), name
+        counts[name] = (int(np.sum(sure == 1)), int(np.sum((sure == 0) & (full == 0))))
+    assert counts["real"][0] >= 100, counts  # the shortcut is taken
+    assert counts["dense, loose tolerance"][1] >= 10, counts  # declined where the check fails
+
+
 def test_random_dense_states_large_a_max():
     """Clumps (many neighbours) with a_max so large that the clip never acts: the barrier is loose
     (h ~ sqrt(4 a_max d)), so c_r = 1e5 and large u* make constraints bind."""
     rng = np.random.default_rng(11)
     p = Params(algorithm="cbc", n_agents=N_REAL, radius=0.05, sensing=1.0, cautiousness=1e5,
                a_max=1e3)
-    pos = np.empty((B_REAL, N_REAL, 2))
-    for s in range(B_REAL):
-        k = 0
-        while k < N_REAL:
-            x = rng.uniform(-0.9, 0.9, 2)
-            if k == 0 or np.min(np.linalg.norm(pos[s, :k] - x, axis=1)) > 0.12:
-                pos[s, k] = x
-                k += 1
-    vel = rng.normal(0, 0.3, (B_REAL, N_REAL, 2))
+    pos, vel = dense_states(rng)
     us = rng.normal(0, 30.0, (B_REAL, N_REAL, 2))
     stats = check_batch(p, pos, vel, us)
     assert stats["active"] >= 100

@@ -40,11 +40,6 @@ API (all `@ti.func`, inlined; `lines` and `proj_lines` are `ti.template()` field
       the convex polygon (half-planes and disc): for CBC, add `box_lines` and pass a radius
       larger than the box's half-diagonal (e.g. 2 * half_width), so that the disc never binds.
 
-  linear_program2_box(lines, s, n_lines, half_width, opt_velocity) -> (result, line_fail)
-      linear_program2 (closest point, radius 2 * half_width) when lines 0-3 are `box_lines(lines,
-      s, 0, half_width)` and the other lines' points are their feet from the origin: the same
-      (result, line_fail) bit for bit, the box handled analytically (CBC's program).
-
   linear_program3(lines, proj_lines, s, n_lines, begin_line, radius, result) -> result
       When linear_program2 fails at `begin_line`: the velocity that minimises the largest
       violation of half-planes begin_line .. n_lines-1 (RVO2's linear program 3, no obstacle
@@ -270,31 +265,6 @@ def linear_program2(lines: ti.template(), s, n_lines, radius, opt_velocity,
             # the result violates line i: the new optimum lies on line i
             ok, new_result = linear_program1(lines, s, i, radius, opt_velocity, direction_opt,
                                              result)
-            if ok == 0:
-                line_fail = i
-                break
-            result = new_result
-    return result, line_fail
-
-
-@ti.func
-def linear_program2_box(lines: ti.template(), s, n_lines, half_width, opt_velocity):
-    """linear_program2(lines, s, n_lines, 2 half_width, opt_velocity, False) when lines 0-3 are
-    box_lines(lines, s, 0, half_width) and every other line's point is its foot from the origin.
-    -> (result, line_fail), the same bit for bit.
-
-    After the box lines linear_program2's result is the clamp of opt_velocity to the box, bit for
-    bit (up to the sign of a zero): on those lines every product is by 0 or +-1 and every sum
-    with 0 or +-w, so its arithmetic is exact and gives the exact projection. The later lines go
-    through linear_program1_box."""
-    w = half_width
-    result = ti.min(ti.max(opt_velocity, -w), w)
-    line_fail = n_lines
-    for i in range(4, n_lines):
-        line = lines[s, i]
-        if det(line.zw, line.xy - result) > 0.0:
-            # the result violates line i: the new optimum lies on line i
-            ok, new_result = linear_program1_box(lines, s, i, line, w, opt_velocity, result)
             if ok == 0:
                 line_fail = i
                 break

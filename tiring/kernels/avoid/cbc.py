@@ -15,8 +15,10 @@ polygon, which RVO2's incremental linear program 2 (tiring.kernels.halfplane, di
 False) computes exactly: the box is 4 half-planes (lines 0-3), each neighbour's constraint one
 more, and the disc |u| <= 2 a_max never binds (the box lies inside it). Two exact shortcuts:
 a constraint with bn >= sqrt(2) a_max holds on the whole box and is left out; one with
-bn < -2 a_max excludes the whole box, so the QP is infeasible. The box lines are handled
-analytically (halfplane.linear_program2_box: the same result bit for bit, its doc proves it).
+bn < -2 a_max excludes the whole box, so the QP is infeasible. Linear program 2 runs along as
+the lines are made (add_line), with the box handled analytically: after the box lines its
+optimum is the clamp of u*, and halfplane.linear_program1_box gives linear program 1's answer
+on the later lines; both bit for bit (their docs prove it).
 
 Each pair's constraint once: bn and 1/d do not change when dp, dv change sign (every operation
 on them is even in (dp, dv) or a product of two odd terms), so in the engine's step
@@ -47,6 +49,8 @@ tolerance tol = sw.cbc_tol[s] * a_max (tiring.cbc_stage sets 1e-9 in f64, 1e-4 i
     feasibility boundary (QPs feasible or infeasible by less than about 1e-10 a_max, which CBC
     deadlocks at large c_r produce all the time: agents ride hdot = -h^3/c_r) OSQP decides within
     its own tolerance and may brake where the kernel does not, or the reverse.
+The check of a solution is left out where it provably passes (surely_checked: linear program 2
+never left the clamp of u*, which satisfied every line, and at most ACTIVE_MAX lines are near).
 An answer that fails its check sets `sw.cbc_flag[s, i] = 1`: tiring.cbc_stage then holds the swarm
 before it moves and finishes that agent with OSQP (counted in `sw.fallbacks[s]`). The flag is 0
 for a checked solution and 2 for a brake. With `sw.cbc_tol[s] < 0` every QP is left to OSQP.
@@ -54,7 +58,7 @@ for a checked solution and 2 for a brake. With `sw.cbc_tol[s] < 0` every QP is l
 import taichi as ti
 
 from ..common import vec2, cross, safety_distance
-from ..halfplane import box_lines, check_capacity, linear_program2_box as project
+from ..halfplane import box_lines, check_capacity, det, linear_program1_box
 
 NEEDS_NEIGHBOURS = True
 
@@ -191,41 +195,99 @@ def constraint(sw: ti.template(), s, dp, dv):
 
 
 @ti.func
-def add_line(sw: ti.template(), s, n_lines, dp, bn, inv_d):
-    """Store neighbour's line n.u <= bn, n = -dp/d, as line n_lines when it can bind (bn below
-    sqrt(2) a_max); -> the new line count."""
+def add_line(sw: ti.template(), s, n_lines, dp, bn, inv_d, u_star, u_in, fail_in, near_in,
+             moved_in):
+    """The agent's next neighbour (dp = p_i - p_j, its (bn, 1/d)): its line n.u <= bn,
+    n = -dp/d, stored as line n_lines when it can bind (bn < sqrt(2) a_max), and linear program
+    2's step on it taken at once. The program's state (u, fail, near, moved): linear program 2's
+    optimum of the lines so far, the first line it could not satisfy (-1: none), how many lines
+    lie within 2 tol of the optimum on the feasible side (near; counted while it has not moved
+    from the clamp of u*), and whether it has (moved). -> (n_lines, u, fail, near, moved).
+
+    This is linear_program2(lines, s, n_lines, 2 a_max, u_star, False) step by step, bit for
+    bit: after the box lines its optimum is the clamp of u* to the box (on them every product
+    is by 0 or +-1 and every sum with 0 or +-a_max, so its arithmetic is exact and yields the
+    exact projection, up to the sign of a zero), then each later line that the optimum violates
+    gets linear program 1, here halfplane.linear_program1_box (the same answer, its doc)."""
+    a = sw.a_max[s]
+    tol = sw.cbc_tol[s] * a
     count = n_lines
-    if bn < 1.4142135623730951 * sw.a_max[s]:
+    u = u_in
+    fail = fail_in
+    near = near_in
+    moved = moved_in
+    if bn < 1.4142135623730951 * a:
         n = -dp * inv_d
-        sw.lines[s, count] = ti.math.vec4(bn * n[0], bn * n[1], -n[1], n[0])
+        line = ti.math.vec4(bn * n[0], bn * n[1], -n[1], n[0])
+        sw.lines[s, count] = line
+        if fail < 0:
+            violation = det(line.zw, line.xy - u)
+            if violation > 0.0:
+                # the optimum violates the new line: the new optimum lies on it
+                moved = True
+                ok, u_new = linear_program1_box(sw.lines, s, count, line, a, u_star, u)
+                if ok == 0:
+                    fail = count
+                else:
+                    u = u_new
+            elif violation >= -2.0 * tol:
+                near += 1
         count += 1
-    return count
+    return count, u, fail, near, moved
 
 
 @ti.func
-def solve(sw: ti.template(), s, i, n_lines, brake, u_star):
-    """F of agent i from its lines 0 .. n_lines-1 (the box first) or its brake; sets
-    sw.cbc_flag[s, i] and counts the brake."""
+def start_program(sw: ti.template(), s, u_star):
+    """add_line's program state on the box alone: (the clamp of u*, -1, 0, False)."""
+    a = sw.a_max[s]
+    return ti.min(ti.max(u_star, -a), a), -1, 0, False
+
+
+@ti.func
+def surely_checked(sw: ti.template(), s, u, near, moved):
+    """True when check_solution(u) would surely pass for linear program 2's optimum u that never
+    moved from the clamp of u* (feasible: no line violated).
+
+    Each neighbour line's violation as add_line computes it, det(direction, point - u), and
+    check_solution's n.u - bn are the same quantity, n.u - n.(bn n) (the line's point is bn n,
+    its direction (-n_y, n_x)), in other rounding: they differ by a few ulps of 2 a_max, far
+    below tol. So every line is feasible within tol, the lines check_solution finds active
+    are among the `near` ones or the box sides within 2 tol, and when those are at most
+    ACTIVE_MAX, KKT holds: u* - u is 0 (u* in the box: stationary) or lies along the clamped
+    box sides, active with exactly zero residual, tried alone or as a pair."""
     a = sw.a_max[s]
     tol = sw.cbc_tol[s] * a
-    out = u_star
+    sides = 0
+    for c in ti.static(range(2)):
+        if u[c] - a >= -2.0 * tol:
+            sides += 1
+        if -u[c] - a >= -2.0 * tol:
+            sides += 1
+    return not moved and near + sides <= ACTIVE_MAX
+
+
+@ti.func
+def finish(sw: ti.template(), s, i, n_lines, brake, u_star, u, fail, near, moved):
+    """F of agent i from add_line's program state on its lines 0 .. n_lines-1 (the box first) or its
+    brake, with the self-check; sets sw.cbc_flag[s, i] and counts the brake."""
+    a = sw.a_max[s]
+    tol = sw.cbc_tol[s] * a
+    out = u
     flag = FLAG_SOLVED
     if brake:
         flag = FLAG_BRAKE
     elif tol < 0.0:
         flag = FLAG_OSQP
-    else:
-        u, fail = project(sw.lines, s, n_lines, a, u_star)
-        out = u
-        if n_lines == 4:
-            pass  # only the box: the projection is the componentwise clamp (exact, nothing to check)
-        elif fail >= n_lines:
+    elif n_lines == 4:
+        pass  # only the box: the projection is the componentwise clamp (exact, nothing to check)
+    elif fail < 0:
+        if not surely_checked(sw, s, u, near, moved):
             if not check_solution(sw, s, n_lines, u, u_star, tol):
                 flag = FLAG_OSQP
-        elif certify_infeasible(sw, s, fail, u, tol):
-            flag = FLAG_BRAKE
-        else:
-            flag = FLAG_OSQP
+    elif certify_infeasible(sw, s, fail, u, tol):
+        flag = FLAG_BRAKE
+    else:
+        flag = FLAG_OSQP
     if flag == FLAG_BRAKE:
         out = -sw.vel[s, i]
         sw.brakes[s] += 1
@@ -241,6 +303,7 @@ def avoid(sw: ti.template(), s, i, u_star):
     p = sw.pos[s, i]
     v = sw.vel[s, i]
     n_lines = box_lines(sw.lines, s, 0, a)
+    u, fail, near, moved = start_program(sw, s, u_star)
     brake = False
     for k in range(sw.nbr_count[s, i]):
         j = sw.nbr[s, i, k]
@@ -249,8 +312,9 @@ def avoid(sw: ti.template(), s, i, u_star):
         if bn < -2.0 * a:
             brake = True  # no point of the box satisfies this constraint (or d <= D_s)
             break
-        n_lines = add_line(sw, s, n_lines, dp, bn, inv_d)
-    return solve(sw, s, i, n_lines, brake, u_star)
+        n_lines, u, fail, near, moved = add_line(sw, s, n_lines, dp, bn, inv_d, u_star, u, fail,
+                                                 near, moved)
+    return finish(sw, s, i, n_lines, brake, u_star, u, fail, near, moved)
 
 
 @ti.func
@@ -291,11 +355,13 @@ def avoid_paired(sw: ti.template(), s, i, u_star):
     a = sw.a_max[s]
     p = sw.pos[s, i]
     n_lines = 4  # the box, from pair_constraints
+    u, fail, near, moved = start_program(sw, s, u_star)
     brake = False
     for k in range(sw.nbr_count[s, i]):
         e = sw.cbc_pair[s, i, k]
         if e[0] < -2.0 * a:
             brake = True  # no point of the box satisfies this constraint (or d <= D_s)
             break
-        n_lines = add_line(sw, s, n_lines, p - sw.pos[s, sw.nbr[s, i, k]], e[0], e[1])
-    return solve(sw, s, i, n_lines, brake, u_star)
+        n_lines, u, fail, near, moved = add_line(sw, s, n_lines, p - sw.pos[s, sw.nbr[s, i, k]],
+                                                 e[0], e[1], u_star, u, fail, near, moved)
+    return finish(sw, s, i, n_lines, brake, u_star, u, fail, near, moved)
