@@ -21,7 +21,8 @@ machine, whatever the load).
 ``--workload large`` (``run_large``): one swarm of N = 10 000 from the SPEC start, potential, gyro
 and orca at the paper's c_r, r = 0.15, l_r = 1, the spatial hash, 300 steps, on the default path
 (one thread per swarm) and on the wide path (``tiring.kernels.wide``: the agents in parallel),
-with every thread and with one, each in a fresh process (the same worker).
+with every thread and with one; per thread count one fresh process (the same worker) alternates
+between the paths, and each path's fastest of LARGE_REPEATS runs is reported.
 """
 from __future__ import annotations
 
@@ -250,20 +251,65 @@ def _thread_cpu() -> dict:
 
 def measure(spec: dict) -> dict:
     """Run one workload in this process with whichever ``tiring`` is importable; compile and
-    allocation are done by a 2-step warm-up of the same batch shape and excluded."""
-    import resource
-
+    allocation are done by a 2-step warm-up of the same batch shape and excluded. With
+    ``spec["repeats"]`` (default 1) the workload runs that many times and the fastest run is
+    reported (``wall_s_all``: every run's wall time). With ``spec["paths"]`` (engine paths,
+    'default' / 'wide': TIRING_WIDE off / on) the runs alternate between the paths and the result
+    holds one such report per path (``measure_paths``)."""
     import tiring
 
+    if "paths" in spec:
+        return measure_paths(spec)
     p = tiring.Params(**spec["params"])
-    S, N = spec["swarms"], p.n_agents
+    S = spec["swarms"]
     init = {}
     if spec["start"] == "ring":
-        init["initial_positions"], init["initial_velocities"] = ring_start(S, N)
+        init["initial_positions"], init["initial_velocities"] = ring_start(S, p.n_agents)
     dt = p.time_step
     t0 = time.perf_counter()
     tiring.simulate(p.replace(t_end=2 * dt, window=dt), range(S), precision="f64", **init)
     warm = time.perf_counter() - t0
+    runs = [_timed_run(p, S, init) for _ in range(int(spec.get("repeats", 1)))]
+    out = min(runs, key=lambda r: r["wall_s"])
+    out.update(method=spec["method"], start=spec["start"], warmup_s=warm,
+               wall_s_all=[r["wall_s"] for r in runs])
+    return out
+
+
+def measure_paths(spec: dict) -> dict:
+    """``measure`` for each path of ``spec["paths"]``, the timed runs interleaved (path a, path b,
+    a, b, ...) so that both see the same load; per path the fastest of ``repeats`` runs."""
+    import tiring
+
+    p = tiring.Params(**spec["params"])
+    S = spec["swarms"]
+    flag = {"default": "off", "wide": "on"}
+    runs = {path: [] for path in spec["paths"]}
+    for path in runs:  # warm-up: compile both paths' kernels
+        os.environ["TIRING_WIDE"] = flag[path]
+        tiring.simulate(p.replace(t_end=2 * p.time_step, window=p.time_step), range(S),
+                        precision="f64")
+    for _ in range(int(spec.get("repeats", 1))):
+        for path in runs:
+            os.environ["TIRING_WIDE"] = flag[path]
+            runs[path].append(_timed_run(p, S, {}))
+    out = {}
+    for path, rs in runs.items():
+        best = min(rs, key=lambda r: r["wall_s"])
+        best.update(method=spec["method"], start=spec["start"], path=path,
+                    wall_s_all=[r["wall_s"] for r in rs],
+                    cpu_s_all=[r["cpu_s"] for r in rs])
+        out[path] = best
+    return {"paths": out}
+
+
+def _timed_run(p, S: int, init: dict) -> dict:
+    """One timed ``simulate`` of S swarms: rates, CPU seconds, thread balance."""
+    import resource
+
+    import tiring
+
+    N = p.n_agents
     linux = os.path.isdir("/proc/self/task")
     th0 = _thread_cpu() if linux else {}
     r0 = resource.getrusage(resource.RUSAGE_SELF)
@@ -272,9 +318,8 @@ def measure(spec: dict) -> dict:
     wall = time.perf_counter() - t0
     r1 = resource.getrusage(resource.RUSAGE_SELF)
     cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
-    out = {"method": spec["method"], "start": spec["start"], "swarms": S,
-           "threads": os.environ.get("TIRING_CPU_THREADS") or str(os.cpu_count()),
-           "agent_steps": S * N * p.n_steps, "wall_s": wall, "cpu_s": cpu, "warmup_s": warm,
+    out = {"swarms": S, "threads": os.environ.get("TIRING_CPU_THREADS") or str(os.cpu_count()),
+           "agent_steps": S * N * p.n_steps, "wall_s": wall, "cpu_s": cpu,
            "agent_steps_per_s": S * N * p.n_steps / wall,
            "agent_steps_per_cpu_s": S * N * p.n_steps / max(cpu, 1e-9),
            "cpu_per_wall": cpu / wall,
@@ -285,6 +330,7 @@ def measure(spec: dict) -> dict:
         used = sorted((th1[t] - th0.get(t, 0.0) for t in th1 if t != main), reverse=True)
         out["main_thread_cpu_s"] = th1.get(main, 0.0) - th0.get(main, 0.0)
         out["thread_balance"] = sum(used) / used[0] if used and used[0] > 0 else None
+        out["busiest_thread_cpu_s"] = used[0] if used else None
     return out
 
 
@@ -364,31 +410,27 @@ def format_paper(rep: dict) -> str:
 LARGE_METHODS = ("potential", "gyro", "orca")
 LARGE_BASE = dict(n_agents=10000, radius=0.15, sensing=1.0, neighbours="hash")
 LARGE_STEPS = 300
+LARGE_REPEATS = 5  # runs per measurement, the fastest reported (a shared machine is noisy)
 PATHS = ("default", "wide")
 
 
 def large_spec(method: str, steps: int = LARGE_STEPS, n_agents: int = LARGE_BASE["n_agents"],
-               swarms: int = 1) -> dict:
+               swarms: int = 1, repeats: int = LARGE_REPEATS) -> dict:
     """One swarm (or ``swarms``) of ``n_agents`` from the SPEC start for ``steps`` steps, the
-    paper's c_r, r = 0.15, l_r = 1, the spatial hash (what the worker reads)."""
+    paper's c_r, r = 0.15, l_r = 1, the spatial hash, the fastest of ``repeats`` runs (what the
+    worker reads)."""
     params = dict(LARGE_BASE, n_agents=n_agents, algorithm=method,
                   cautiousness=PAPER_C_R[method])
     dt = Params(**params).time_step
     params.update(t_end=steps * dt, window=steps * dt / 4)
-    return {"method": method, "start": "spec", "swarms": swarms, "params": params}
-
-
-def run_path(spec: dict, path: str, threads: int | None = None) -> dict:
-    """``run_worker`` on the default path or the wide path (TIRING_WIDE off / on)."""
-    row = run_worker(spec, env={"TIRING_WIDE": "on" if path == "wide" else "off"},
-                     threads=threads)
-    row["path"] = path
-    return row
+    return {"method": method, "start": "spec", "swarms": swarms, "params": params,
+            "repeats": repeats}
 
 
 def run_large(quick: bool = False, algorithm: str | None = None) -> dict:
-    """Per method, one N = 10 000 swarm on the default and the wide path, with every thread and
-    with one (the wide path's overhead). ``quick``: 60 steps instead of 300."""
+    """Per method, one N = 10 000 swarm on the default and the wide path (runs interleaved in one
+    process), with every thread and with one (the wide path's overhead). ``quick``: 60 steps
+    instead of 300."""
     methods = list(LARGE_METHODS)
     if algorithm is not None:
         registry.get(algorithm)
@@ -396,11 +438,11 @@ def run_large(quick: bool = False, algorithm: str | None = None) -> dict:
     steps = LARGE_STEPS // 5 if quick else LARGE_STEPS
     rows = []
     for method in methods:
-        spec = large_spec(method, steps)
+        spec = dict(large_spec(method, steps), paths=list(PATHS))
         row = {"method": method}
-        for path in PATHS:
-            row[path] = run_path(spec, path)
-            row[path + "_one"] = run_path(spec, path, threads=1)
+        for suffix, threads in (("", None), ("_one", 1)):
+            for path, x in run_worker(spec, threads=threads)["paths"].items():
+                row[path + suffix] = x
         row["speedup"] = row["wide"]["agent_steps_per_s"] / row["default"]["agent_steps_per_s"]
         row["one_thread"] = (row["wide_one"]["agent_steps_per_s"]
                              / row["default_one"]["agent_steps_per_s"])
@@ -410,14 +452,15 @@ def run_large(quick: bool = False, algorithm: str | None = None) -> dict:
     return {"date": time.strftime("%Y-%m-%d %H:%M"), "commit": _commit(),
             "machine": f"{platform.machine()} cpus={os.cpu_count()}",
             "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None,
-            "agents": LARGE_BASE["n_agents"], "steps": steps, "rows": rows}
+            "agents": LARGE_BASE["n_agents"], "steps": steps, "repeats": LARGE_REPEATS,
+            "rows": rows}
 
 
 def format_large(rep: dict) -> str:
     la = rep.get("load_average")
     lines = [f"tiring bench --workload large  {rep['date']}  commit {rep['commit']}  "
-             f"{rep['machine']}  f64  1 swarm x {rep['agents']} agents, {rep['steps']} steps"
-             + (f"  load {la[0]:.1f}" if la else ""),
+             f"{rep['machine']}  f64  1 swarm x {rep['agents']} agents, {rep['steps']} steps, "
+             f"fastest of {rep['repeats']}" + (f"  load {la[0]:.1f}" if la else ""),
              f"{'method':<10}{'path':<8}{'threads':>8}{'agent-steps/s':>15}{'per CPU-s':>11}"
              f"{'CPU-s/s':>8}{'balance':>8}"]
     for r in rep["rows"]:
