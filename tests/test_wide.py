@@ -91,6 +91,9 @@ def test_engine_picks_the_wide_path(monkeypatch):
     assert stage.stage_for(small, 1)[0] is stage.KernelStage
     cbc = big.replace(algorithm="cbc")
     assert stage.stage_for(cbc, 1)[0] is not stage.WideStage  # CBC keeps its own stage
+    monkeypatch.setattr(runtime, "cpu_thread_count", lambda: stage.WIDE_MIN_THREADS - 1)
+    assert stage.stage_for(big, 1)[0] is stage.KernelStage  # too few threads for it to pay
+    monkeypatch.setattr(runtime, "cpu_thread_count", lambda: 16)
     monkeypatch.setenv("TIRING_WIDE", "on")
     cls, blocks = stage.stage_for(small, 64)
     assert cls is stage.WideStage and blocks == -(-small.n_agents // 64)

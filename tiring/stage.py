@@ -15,7 +15,7 @@ state and has:
 per launch, nothing on the host in between. CBC's stage is ``tiring.cbc_stage.CBCStage``.
 ``WideStage`` (the wide path, ``tiring.kernels.wide``) runs the same methods with the agents of a
 swarm in parallel, one launch per step; ``stage_for`` picks it for a batch with fewer swarms than
-CPU threads and N >= WIDE_MIN_N (TIRING_WIDE = on / off / auto forces the choice).
+CPU threads (at least WIDE_MIN_THREADS) and N >= WIDE_MIN_N (TIRING_WIDE = on / off / auto).
 """
 from __future__ import annotations
 
@@ -64,7 +64,11 @@ class WideStage(KernelStage):
             step(self.sw, record_every, record_base)
 
 
-WIDE_MIN_N = 500  # "auto" takes the wide path from this N on (measured: benchmarks/README.md)
+# "auto" takes the wide path from this N and this many CPU threads on (benchmarks/README.md, "One
+# large swarm": each step costs the wide path about 50 us of launches and its serial grid build,
+# and a loaded 2-core machine makes every phase wait for a core)
+WIDE_MIN_N = 2000
+WIDE_MIN_THREADS = 4
 WIDE_CHOICES = ("auto", "on", "off")
 
 
@@ -83,8 +87,9 @@ def wide_setting() -> str:
 def stage_for(params, n_swarms: int):
     """(stage class, scratch blocks per swarm) for a batch of ``n_swarms`` swarms of ``params``
     (after ``runtime.ensure``): ``WideStage`` with ``kernels.wide.blocks_for(N)`` blocks when the
-    method runs on the default stage, the backend is the CPU and the batch has fewer swarms than
-    threads and N >= WIDE_MIN_N (or TIRING_WIDE = on); else the method's stage and 1."""
+    method runs on the default stage, the backend is the CPU with at least WIDE_MIN_THREADS
+    threads, the batch has fewer swarms than threads and N >= WIDE_MIN_N (or TIRING_WIDE = on);
+    else the method's stage and 1."""
     from . import registry, runtime
     from .kernels import wide
 
@@ -93,7 +98,8 @@ def stage_for(params, n_swarms: int):
     if cls is not KernelStage or setting == "off":
         return cls, 1
     threads = runtime.cpu_thread_count()
-    auto = threads is not None and n_swarms < threads and params.n_agents >= WIDE_MIN_N
+    auto = (threads is not None and threads >= WIDE_MIN_THREADS and n_swarms < threads
+            and params.n_agents >= WIDE_MIN_N)
     if setting == "on" or auto:
         return WideStage, wide.blocks_for(params.n_agents)
     return cls, 1

@@ -8,21 +8,21 @@ Taichi runs as its own parallel task, the phases in order, so each sees what the
   1. per swarm: whether it takes the step (``wide_active``), whether its agents query their
      neighbour lists (not when the last collision scan built them) and the grid they query (hash
      mode; the pair-list lists in the all-pairs mode with pair lists), the delayed sum of positions;
-  2. per block of agents: each agent's neighbour list (its own query through the grid, or over all
-     agents), where due;
-  3. per block: each agent's desired input, the method's avoid and the clip;
-  4. per block: the move; the largest speed (a max, exact in any order);
-  5. per swarm: whether the collision scan is due (and, for the hash, its grid);
-  6. per block: the scan from each agent (closest pair: a min; colliding pairs: a shared count;
+  2. per block of agents: each agent's neighbour list where due (its own query through the grid,
+     or over all agents), then its desired input, the method's avoid and the clip (an agent's
+     input needs only its own list: no phase in between);
+  3. per block: the move; the largest speed (a max, exact in any order);
+  4. per swarm: whether the collision scan is due (and, for the hash, its grid);
+  5. per block: the scan from each agent (closest pair: a min; colliding pairs: a shared count;
      in hash mode also the next step's neighbour lists, as the default path's scan builds them);
-  7. per swarm: the respawn rule in (i, j) order, delay buffer, metrics, records, step counter.
+  6. per swarm: the respawn rule in (i, j) order, delay buffer, metrics, records, step counter.
 
-A block is a run of consecutive agents (bucket-ordered grid entries in the grid's phases), ``blocks``
-(``sw.blocks``) per swarm; a method whose ``avoid`` needs scratch rows (ORCA's ``avoid_lane``) gets
-row s * blocks + b for block b, so blocks never share one. Per agent the arithmetic is the default
-path's (the same functions); what depends on order (the sums of delayed positions and of metrics,
-the respawns) stays serial in the same order, and the parallel reductions are max, min and integer
-counts. So results are bit-identical to the default path (tests/test_wide.py).
+A block is a run of consecutive agents (bucket-ordered grid entries where the grid holds the
+state), ``blocks`` (``sw.blocks``) per swarm; a method whose ``avoid`` needs scratch rows (ORCA's
+``avoid_lane``) gets row s * blocks + b for block b, so blocks never share one. Per agent the
+arithmetic is the default path's (the same functions); what depends on order (the sums of delayed
+positions and of metrics, the respawns) stays serial in the same order, and the parallel
+reductions are max, min and integer counts. So results are bit-identical to the default path (tests/test_wide.py).
 
 The hash's collision scan builds the next step's neighbour lists where the default path's does:
 there along the half walk, adding each pair to both agents' lists (serial); here each agent walks
@@ -82,8 +82,7 @@ def lists_due(sw: ti.template(), s, k):
 
 
 def _agent_phases(mode: str, avoid_lane, needs_neighbours: bool):
-    """Phases 1-4 of a step: ``begin(sw, s)``, ``query(sw, s, b)``, ``inputs(sw, s, b)``,
-    ``moves(sw, s, b)``."""
+    """Phases 1-3 of a step: ``begin(sw, s)``, ``inputs(sw, s, b)``, ``moves(sw, s, b)``."""
     grid = mode == "hash"
 
     @ti.func
@@ -103,13 +102,21 @@ def _agent_phases(mode: str, avoid_lane, needs_neighbours: bool):
             sw.wide_fast2[s] = 0.0
 
     @ti.func
-    def query(sw: ti.template(), s, b):
-        if sw.wide_query[s] != 0:
-            rng = block_range(sw, b)
-            l_r = sw.sensing[s]
-            l_r2 = l_r * l_r
-            need = 0
-            for a in range(rng[0], rng[1]):
+    def inputs(sw: ti.template(), s, b):
+        rng = block_range(sw, b)
+        l_r = sw.sensing[s]
+        l_r2 = l_r * l_r
+        slot = delay_slot(sw, s, sw.step[s])
+        total = sw.wide_sum[s]
+        lane = s * ti.static(sw.blocks) + b
+        query = sw.wide_query[s] != 0
+        need = 0
+        for a in range(rng[0], rng[1]):
+            i = a
+            if ti.static(needs_neighbours and grid):
+                if l_r > 0:
+                    i = sw.grid_sorted[s, a]  # grid entry a: the grid is valid for this state
+            if query:
                 if l_r > 0:
                     if ti.static(grid):
                         need = ti.max(need, spatial_hash.query_entry(sw, s, a, l_r2))
@@ -117,17 +124,10 @@ def _agent_phases(mode: str, avoid_lane, needs_neighbours: bool):
                         need = ti.max(need, neighbours.all_pairs_agent(sw, s, a, l_r2))
                 else:
                     sw.nbr_count[s, a] = 0
-            ti.atomic_max(sw.nbr_need[s], need)
-
-    @ti.func
-    def inputs(sw: ti.template(), s, b):
-        rng = block_range(sw, b)
-        slot = delay_slot(sw, s, sw.step[s])
-        total = sw.wide_sum[s]
-        lane = s * ti.static(sw.blocks) + b
-        for i in range(rng[0], rng[1]):
             desired_input(sw, s, i, slot, total)
             sw.u[s, i] = clip(avoid_lane(sw, s, i, sw.ustar[s, i], lane), sw.a_max[s])
+        if query:
+            ti.atomic_max(sw.nbr_need[s], need)
 
     @ti.func
     def moves(sw: ti.template(), s, b):
@@ -138,11 +138,11 @@ def _agent_phases(mode: str, avoid_lane, needs_neighbours: bool):
             fastest2 = ti.max(fastest2, move(sw, s, i, k))
         ti.atomic_max(sw.wide_fast2[s], fastest2)
 
-    return begin, query, inputs, moves
+    return begin, inputs, moves
 
 
 def _scan_phases(mode: str, collide):
-    """Phases 5-7's collision parts: ``scan_begin(sw, s)``, ``scan_block(sw, s, b)``,
+    """Phases 4-6's collision parts: ``scan_begin(sw, s)``, ``scan_block(sw, s, b)``,
     ``scan_end(sw, s, k)``. ``collide``: the default pass (the pair-list mode runs it whole)."""
     grid = mode == "hash"
 
@@ -210,7 +210,7 @@ def make_step_kernel(algorithm: str, mode: str):
 
     module = registry.get(algorithm).module()
     needs_neighbours = module.NEEDS_NEIGHBOURS
-    begin, query, inputs, moves = _agent_phases(mode, _lane_avoid(module), needs_neighbours)
+    begin, inputs, moves = _agent_phases(mode, _lane_avoid(module), needs_neighbours)
     scan_begin, scan_block, scan_end = _scan_phases(
         mode, collisions.for_mode(mode, needs_neighbours))
 
@@ -218,9 +218,6 @@ def make_step_kernel(algorithm: str, mode: str):
     def step(sw: ti.template(), record_every: ti.i32, record_base: ti.i32):
         for s in range(sw.S):
             begin(sw, s)
-        for s, b in ti.ndrange(sw.S, sw.blocks):
-            if sw.wide_active[s] != 0:
-                query(sw, s, b)
         for s, b in ti.ndrange(sw.S, sw.blocks):
             if sw.wide_active[s] != 0:
                 inputs(sw, s, b)
