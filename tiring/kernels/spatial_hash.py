@@ -86,6 +86,22 @@ def build_grid(sw: ti.template(), s):
         p = sw.pos[s, i]
         lo = ti.min(lo, p)
         hi = ti.max(hi, p)
+    grid_shape(sw, s, lo, hi)
+    for b in range(T):
+        sw.grid_start[s, b] = 0
+    for i in range(N):
+        key = cell_key(sw, s, sw.pos[s, i])
+        sw.grid_key[s, i] = key
+        sw.grid_start[s, key & mask] += 1
+    bucket_ends(sw, s)
+    for ii in range(N):
+        bin_agent(sw, s, N - 1 - ii, False)
+
+
+@ti.func
+def grid_shape(sw: ti.template(), s, lo, hi):
+    """Swarm s's grid for positions in the box [lo, hi]: its corner, 1/cell, size and whether
+    every cell has its own bucket."""
     ext = hi - lo
     w = ti.max(ext[0], ext[1])
     inv = 1.0 / (base_cell(sw, s) * MARGIN)
@@ -98,30 +114,47 @@ def build_grid(sw: ti.template(), s):
     sw.grid_inv[s] = inv
     sw.grid_gx[s] = gx
     sw.grid_gy[s] = gy
-    sw.grid_direct[s] = 1 if gx * gy <= T else 0
-    for b in range(T):
-        sw.grid_start[s, b] = 0
-    for i in range(N):
-        q = (sw.pos[s, i] - lo) * inv
-        cx = ti.min(ti.max(ti.cast(ti.floor(q[0]), ti.i32), 0), gx - 1)
-        cy = ti.min(ti.max(ti.cast(ti.floor(q[1]), ti.i32), 0), gy - 1)
-        key = cx + cy * gx
-        sw.grid_key[s, i] = key
-        sw.grid_start[s, key & mask] += 1
+    sw.grid_direct[s] = 1 if gx * gy <= ti.static(sw.T) else 0
+
+
+@ti.func
+def cell_key(sw: ti.template(), s, p):
+    """The key cx + cy * gx of the cell of position p in swarm s's grid (clamped into it)."""
+    gx = sw.grid_gx[s]
+    q = (p - sw.grid_corner[s]) * sw.grid_inv[s]
+    cx = ti.min(ti.max(ti.cast(ti.floor(q[0]), ti.i32), 0), gx - 1)
+    cy = ti.min(ti.max(ti.cast(ti.floor(q[1]), ti.i32), 0), sw.grid_gy[s] - 1)
+    return cx + cy * gx
+
+
+@ti.func
+def bucket_ends(sw: ti.template(), s):
+    """grid_start[s, b] = the end of bucket b, from the per-bucket counts in it."""
+    T = ti.static(sw.T)
     total = 0
     for b in range(T):
         total += sw.grid_start[s, b]
-        sw.grid_start[s, b] = total  # the end of bucket b for now
-    sw.grid_start[s, T] = N
-    for ii in range(N):
-        i = N - 1 - ii
-        key = sw.grid_key[s, i]
-        b = key & mask
+        sw.grid_start[s, b] = total
+    sw.grid_start[s, T] = sw.N
+
+
+@ti.func
+def bin_agent(sw: ti.template(), s, i, shared: ti.template()):
+    """Agent i into the last free place of its bucket (grid_start[s, b] ends at the bucket's
+    start): agents binned in descending index leave every bucket ascending. With ``shared``
+    the place is taken atomically, for agents binned in parallel (the order within a bucket is
+    then arbitrary: every use of the grid is independent of it)."""
+    key = sw.grid_key[s, i]
+    b = key & ti.static(sw.T - 1)
+    at = 0
+    if ti.static(shared):
+        at = ti.atomic_sub(sw.grid_start[s, b], 1) - 1
+    else:
         at = sw.grid_start[s, b] - 1
-        sw.grid_start[s, b] = at  # ends up at the start of bucket b
-        sw.grid_sorted[s, at] = i
-        sw.grid_pos[s, at] = sw.pos[s, i]
-        sw.grid_bucket[s, at] = key
+        sw.grid_start[s, b] = at
+    sw.grid_sorted[s, at] = i
+    sw.grid_pos[s, at] = sw.pos[s, i]
+    sw.grid_bucket[s, at] = key
 
 
 @ti.func

@@ -12,13 +12,15 @@ Taichi runs as its own parallel task, the phases in order, so each sees what the
      or over all agents), then its desired input, the method's avoid and the clip (an agent's
      input needs only its own list: no phase in between);
   3. per block: the move; the largest speed (a max, exact in any order);
-  4. per swarm: whether the collision scan is due (and, for the hash, its grid);
+  4. per swarm: whether the collision scan is due; for the hash, its grid is then binned in five
+     phases (bounding box and bucket counts per block, the buckets' ends per swarm, agents
+     placed per block; ``_grid_phases``);
   5. per block: the scan from each agent (closest pair: a min; colliding pairs: a shared count;
      in hash mode also the next step's neighbour lists, as the default path's scan builds them);
   6. per swarm: the respawn rule in (i, j) order, delay buffer, metrics, records, step counter.
 
-A block is a run of consecutive agents (bucket-ordered grid entries where the grid holds the
-state), ``blocks`` (``sw.blocks``) per swarm; a method whose ``avoid`` needs scratch rows (ORCA's
+A block is a run of consecutive agents (bucket-ordered grid entries where agents query the grid),
+``blocks`` (``sw.blocks``) per swarm; a method whose ``avoid`` needs scratch rows (ORCA's
 ``avoid_lane``) gets row s * blocks + b for block b, so blocks never share one. Per agent the
 arithmetic is the default path's (the same functions); what depends on order (the sums of delayed
 positions and of metrics, the respawns) stays serial in the same order, and the parallel
@@ -114,8 +116,8 @@ def _agent_phases(mode: str, avoid_lane, needs_neighbours: bool):
         for a in range(rng[0], rng[1]):
             i = a
             if ti.static(needs_neighbours and grid):
-                if l_r > 0:
-                    i = sw.grid_sorted[s, a]  # grid entry a: the grid is valid for this state
+                if query and l_r > 0:
+                    i = sw.grid_sorted[s, a]  # the query goes by grid entry (the grid is valid)
             if query:
                 if l_r > 0:
                     if ti.static(grid):
@@ -152,7 +154,11 @@ def _scan_phases(mode: str, collide):
         scan = False
         lists = False
         if ti.static(grid):
-            scan = collisions.hash_scan_due(sw, s)
+            scan = sw.radius[s] > 0 and collisions.scan_due(sw, s)
+            if scan:  # the grid of the moved agents is binned by the blocks (``grid_phases``)
+                collisions.clear_respawned(sw, s)
+                p = sw.pos[s, 0]
+                sw.wide_box[s] = ti.math.vec4(p[0], p[1], p[0], p[1])
             lists = scan and sw.sensing[s] > 0 and sw.grid_nbr_want[s] == sw.step[s] + 1
             base = spatial_hash.base_cell(sw, s)
             sw.wide_closest[s] = base * base
@@ -203,6 +209,48 @@ def _scan_phases(mode: str, collide):
     return scan_begin, scan_block, scan_end
 
 
+def _grid_phases():
+    """The hash's grid of the moved agents, binned in parallel for the collision scan (as
+    ``spatial_hash.build_grid``, agents in any order within a bucket): ``box(sw, s, b)`` the
+    bounding box, ``shape(sw, s)``, ``count(sw, s, b)`` the agents per bucket, ``ends(sw, s)``,
+    ``place(sw, s, b)``; each phase for the swarms whose scan runs."""
+
+    @ti.func
+    def box(sw: ti.template(), s, b):
+        rng = block_range(sw, b)
+        lo = sw.pos[s, rng[0]]
+        hi = lo
+        for i in range(rng[0] + 1, rng[1]):
+            lo = ti.min(lo, sw.pos[s, i])
+            hi = ti.max(hi, sw.pos[s, i])
+        for c in ti.static(range(2)):
+            ti.atomic_min(sw.wide_box[s][c], lo[c])
+            ti.atomic_max(sw.wide_box[s][c + 2], hi[c])
+
+    @ti.func
+    def shape(sw: ti.template(), s):
+        q = sw.wide_box[s]
+        spatial_hash.grid_shape(sw, s, ti.math.vec2(q[0], q[1]), ti.math.vec2(q[2], q[3]))
+        for b in range(ti.static(sw.T)):
+            sw.grid_start[s, b] = 0
+
+    @ti.func
+    def count(sw: ti.template(), s, b):
+        rng = block_range(sw, b)
+        for i in range(rng[0], rng[1]):
+            key = spatial_hash.cell_key(sw, s, sw.pos[s, i])
+            sw.grid_key[s, i] = key
+            ti.atomic_add(sw.grid_start[s, key & ti.static(sw.T - 1)], 1)
+
+    @ti.func
+    def place(sw: ti.template(), s, b):
+        rng = block_range(sw, b)
+        for i in range(rng[0], rng[1]):
+            spatial_hash.bin_agent(sw, s, i, True)
+
+    return box, shape, count, spatial_hash.bucket_ends, place
+
+
 def make_step_kernel(algorithm: str, mode: str):
     """Kernel ``step(sw, record_every, record_base)``: every unfinished swarm advances one step
     (records as ``tiring.kernels.step.make_run_kernel``'s)."""
@@ -211,6 +259,7 @@ def make_step_kernel(algorithm: str, mode: str):
     module = registry.get(algorithm).module()
     needs_neighbours = module.NEEDS_NEIGHBOURS
     begin, inputs, moves = _agent_phases(mode, _lane_avoid(module), needs_neighbours)
+    box, shape, count, ends, place = _grid_phases()
     scan_begin, scan_block, scan_end = _scan_phases(
         mode, collisions.for_mode(mode, needs_neighbours))
 
@@ -228,6 +277,22 @@ def make_step_kernel(algorithm: str, mode: str):
             if sw.wide_active[s] != 0:
                 sw.travel[s] += sw.dt[s] * ti.sqrt(sw.wide_fast2[s])
                 scan_begin(sw, s)
+        if ti.static(mode == "hash"):
+            for s, b in ti.ndrange(sw.S, sw.blocks):
+                if sw.wide_active[s] != 0 and sw.wide_scan[s] != 0:
+                    box(sw, s, b)
+            for s in range(sw.S):
+                if sw.wide_active[s] != 0 and sw.wide_scan[s] != 0:
+                    shape(sw, s)
+            for s, b in ti.ndrange(sw.S, sw.blocks):
+                if sw.wide_active[s] != 0 and sw.wide_scan[s] != 0:
+                    count(sw, s, b)
+            for s in range(sw.S):
+                if sw.wide_active[s] != 0 and sw.wide_scan[s] != 0:
+                    ends(sw, s)
+            for s, b in ti.ndrange(sw.S, sw.blocks):
+                if sw.wide_active[s] != 0 and sw.wide_scan[s] != 0:
+                    place(sw, s, b)
         for s, b in ti.ndrange(sw.S, sw.blocks):
             if sw.wide_active[s] != 0 and sw.wide_scan[s] != 0:
                 scan_block(sw, s, b)
