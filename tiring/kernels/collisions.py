@@ -184,7 +184,8 @@ def scan_entry(sw: ti.template(), s, a, lists, closest, n_pairs, shared: ti.temp
     length, starting at max(l_r, 2r)^2), goes into ``grid_pairs`` when closer than 2r (at slot
     ``n_pairs``, or, with ``shared``, at a slot taken from the swarm's count ``sw.wide_pairs[s]``
     so that entries can be scanned in parallel; the pairs are sorted before use) and, with
-    ``lists``, into the next step's neighbour lists when within l_r. Returns (closest, n_pairs)."""
+    ``lists``, into the next step's neighbour lists when within l_r (with ``shared``, appended
+    atomically: ``spatial_hash.sort_list`` orders them). Returns (closest, n_pairs)."""
     limits = scan_limits(sw, s)
     limit2, base2, l_r2 = limits[0], limits[1], limits[2]
     out = closest
@@ -200,7 +201,7 @@ def scan_entry(sw: ti.template(), s, a, lists, closest, n_pairs, shared: ti.temp
                 d2 = dp.dot(dp)
                 if lists and d2 <= l_r2:
                     # d2 is the same number from either side: a - b = -(b - a) exactly
-                    grid.add_pair(sw, s, sw.grid_sorted[s, a], sw.grid_sorted[s, idx])
+                    grid.add_pair(sw, s, sw.grid_sorted[s, a], sw.grid_sorted[s, idx], shared)
                 if d2 < base2:
                     out = ti.min(out, d2)
                     if d2 < limit2:
@@ -220,41 +221,6 @@ def keep_pair(sw: ti.template(), s, a, idx, slot):
         i = sw.grid_sorted[s, a]
         j = sw.grid_sorted[s, idx]
         sw.grid_pairs[s, slot] = ti.math.ivec2(ti.min(i, j), ti.max(i, j))
-
-
-@ti.func
-def scan_listing_entry(sw: ti.template(), s, a, closest):
-    """The full walk from bucket-ordered entry a, for entries scanned in parallel: the next
-    step's neighbour list of agent i = grid_sorted[s, a] (within l_r, ascending, capped at K:
-    the list ``spatial_hash.query_entry`` gives), and, over the pairs (a, idx) with idx > a (each
-    pair in neighbouring cells once, as the half walk meets them), ``closest`` (as
-    ``scan_entry``) and the colliding pairs (slots from ``sw.wide_pairs[s]``). Returns
-    (closest, the uncapped neighbour count)."""
-    K = ti.static(sw.K)
-    limits = scan_limits(sw, s)
-    limit2, base2, l_r2 = limits[0], limits[1], limits[2]
-    out = closest
-    count = 0
-    i = sw.grid_sorted[s, a]
-    p = sw.grid_pos[s, a]
-    key = sw.grid_bucket[s, a]
-    cell = grid.cell_xy(sw, s, key)
-    for c in range(grid.FULL_WALK):
-        part = grid.walk_part(sw, s, key, cell, c, False)
-        for idx in range(part[0], part[1]):
-            if grid.in_walk(part, key, a, sw.grid_bucket[s, idx], idx, False) and idx != a:
-                dp = p - sw.grid_pos[s, idx]
-                d2 = dp.dot(dp)
-                if d2 <= l_r2:
-                    if count < K:
-                        grid.insert_sorted(sw, s, i, count, sw.grid_sorted[s, idx])
-                    count += 1
-                if idx > a and d2 < base2:
-                    out = ti.min(out, d2)
-                    if d2 < limit2:
-                        keep_pair(sw, s, a, idx, ti.atomic_add(sw.wide_pairs[s], 1))
-    sw.nbr_count[s, i] = ti.min(count, K)
-    return out, count
 
 
 @ti.func

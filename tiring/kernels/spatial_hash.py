@@ -316,19 +316,33 @@ def start_pair_lists(sw: ti.template(), s, k):
 
 
 @ti.func
-def add_neighbour(sw: ti.template(), s, i, j):
-    """Put j in agent i's ascending list; sw.nbr_count holds the raw count meanwhile."""
-    c = sw.nbr_count[s, i]
-    if c < ti.static(sw.K):
-        insert_sorted(sw, s, i, c, j)
-    sw.nbr_count[s, i] = c + 1
+def add_neighbour(sw: ti.template(), s, i, j, shared: ti.template()):
+    """Put j in agent i's ascending list; sw.nbr_count holds the raw count meanwhile. With
+    ``shared`` (pairs added in parallel) j is appended at a place taken atomically, and the list
+    must be sorted (``sort_list``) before use."""
+    if ti.static(shared):
+        c = ti.atomic_add(sw.nbr_count[s, i], 1)
+        if c < ti.static(sw.K):
+            sw.nbr[s, i, c] = j
+    else:
+        c = sw.nbr_count[s, i]
+        if c < ti.static(sw.K):
+            insert_sorted(sw, s, i, c, j)
+        sw.nbr_count[s, i] = c + 1
 
 
 @ti.func
-def add_pair(sw: ti.template(), s, i, j):
+def add_pair(sw: ti.template(), s, i, j, shared: ti.template()):
     """i and j are within l_r of each other: each goes into the other's list."""
-    add_neighbour(sw, s, i, j)
-    add_neighbour(sw, s, j, i)
+    add_neighbour(sw, s, i, j, shared)
+    add_neighbour(sw, s, j, i, shared)
+
+
+@ti.func
+def sort_list(sw: ti.template(), s, i):
+    """Agent i's list (filled by ``add_pair`` with ``shared``, count capped) in ascending order."""
+    for m in range(1, sw.nbr_count[s, i]):
+        insert_sorted(sw, s, i, m, sw.nbr[s, i, m])
 
 
 @ti.func

@@ -90,11 +90,10 @@ class SwarmState:
         # builds the next step's lists),
         # wide_closest [S] float the closest squared distance the scan met, wide_pairs [S] i32
         # the colliding pairs it met; wide_query [S] i32 (1: the agents query their neighbour
-        # lists), wide_need [S] i32 the largest neighbour count the scan met
+        # lists)
         # wide_box [S] vec4 the bounding box (x_min, y_min, x_max, y_max) of the moved agents
         self.wide_box = ti.math.vec4.field(shape=S)
         self.wide_query = ti.field(ti.i32, shape=S)
-        self.wide_need = ti.field(ti.i32, shape=S)
         self.wide_active = ti.field(ti.i32, shape=S)
         self.wide_sum = ti.math.vec2.field(shape=S)
         self.wide_fast2 = ti.field(float, shape=S)

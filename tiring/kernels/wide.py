@@ -26,10 +26,10 @@ arithmetic is the default path's (the same functions); what depends on order (th
 positions and of metrics, the respawns) stays serial in the same order, and the parallel
 reductions are max, min and integer counts. So results are bit-identical to the default path (tests/test_wide.py).
 
-The hash's collision scan builds the next step's neighbour lists where the default path's does:
-there along the half walk, adding each pair to both agents' lists (serial); here each agent walks
-the 3x3 cells and writes only its own list (the same list), taking each colliding pair from its
-lower entry only.
+The hash's collision scan builds the next step's neighbour lists where the default path's does,
+along the half walk, adding each pair to both agents' lists: there each insertion keeps the list
+sorted; here the blocks append at places taken atomically and each agent sorts its own list before
+its input (the same list).
 """
 
 import taichi as ti
@@ -126,6 +126,9 @@ def _agent_phases(mode: str, avoid_lane, needs_neighbours: bool):
                         need = ti.max(need, neighbours.all_pairs_agent(sw, s, a, l_r2))
                 else:
                     sw.nbr_count[s, a] = 0
+            elif ti.static(needs_neighbours and grid):
+                if l_r > 0:
+                    spatial_hash.sort_list(sw, s, i)  # the last scan filled it in parallel
             desired_input(sw, s, i, slot, total)
             sw.u[s, i] = clip(avoid_lane(sw, s, i, sw.ustar[s, i], lane), sw.a_max[s])
         if query:
@@ -159,7 +162,8 @@ def _scan_phases(mode: str, collide):
                 collisions.clear_respawned(sw, s)
                 p = sw.pos[s, 0]
                 sw.wide_box[s] = ti.math.vec4(p[0], p[1], p[0], p[1])
-            lists = scan and sw.sensing[s] > 0 and sw.grid_nbr_want[s] == sw.step[s] + 1
+            if scan:
+                lists = spatial_hash.start_pair_lists(sw, s, sw.step[s])
             base = spatial_hash.base_cell(sw, s)
             sw.wide_closest[s] = base * base
         elif ti.static(sw.pair_lists):
@@ -168,7 +172,6 @@ def _scan_phases(mode: str, collide):
             scan = sw.radius[s] > 0 and collisions.scan_due(sw, s)
             sw.wide_closest[s] = 1e300 if ti.static(sw.is64) else 1e38
         sw.wide_pairs[s] = 0
-        sw.wide_need[s] = 0
         sw.wide_scan[s] = 2 if lists else (1 if scan else 0)
 
     @ti.func
@@ -177,32 +180,20 @@ def _scan_phases(mode: str, collide):
         rng = block_range(sw, b)
         closest = sw.wide_closest[s]
         n_pairs = 0
-        need = 0
         lists = sw.wide_scan[s] == 2
         for a in range(rng[0], rng[1]):
             if ti.static(grid):
-                if lists:
-                    closest, count = collisions.scan_listing_entry(sw, s, a, closest)
-                    need = ti.max(need, count)
-                else:
-                    closest, n_pairs = collisions.scan_entry(sw, s, a, False, closest, n_pairs,
-                                                             True)
+                closest, n_pairs = collisions.scan_entry(sw, s, a, lists, closest, n_pairs, True)
             else:
                 closest = collisions.closest_after(sw, s, a, closest)
         ti.atomic_min(sw.wide_closest[s], closest)
-        if lists:
-            ti.atomic_max(sw.wide_need[s], need)
 
     @ti.func
     def scan_end(sw: ti.template(), s, k):
         """min_distance, the scan's bound and the respawns, from what the blocks found."""
         if ti.static(grid):
             collisions.record_closest(sw, s, sw.wide_closest[s])
-            respawns = collisions.hash_respawns(sw, s, k, False, sw.wide_pairs[s])
-            if sw.wide_scan[s] == 2 and not respawns:
-                # the lists the scan built hold for the next step (as finish_pair_lists)
-                sw.nbr_need[s] = ti.max(sw.nbr_need[s], sw.wide_need[s])
-                sw.grid_nbr_tag[s] = k + 2
+            collisions.hash_respawns(sw, s, k, sw.wide_scan[s] == 2, sw.wide_pairs[s])
         else:
             collisions.all_pairs_respawns(sw, s, k, sw.wide_closest[s])
 
