@@ -471,8 +471,9 @@ def format_large(rep: dict) -> str:
                          f"{x['cpu_per_wall']:>8.2f}{x.get('thread_balance') or float('nan'):>8.2f}")
         lines.append(f"{'':<10}wide / default: {r['speedup']:.2f}x with every thread, "
                      f"{r['one_thread']:.2f}x with one; same results: {r['identical']}")
-    lines.append("balance: CPU time of all threads / the busiest thread's (cores a launch keeps "
-                 "busy on an idle machine); CPU-s/s: as measured, under the machine's load")
+    lines.append("balance: CPU time of all threads / the busiest thread's (the default path's "
+                 "one swarm moves between threads from launch to launch, so above 1 it only "
+                 "means that); CPU-s/s: as measured, under the machine's load")
     return "\n".join(lines)
 
 
