@@ -7,6 +7,7 @@ import pytest
 
 import tiring
 from tiring import ConfigError, Params, runtime, stage
+from tiring.initial import initial_state
 from tiring.result import METRICS
 
 
@@ -68,6 +69,22 @@ def test_wide_path_is_bit_identical(monkeypatch, algorithm, mode, caut, sensing)
         assert a.extra["neighbour_capacity"] > 32  # the lists overflowed and grew
     if algorithm == "orca":
         assert a.lp3.min() > 0
+
+
+def test_wide_path_reuses_the_scans_lists(monkeypatch):
+    """A sparse swarm (the SPEC start): most steps have no respawn, so the collision scan fills
+    the next step's lists in parallel and the agents sort their own before their inputs."""
+    from tiring.kernels import cache
+
+    p = Params(algorithm="orca", n_agents=600, radius=0.15, sensing=1.0, cautiousness=2.0,
+               neighbours="hash")
+    p = p.replace(t_end=p.time_step * 150, window=p.time_step * 50)
+    pos, vel = initial_state(600, 0.15, 1.0, p.v0, 0)
+    a, b = both_paths(monkeypatch, p, pos[None], vel[None])
+    assert_identical(a, b)
+    wide = [sw for sw in cache._states.values() if sw.blocks > 1 and sw.N == 600]
+    # the last step's scan left lists for the (never run) next step
+    assert wide and int(wide[-1].grid_nbr_tag.to_numpy()[0]) == p.n_steps + 1
 
 
 def test_wide_path_with_pair_lists(monkeypatch):
