@@ -415,7 +415,8 @@ def test_check_shortcut_only_where_the_check_passes(runs, monkeypatch):
                 if not brake and fail < 0 and n_lines > 4:
                     out[s, i, 0] = 1 if cbc.surely_checked(sw, s, u, near, moved) else 0
                     tol = sw.cbc_tol[s] * a
-                    out[s, i, 1] = 1 if cbc.check_solution(sw, s, n_lines, u, sw.ustar[s, i], tol) else 0
+                    full = cbc.check_solution(sw, s, n_lines, u, sw.ustar[s, i], tol)
+                    out[s, i, 1] = 1 if full else 0
 
     rng = np.random.default_rng(9)
     pos, vel, us = real_states(runs, rng)

@@ -238,7 +238,8 @@ def linear_program1_box(lines: ti.template(), s, line_no, line, half_width, opt_
     if t_left > t_right:
         ok = 0
     if ok != 0:
-        ok, t_left, t_right = bound_by_lines(lines, s, 4, line_no, point, direction, t_left, t_right)
+        ok, t_left, t_right = bound_by_lines(lines, s, 4, line_no, point, direction, t_left,
+                                             t_right)
     if ok != 0:
         out = closest_on_segment(point, direction, opt_velocity, t_left, t_right)
     return ok, out

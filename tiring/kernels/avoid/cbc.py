@@ -336,12 +336,14 @@ def pair_constraints(sw: ti.template(), s):
         v = sw.vel[s, i]
         for k in range(sw.cbc_pair_next[s, i], sw.nbr_count[s, i]):
             j = sw.nbr[s, i, k]
-            assert j > i, "cbc: neighbour lists must be symmetric and ascending"
+            # (an overflowed list, nbr_need > K, breaks the symmetry: the chunk is redone)
+            assert j > i or sw.nbr_need[s] > K, \
+                "cbc: neighbour lists must be symmetric and ascending"
             bn, inv_d = constraint(sw, s, p - sw.pos[s, j], v - sw.vel[s, j])
             e = ti.math.vec2(bn, inv_d)
             sw.cbc_pair[s, i, k] = e
             slot = sw.cbc_pair_next[s, j]
-            if slot < K:  # (an overflowed list: the engine redoes the chunk with a larger K)
+            if slot < K:
                 sw.cbc_pair[s, j, slot] = e
                 sw.cbc_pair_next[s, j] = slot + 1
     box_lines(sw.lines, s, 0, sw.a_max[s])
