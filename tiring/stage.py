@@ -64,11 +64,12 @@ class WideStage(KernelStage):
             step(self.sw, record_every, record_base)
 
 
-# "auto" takes the wide path from this N and this many CPU threads on (benchmarks/README.md, "One
-# large swarm": each step costs the wide path about 50 us of launches and its serial grid build,
-# and a loaded 2-core machine makes every phase wait for a core)
-WIDE_MIN_N = 2000
-WIDE_MIN_THREADS = 4
+# "auto" takes the wide path from this N and this many CPU threads on. Not measured where it pays
+# (benchmarks/README.md, "One large swarm": on the 2-core VM it never did); chosen so that the
+# estimate from the costs measured there, with the phases' synchronisation as dear as on that
+# machine when it is quiet, still gives about 1.4x
+WIDE_MIN_N = 10000
+WIDE_MIN_THREADS = 8
 WIDE_CHOICES = ("auto", "on", "off")
 
 
