@@ -285,15 +285,16 @@ def _launch_groups(w, tasks, target: int):
     the next one would not pass the memory check. Tasks stay the grid's partition: only launches
     grow with the core count, and a swarm's values do not depend on the batch it runs in."""
     group: list = []
+    swarms = 0
     for t in tasks:
-        if group and ((t.a, t.m) != (group[0].a, group[0].m)
-                      or sum(u.simulations for u in group) >= target
-                      or not _fits(w.g, t, sum(u.simulations for u in group) + t.simulations)):
+        if group and ((t.a, t.m) != (group[0].a, group[0].m) or swarms >= target
+                      or not _fits(w.g, t, swarms + t.simulations)):
             yield group
-            group = []
+            group, swarms = [], 0
         t = w.claim(t)
         if t is not None:
             group.append(t)
+            swarms += t.simulations
     if group:
         yield group
 
@@ -321,8 +322,10 @@ def _run_in_process(w, tasks, arch, precision) -> int:
         # (written, marked done) then has its own line, in order
         first = group[0].simulations
         w.bar.update(base, w.label(group[0]))
-        payload = task_payload(w.g, group[0], arch, precision)
-        payload["cells"] = [c for t in group for c in task_payload(w.g, t, arch, precision)["cells"]]
+        t0 = group[0]
+        launch = grid_mod.Task(t0.index, t0.algorithm, t0.a, t0.m, [c for t in group for c in t.cells],
+                               sum(t.simulations for t in group))
+        payload = task_payload(w.g, launch, arch, precision)
         try:
             res = run_task(payload, progress=lambda d, n: w.bar.update(base + first * d / max(n, 1)))
         except BaseException:
