@@ -67,6 +67,23 @@ def _check_unknown(where: str, table: dict, allowed) -> None:
             raise ConfigError(f"{where}: unknown key {key!r} (allowed: {', '.join(allowed)})")
 
 
+def geomspace(start: float, stop: float, num: int) -> np.ndarray:
+    """``num`` values from ``start`` to ``stop`` (both > 0) in geometric progression, the same bits
+    on every machine (docs/GRID.md, "Values"): numpy.geomspace's recipe, 10 ** linspace(log10
+    start, log10 stop), with the two logarithms and every power correctly rounded through
+    ``decimal`` (50 digits) instead of the vector unit's ``pow``, whose last bit differs between
+    instruction sets; linspace is IEEE multiplication and addition, exact-rounded everywhere.
+    The ends are exactly ``start`` and ``stop``."""
+    from decimal import Decimal, localcontext
+
+    with localcontext() as ctx:
+        ctx.prec = 50
+        exponents = np.linspace(float(Decimal(start).log10()), float(Decimal(stop).log10()), num)
+        values = np.array([float(Decimal(10) ** Decimal(float(e))) for e in exponents])
+    values[0], values[-1] = start, stop
+    return values
+
+
 def _float_axis(name: str, spec) -> np.ndarray:
     """A list of numbers, {linspace = [start, stop, num]} or {logspace = [start, stop, num]}."""
     if isinstance(spec, dict):
@@ -88,8 +105,7 @@ def _float_axis(name: str, spec) -> np.ndarray:
             if start <= 0 or stop <= 0:
                 raise ConfigError(f"{name}: logspace takes positive start and stop values "
                                   f"(not exponents), got {args!r}")
-            values = np.geomspace(float(start), float(stop), num)
-            values[0], values[-1] = float(start), float(stop)
+            values = geomspace(float(start), float(stop), num)
     elif isinstance(spec, list):
         if not all(_is_number(v) for v in spec):
             raise ConfigError(f"{name}: expected numbers, got {spec!r}")
@@ -160,7 +176,7 @@ def _check_increasing(name: str, values: np.ndarray) -> None:
 def _default_cautiousness(alg: str, count: int) -> np.ndarray:
     m = registry.get(alg)
     if m.caut_scale == "log":
-        v = np.geomspace(m.caut_min, m.caut_max, count)
+        v = geomspace(m.caut_min, m.caut_max, count)
     else:
         v = np.linspace(m.caut_min, m.caut_max, count)
     if count >= 1:
