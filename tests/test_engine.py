@@ -162,3 +162,28 @@ def test_time_step_and_delay_rule():
     assert Params(radius=0.2).time_step == 0.015
     assert Params(algorithm="gyro").t_end == 32000
     assert Params(algorithm="orca").t_end == 12000
+
+
+@pytest.mark.parametrize("n_agents,history,capacity,records,precision", [
+    (20, 192, 19, 1, "f64"), (2, 64, 1, 3, "f32"), (70, 128, 32, 1, "f64"), (300, 64, 32, 5, "f32"),
+])
+def test_memory_model_counts_the_allocated_fields(n_agents, history, capacity, records, precision):
+    """tiring.memory.state_bytes equals the bytes of every field of an allocated SwarmState, per
+    swarm (counted from the fields themselves: shape x components x dtype size)."""
+    import taichi as ti
+
+    from tiring import engine, runtime
+    from tiring.memory import StateShape, float_bytes, state_bytes
+
+    runtime.ensure("cpu", precision)
+    S = 3
+    sw = engine.swarm_state(S, n_agents, history, capacity, records, precision == "f64")
+    sizes = {ti.i32: 4, ti.f32: 4, ti.f64: 8}
+    total = 0
+    for value in vars(sw).values():
+        if isinstance(value, ti.Field):
+            components = value.n * value.m if isinstance(value, ti.MatrixField) else 1
+            total += int(np.prod(value.shape)) * components * sizes[value.dtype]
+    model = state_bytes(StateShape(n_agents, history, capacity, records,
+                                   float_bytes=float_bytes(precision)))
+    assert total == S * model

@@ -5,6 +5,7 @@ import pytest
 
 import tiring
 from tiring import engine, neighbour_check as nc
+from tiring.memory import neighbour_list_start
 
 # (sensing l_r, radius r): no sensing, l_r < 2r, l_r > 2r
 CASES = [(0.0, 0.05), (0.04, 0.05), (0.3, 0.05)]
@@ -140,7 +141,7 @@ def test_overflow_grows_and_redoes():
     pos, vel = tiring.initial.initial_state(N, 0.05, 0.25, 0.12, 5)
     pos[:100] = rng.uniform(-0.08, 0.08, (100, 2))  # all 100 within 0.23 of each other
     pos[100:] += 10.0
-    assert engine.initial_neighbour_capacity(p.replace(neighbours="hash"), "hash") < 99
+    assert neighbour_list_start(p.replace(neighbours="hash")) < 99
     a, _ = run_both(p, [5], initial_positions=pos[None], initial_velocities=vel[None],
                     record_every=400)
     assert a.extra["neighbour_capacity"] >= 99

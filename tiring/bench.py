@@ -39,6 +39,7 @@ import numpy as np
 
 if __package__:  # imported as tiring.bench (run as a script, it is only the worker: see the end)
     from . import registry
+    from .memory import swarm_bytes
     from .params import Params
 
 WORKLOADS = {
@@ -117,14 +118,6 @@ def _osqp_rate(kw, B, N, steps, precision):
     return b * N * n / max(time.perf_counter() - t0 - t_short, 1e-9)
 
 
-def _bytes_per_swarm(N, H=168, K=None, precision="f64"):
-    """Field memory of one swarm in the engine's state (history dominates)."""
-    f = 8 if precision == "f64" else 4
-    K = N - 1 if K is None else K
-    vec = 2 * f
-    return N * (4 * vec + H * vec + 4 * K + 8) + (K + 4) * 4 * f + 200
-
-
 def _commit():
     try:
         return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
@@ -149,7 +142,7 @@ def run(arch=None, precision="f32", algorithm=None, quick=False) -> dict:
         rate, warm, res = _engine_rate(kw, B, N, steps, arch, precision)
         row = {"workload": name, "swarms": B, "agents": N, "steps": steps,
                "agent_steps_per_s": rate, "warmup_s": warm,
-               "bytes_per_swarm": _bytes_per_swarm(N, precision=precision),
+               "bytes_per_swarm": swarm_bytes(res.params, precision),
                "neighbours": res.extra.get("neighbour_mode")}
         anchor = None
         try:

@@ -19,26 +19,14 @@ import numpy as np
 from . import runtime, registry
 from .errors import ConfigError, SimulationError
 from .initial import initial_state
-from .params import Params, check_batch, swarm_bytes
+from .memory import (HASH_CROSSOVER, check_batch, history_slots, neighbour_list_bytes,  # noqa: F401
+                     neighbour_list_start, neighbour_mode, swarm_bytes)
+from .params import Params
 from .result import Result, METRICS
 
 CHUNK_MAX = 8192  # steps per launch at most; Python returns between launches (progress, Ctrl-C)
 CHUNK_SECONDS = 0.4  # aim for launches of about this long
 CHUNK_FIRST = 2**18  # agent-steps of the first launch (a few milliseconds at any measured rate)
-HASH_CROSSOVER = 40  # "auto" uses the spatial hash from this N on (measured: benchmarks/README.md)
-
-
-def neighbour_mode(params: Params) -> str:
-    """'all_pairs' or 'hash' for this parameter set (resolving 'auto' by N)."""
-    if params.neighbours == "auto":
-        return "hash" if params.n_agents >= HASH_CROSSOVER else "all_pairs"
-    return params.neighbours
-
-
-def initial_neighbour_capacity(params: Params, mode: str) -> int:
-    n = params.n_agents - 1
-    return n if mode == "all_pairs" else min(n, 32)
-
 
 MAX_NEIGHBOUR_MB = 4096  # default cap on the neighbour lists [S, N, K] i32 (TIRING_MAX_NEIGHBOUR_MB)
 
@@ -50,7 +38,7 @@ def grow_neighbour_capacity(K: int, N: int, S: int) -> int:
 
     new = min(N - 1, 2 * K)
     limit = float(os.environ.get("TIRING_MAX_NEIGHBOUR_MB") or MAX_NEIGHBOUR_MB)
-    mib = padded_size(S, N) * N * max(new, 1) * 4 / 2**20
+    mib = padded_size(S, N) * neighbour_list_bytes(N, new) / 2**20
     if mib > limit:
         raise SimulationError(
             f"neighbour lists: an agent has more than {K} neighbours; {S} swarms x {N} agents x "
@@ -192,7 +180,7 @@ def run_batch(plist: Sequence[Params], seeds: Sequence[int], *, arch=None, preci
 
     runtime.ensure(arch, precision)
     mode = neighbour_mode(plist[0])
-    K = initial_neighbour_capacity(plist[0], mode)
+    K = neighbour_list_start(plist[0])
     while True:
         out = _run(plist, seeds, pos0, vel0, mode, K, precision, record_every, progress)
         if out is not None:
@@ -231,7 +219,7 @@ def _prepare(plist, pos0, vel0, K, precision, record_every, blocks=1):
     is64 = precision == "f64"
     fdt = np.float64 if is64 else np.float32
     D = max(p.delay_steps for p in plist)
-    H = ((D + 1 + 63) // 64) * 64
+    H = history_slots(D)
     R = (CHUNK_MAX // record_every + 2) if record_every else 1
     sw = swarm_state(S, N, H, K, R, is64, blocks=blocks)
     load_swarm_data(sw, plist, fdt, active=S_real)

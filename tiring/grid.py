@@ -530,7 +530,7 @@ def _check_batches(grid: Grid) -> None:
         raise ConfigError(f"grid: {grid.n_caut} cautiousness values x {len(grid.seeds)} seeds = "
                           f"{per_cell:,} simulations per cell, over the limit of "
                           f"{MAX_CELL_SIMULATIONS:,} (one chunk per cell)")
-    from .params import check_batch
+    from .memory import check_batch
 
     for a, alg in enumerate(grid.algorithms):
         per = grid.cell_simulations(a)

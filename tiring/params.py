@@ -8,17 +8,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields, asdict, replace
 import math
-import os
 
 from .errors import ConfigError
 from . import registry
+from .memory import approx, check_batch, history_slots, memory_limit, neighbour_list_start, swarm_bytes  # noqa: F401 (the memory model, tiring.memory)
 
 NEIGHBOUR_MODES = ("auto", "all_pairs", "hash")
 CBC_SOLVERS = ("kernel", "osqp")
 SAFETY_FACTOR = 2.1  # D_s / r
 MAX_STEPS = 2**31 - 1  # the engine counts steps (t_end, delay, window, sample_every) in int32
 MAX_ENTRIES = 2**31 - 1  # entries of one swarm's array (the delay buffer, the neighbour lists)
-HASH_LIST_START = 32  # the spatial hash's first neighbour-list capacity (lists grow on demand)
 
 
 def safety_distance(radius):
@@ -169,16 +168,6 @@ class Params:
         return [f.name for f in fields(cls)]
 
 
-def _approx(n) -> str:
-    """A count of any size, short: exact up to 15 digits, else '9.36e+305' (also for Python ints
-    beyond a float's range)."""
-    n = int(n)
-    if abs(n) < 10**15:
-        return str(n)
-    text = str(abs(n))
-    return f"{'-' if n < 0 else ''}{text[0]}.{text[1:3]}e+{len(text) - 1}"
-
-
 def _check_sizes(p: "Params") -> None:
     """Step counts, array sizes and memory that the engine could not hold: ConfigError naming
     the field, the value and the limit."""
@@ -190,55 +179,12 @@ def _check_sizes(p: "Params") -> None:
                               f"limit of {MAX_STEPS} steps (32-bit step counters)")
     if p.sample_every > MAX_STEPS:
         raise ConfigError(f"sample_every: {p.sample_every} is over the limit of {MAX_STEPS} steps")
-    N, H, K = p.n_agents, history_slots(p), neighbour_list_start(p)
+    N, H, K = p.n_agents, history_slots(p.delay_steps), neighbour_list_start(p)
     for what, entries in (("delay-buffer slots", H), ("neighbour-list entries", K)):
         if N * entries > MAX_ENTRIES:
-            raise ConfigError(f"n_agents: {_approx(N)} agents x {entries} {what} is {_approx(N * entries)} entries "
+            raise ConfigError(f"n_agents: {approx(N)} agents x {entries} {what} is {approx(N * entries)} entries "
                               f"of one swarm, over the limit of {MAX_ENTRIES} (32-bit indices)")
     check_batch(p, 1)
-
-
-def history_slots(p: "Params") -> int:
-    """Slots of a swarm's delay buffer: D + 1 rounded up to a multiple of 64."""
-    return ((p.delay_steps + 1 + 63) // 64) * 64
-
-
-def neighbour_list_start(p: "Params") -> int:
-    """The smallest neighbour-list capacity the engine starts a swarm with (N - 1 for all pairs)."""
-    n = p.n_agents - 1
-    return n if p.neighbours == "all_pairs" else min(n, HASH_LIST_START)
-
-
-def swarm_bytes(p: "Params", precision: str = "f32") -> int:
-    """A lower bound of the memory one swarm's state takes, bytes: the delay buffer [H, N] and
-    six other [N] vectors of 2 floats, the neighbour lists [N, K] and three [N] arrays of int32."""
-    f = 8 if precision == "f64" else 4
-    N = p.n_agents
-    return 2 * f * N * (history_slots(p) + 6) + 4 * N * (neighbour_list_start(p) + 3)
-
-
-def memory_limit() -> int:
-    """Bytes a batch may take: ``TIRING_MAX_MEMORY_MB`` if set, else this machine's memory."""
-    text = os.environ.get("TIRING_MAX_MEMORY_MB", "")
-    try:
-        if text:
-            return int(float(text) * 2**20)
-    except (ValueError, OverflowError):
-        pass
-    try:
-        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
-    except (ValueError, OSError, AttributeError):
-        return 2**62
-
-
-def check_batch(p: "Params", swarms: int, precision: str = "f32", field: str = "n_agents") -> None:
-    """ConfigError (naming ``field``) when ``swarms`` swarms of ``p`` cannot fit in memory."""
-    need, limit = swarms * swarm_bytes(p, precision), memory_limit()
-    if need > limit:
-        many = f"{swarms} swarms" if swarms > 1 else "one swarm"
-        raise ConfigError(f"{field}: {many} of {p.n_agents} agents with a {p.delay_steps}-step delay "
-                          f"need at least {_approx(need // 2**30)} GiB, over the limit of {limit / 2**30:.3g} "
-                          f"GiB (this machine's memory, or TIRING_MAX_MEMORY_MB)")
 
 
 def cbc_safety_bound(sensing: float, radius: float, cautiousness: float, a_max: float = 0.6,

@@ -269,7 +269,7 @@ def launch_swarms() -> int:
 
 def _fits(g, t, swarms: int) -> bool:
     """Whether a batch of ``swarms`` swarms of task ``t``'s algorithm and N passes the memory check."""
-    from .params import check_batch
+    from .memory import check_batch
 
     p = g.base_params(t.algorithm, int(g.n_agents[t.m]), float(g.radius[0]), float(g.sensing[0]))
     try:

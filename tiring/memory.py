@@ -1,0 +1,155 @@
+"""The one memory model of a batch's state: the delay buffer's and the first neighbour list's
+sizes, the bytes of one swarm's fields, the limit a batch must fit and the check against it.
+
+Everything that sizes or estimates a swarm's state calls this module: ``Params`` (a swarm that
+cannot fit is refused), the engine (the buffer it allocates, the list capacity it starts with,
+the cap on growing lists), grids and sweeps (a task's batch), ``tiring bench`` (bytes per swarm).
+``state_bytes`` counts the fields ``tiring.kernels.state.SwarmState`` allocates for one swarm,
+group by group (tests/test_engine.py checks it against an allocated state). No Taichi here.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import os
+
+from .errors import ConfigError
+
+HISTORY_ROUND = 64  # the delay buffer's slots are rounded up to a multiple of this
+HASH_LIST_START = 32  # the spatial hash's first neighbour-list capacity (lists grow on demand)
+HASH_CROSSOVER = 40  # neighbours = "auto" uses the spatial hash from this N on (benchmarks/README.md)
+PAIR_LISTS_MAX_N = 64  # the all-pairs mode keeps Verlet pair lists up to this N (kernels/pairs.py)
+HASH_PAIRS = 64  # colliding pairs the hash's collision pass holds per swarm and step
+GROUPS = ("common", "orca", "wide", "cbc", "hash", "pairs")  # the state's field groups
+
+
+def history_slots(delay_steps: int) -> int:
+    """Slots of a delay buffer holding D = ``delay_steps`` steps: D + 1 rounded up to a multiple
+    of HISTORY_ROUND (a batch's buffer is sized by its longest delay)."""
+    return -(-(int(delay_steps) + 1) // HISTORY_ROUND) * HISTORY_ROUND
+
+
+def neighbour_mode(params) -> str:
+    """'all_pairs' or 'hash' for a ``Params`` (``neighbours = "auto"`` resolved by N)."""
+    if params.neighbours == "auto":
+        return "hash" if params.n_agents >= HASH_CROSSOVER else "all_pairs"
+    return params.neighbours
+
+
+def neighbour_list_start(params) -> int:
+    """The neighbour-list capacity the engine starts a swarm of ``params`` with: N - 1 in the
+    all-pairs mode, at most HASH_LIST_START with the spatial hash (``auto`` resolved by N)."""
+    n = params.n_agents - 1
+    return n if neighbour_mode(params) == "all_pairs" else min(n, HASH_LIST_START)
+
+
+def hash_buckets(n_agents: int) -> int:
+    """Buckets of a swarm's spatial-hash table: the power of two >= 2N, at least 16."""
+    return 1 << max(4, (2 * n_agents - 1).bit_length())
+
+
+@dataclass(frozen=True)
+class StateShape:
+    """The per-swarm sizes of a state: N agents, H delay-buffer slots, K neighbour-list entries,
+    R recorded states per chunk, L scratch half-planes (default K + 4), ``blocks`` scratch rows
+    per swarm (1, or the wide path's blocks), T hash buckets (default ``hash_buckets(N)``) and the
+    bytes of a float (4 for f32, 8 for f64)."""
+
+    n_agents: int
+    history: int
+    neighbours: int
+    records: int = 1
+    lines: int | None = None
+    blocks: int = 1
+    buckets: int | None = None
+    float_bytes: int = 8
+
+
+def neighbour_list_bytes(n_agents: int, capacity: int) -> int:
+    """Bytes of one swarm's neighbour lists ``nbr [N, K]`` i32 (K = ``capacity``, at least 1)."""
+    return 4 * n_agents * max(capacity, 1)
+
+
+def _group_bytes(shape: StateShape) -> dict[str, int]:
+    """Bytes of one swarm's fields, per group of ``SwarmState`` (its ``_<group>_fields``)."""
+    N, H, K, R, f = shape.n_agents, shape.history, max(shape.neighbours, 1), shape.records, shape.float_bytes
+    L = shape.lines if shape.lines is not None else shape.neighbours + 4
+    lanes = shape.blocks
+    T = shape.buckets if shape.buckets is not None else hash_buckets(N)
+    vec2 = 2 * f
+    pair_lists = N <= PAIR_LISTS_MAX_N
+    P = N * (N - 1) // 2 if pair_lists else 1
+    return {
+        # pos, vel, ustar, u, respawned, nbr_count [N]; hist [H, N]; nbr [N, K]; lines [lanes, L]
+        # vec4; rec_pos, rec_vel [R, N]; 11 floats, 13 i32 and 4 f64 per swarm
+        "common": (4 * N * vec2 + H * N * vec2 + neighbour_list_bytes(N, K) + 2 * 4 * N + 1 * 4
+                   + lanes * L * 4 * f + 2 * R * N * vec2 + 11 * f + 13 * 4 + 4 * 8),
+        # proj_lines [lanes, L] vec4, orca_order [N, K], orca_count [N], orca_dist2 [lanes, K],
+        # orca_mark [lanes, N]
+        "orca": lanes * L * 4 * f + 4 * N * K + 4 * N + lanes * K * f + 4 * lanes * N,
+        # wide_box vec4, wide_sum vec2, wide_fast2, wide_closest; wide_query, _active, _scan, _pairs
+        "wide": 4 * f + vec2 + 2 * f + 4 * 4,
+        # cbc_flag [N], cbc_pair [N, K] vec2, cbc_pair_next [N]; cbc_hold; cbc_tol, cbc_skip_*
+        "cbc": 4 * N + N * K * vec2 + 4 * N + 4 + 3 * f,
+        # grid_start [T + 1], grid_sorted/_key/_bucket [N], grid_pos [N] vec2, grid_corner vec2,
+        # grid_inv, 4 i32, grid_pairs [HASH_PAIRS] 2 i32, grid_nbr_want/_tag
+        "hash": 4 * (T + 1) + 3 * 4 * N + N * vec2 + vec2 + f + 4 * 4 + HASH_PAIRS * 8 + 2 * 4,
+        # pair_list [P], pair_count, pair_ref [N or 1] vec2, pair_skin, nbr_tag
+        "pairs": 4 * max(P, 1) + 4 + (N if pair_lists else 1) * vec2 + f + 4,
+    }
+
+
+def state_bytes(shape: StateShape, groups=GROUPS) -> int:
+    """Bytes of one swarm's fields in a state of ``shape``, summed over ``groups`` (default: all
+    the groups ``SwarmState`` allocates)."""
+    sizes = _group_bytes(shape)
+    unknown = set(groups) - set(sizes)
+    if unknown:
+        raise ValueError(f"groups: unknown {sorted(unknown)}; known: {', '.join(GROUPS)}")
+    return sum(sizes[g] for g in groups)
+
+
+def float_bytes(precision: str) -> int:
+    """4 for 'f32', 8 for 'f64'."""
+    return 8 if precision == "f64" else 4
+
+
+def swarm_bytes(params, precision: str = "f32", groups=GROUPS) -> int:
+    """Bytes one swarm of a ``Params`` takes in the engine's state at the start of a run (its own
+    delay buffer, the first neighbour-list capacity, no recording)."""
+    shape = StateShape(params.n_agents, history_slots(params.delay_steps),
+                       neighbour_list_start(params), float_bytes=float_bytes(precision))
+    return state_bytes(shape, groups)
+
+
+def memory_limit() -> int:
+    """Bytes a batch may take: ``TIRING_MAX_MEMORY_MB`` if set, else this machine's memory."""
+    text = os.environ.get("TIRING_MAX_MEMORY_MB", "")
+    try:
+        if text:
+            return int(float(text) * 2**20)
+    except (ValueError, OverflowError):
+        pass
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return 2**62
+
+
+def approx(n) -> str:
+    """A count of any size, short: exact up to 15 digits, else '9.36e+305' (also for Python ints
+    beyond a float's range)."""
+    n = int(n)
+    if abs(n) < 10**15:
+        return str(n)
+    text = str(abs(n))
+    return f"{'-' if n < 0 else ''}{text[0]}.{text[1:3]}e+{len(text) - 1}"
+
+
+def check_batch(params, swarms: int, precision: str = "f32", field: str = "n_agents") -> None:
+    """ConfigError (naming ``field``) when ``swarms`` swarms of ``params`` cannot fit in memory."""
+    need, limit = swarms * swarm_bytes(params, precision), memory_limit()
+    if need > limit:
+        many = f"{swarms} swarms" if swarms > 1 else "one swarm"
+        raise ConfigError(f"{field}: {many} of {params.n_agents} agents with a {params.delay_steps}-step "
+                          f"delay need at least {approx(need // 2**30)} GiB, over the limit of "
+                          f"{limit / 2**30:.3g} GiB (this machine's memory, or TIRING_MAX_MEMORY_MB)")
