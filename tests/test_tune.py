@@ -218,12 +218,13 @@ def test_replay_agrees_with_a_real_tuning_run(tmp_path):
     summary = json.loads(proc.stdout)
     assert summary["cells"] == 2 and summary["tuning_seeds"] == [0, 1]
     assert summary["held_out_seeds"] == [2, 3]
-    assert summary["budget"] == float(t.simulations.sum()) / (2 * 12 * 2) <= 0.5
-    for key in ("within_0_02", "median_regret", "p95_regret"):
+    assert summary["split0"]["budget"] == float(t.simulations.sum()) / (2 * 12 * 2) <= 0.5
+    assert summary["splits"] == 16
+    for key in ("within_0_02", "regret_mean", "regret_p95", "figure5_error"):
         assert np.isfinite(summary[key])
-    spread = tuning.replay(str(tmp_path / "g4.toml"), sweep, budget=0.5, tuning_seeds=2, splits=3)["splits"]
-    assert spread["n"] == 3
-    assert spread["within_0_02_min"] <= summary["within_0_02"] <= spread["within_0_02_max"]
+    spread = tuning.replay(str(tmp_path / "g4.toml"), sweep, budget=0.5, tuning_seeds=2, splits=3)
+    assert spread["splits"] == 3
+    assert spread["within_0_02_min"] <= spread["split0"]["within_0_02"] <= spread["within_0_02_max"]
     # replay refuses another grid's store and an incomplete one
     proc = _cli(tmp_path, "tune", "--replay", str(sweep), seeds=2)
     assert proc.returncode == 2 and "not this grid" in proc.stderr
@@ -262,3 +263,131 @@ def _grid(spec):
     from tiring import grid
 
     return grid.load(spec)
+
+
+# ---------------------------------------------------------------- the yardstick
+
+SYNTH = textwrap.dedent("""
+    name = "synth-yardstick"
+    algorithms = ["potential", "orca"]
+    radius = [0.05, 0.1, 0.2]
+    sensing = [0.5, 1.0]
+    seeds = {range = [0, 6]}
+    [cautiousness]
+    count = 8
+""")
+
+
+def _synthetic_store(tmp_path, undone=()):
+    """A sweep store of SYNTH filled with made-up lambdas (no simulation): per cell a bump over
+    c_r plus seed noise, a flat cell (every c_r equal on a seed) among them; the cells in
+    ``undone`` are left unfinished. Returns (grid path, store path, lam [A, M, R, L, C, Z])."""
+    import zarr
+
+    from tiring import grid as grid_mod, store
+
+    gpath = tmp_path / "synth.toml"
+    gpath.write_text(SYNTH)
+    g = grid_mod.load(str(gpath))
+    path = tmp_path / "synth.zarr"
+    store.create(path, g, arch="cpu", precision="f64")
+    rng = np.random.default_rng(11)
+    A, M, R, L, C, Z = g.shape
+    x = np.arange(C)
+    lam = np.full(g.shape, np.nan)
+    grp = zarr.open_group(str(path), mode="r+")
+    for cell in g.cells():
+        peak = rng.uniform(0, C - 1)
+        table = np.clip(0.7 * np.exp(-0.5 * ((x - peak) / 1.5) ** 2)[:, None]
+                        + rng.normal(0, 0.15, (C, Z)), 0, 1)
+        if cell == (1, 0, 2, 1):
+            table = np.repeat(rng.uniform(0, 1, Z)[None, :], C, axis=0)
+        lam[cell] = table
+        if cell not in undone:
+            grp["lam"][cell] = table
+            grp["done"][cell] = True
+    return gpath, path, lam
+
+
+def _held_out_by_hand(lam, cells, tuned, order, k):
+    """The yardstick computed directly from the raw table, loop by loop, for one split: per-cell
+    regret, and the Figure 5 error over (algorithm, r) at N index 0 (the grid's only N)."""
+    regret, curves = {}, {}
+    for cell in cells:
+        tab = lam[cell]  # [C, Z]
+        ex = max(range(tab.shape[0]), key=lambda c: sum(tab[c, z] for z in order[:k]) / k)
+        held = [sum(tab[c, z] for z in order[k:]) / (len(order) - k) for c in range(tab.shape[0])]
+        regret[cell] = held[ex] - held[tuned[cell]]
+        curves.setdefault((cell[0], cell[2]), []).append((held[tuned[cell]], held[ex]))
+    diffs = [abs(sum(t for t, _ in v) / len(v) - sum(e for _, e in v) / len(v)) for v in curves.values()]
+    return regret, sum(diffs) / len(diffs)
+
+
+def test_yardstick_against_a_direct_computation(tmp_path):
+    """On a synthetic store, the replay's regret mean and 95th percentile over cells and splits,
+    its Figure 5 error and its within-0.02 share equal a direct computation from the raw table
+    (given the tuner's choices, the one thing the replay alone decides)."""
+    gpath, path, lam = _synthetic_store(tmp_path)
+    proc = _cli(tmp_path, "tune", "--replay", str(path), "--budget", "0.25", "--splits", "4", "--json")
+    assert proc.returncode == 2  # _cli passes its own grid, not SYNTH
+    proc = subprocess.run([sys.executable, "-m", "tiring.cli", "tune", "--grid", str(gpath), "--replay",
+                           str(path), "--budget", "0.25", "--splits", "4", "--json"],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    s = json.loads(proc.stdout)
+    k, Z = 3, 6
+    cells = [(a, 0, r, l) for a in range(2) for r in range(3) for l in range(2)]
+    all_regret, fig5, within = [], [], []
+    for j in range(4):
+        order = list(range(Z)) if j == 0 else [int(i) for i in np.random.default_rng(j).permutation(Z)]
+        r = tuning.yardstick.replay_cells(str(gpath), path, budget=0.25, split=j)
+        assert r["seeds"] == order
+        regret, f5 = _held_out_by_hand(lam, cells, r["tuner"], order, k)
+        for c in cells:
+            assert r["regret"][c] == pytest.approx(regret[c], abs=1e-12)
+        all_regret += [regret[c] for c in cells]
+        fig5.append(f5)
+        within.append(np.mean([regret[c] <= 0.02 for c in cells]))
+    assert s["cells"] == 12 and s["splits"] == 4 and s["tuning_seeds"] == [0, 1, 2]
+    assert s["regret_mean"] == pytest.approx(np.mean(all_regret), abs=1e-12)
+    srt = sorted(all_regret)  # numpy's default percentile: linear between order statistics
+    pos = 0.95 * (len(srt) - 1)
+    lo = int(pos)
+    assert s["regret_p95"] == pytest.approx(srt[lo] + (pos - lo) * (srt[lo + 1] - srt[lo]), abs=1e-12)
+    assert s["figure5_error"] == pytest.approx(np.mean(fig5), abs=1e-12)
+    assert s["figure5_error_worst_split"] == pytest.approx(max(fig5), abs=1e-12)
+    assert s["within_0_02"] == pytest.approx(np.mean(within), abs=1e-12)
+    assert s["figure5_points"] == 6 and 0 < s["budget"] <= 0.25
+    assert s["store_share"] == pytest.approx(s["budget"] * k / Z)
+    assert set(s["per_algorithm"]) == {"potential", "orca"}
+    assert s["per_algorithm"]["orca"]["cells"] == 6
+    # the text form carries the same numbers
+    proc = subprocess.run([sys.executable, "-m", "tiring.cli", "tune", "--grid", str(gpath), "--replay",
+                           str(path), "--budget", "0.25", "--splits", "4"],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0 and f"mean {s['regret_mean']:.4f}" in proc.stdout
+    assert f"{s['figure5_error']:.4f} on average" in proc.stdout
+
+
+def test_figure5_error_by_hand():
+    """Three cells of one algorithm: two at r index 0 (l_r 0 and 1), one at r index 1; a fourth at
+    another N is not in Figure 5. Curves: tuned (0.5 + 0.7) / 2 = 0.6 and 0.2 at the two r,
+    exhaustive (0.9 + 0.7) / 2 = 0.8 and 0.3: error (0.2 + 0.1) / 2 = 0.15."""
+    cells = [(0, 1, 0, 0), (0, 1, 0, 1), (0, 1, 1, 0), (0, 0, 0, 0)]
+    held = np.array([[0.5, 0.9], [0.7, 0.1], [0.2, 0.3], [0.0, 1.0]])
+    tuned, exhaustive = np.array([0, 0, 0, 0]), np.array([1, 0, 1, 1])
+    f = tuning.yardstick.figure5_error(cells, held, tuned, exhaustive, n_index=1)
+    assert f["error"] == pytest.approx(0.15)
+    assert f["points"] == {(0, 0): pytest.approx((0.6, 0.8)), (0, 1): pytest.approx((0.2, 0.3))}
+    np.testing.assert_allclose(tuning.yardstick.regrets(held, tuned, exhaustive), [0.4, 0.0, 0.1, 1.0])
+
+
+def test_replay_of_a_partial_store(tmp_path):
+    """An unfinished store is refused unless --partial, which replays its finished cells only."""
+    gpath, path, _ = _synthetic_store(tmp_path, undone=((0, 0, 1, 0), (1, 0, 0, 1)))
+    with pytest.raises(ConfigError, match="not complete"):
+        tuning.replay(str(gpath), path, splits=1)
+    s = tuning.replay(str(gpath), path, budget=0.25, splits=2, partial=True)
+    assert s["partial"] and s["cells"] == 10 and s["grid_cells"] == 12
+    r = tuning.yardstick.replay_cells(str(gpath), path, budget=0.25, partial=True)
+    assert (0, 0, 1, 0) not in r["regret"] and len(r["regret"]) == 10

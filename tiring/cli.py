@@ -218,7 +218,8 @@ def tune(
     overwrite: Annotated[bool, typer.Option(help="replace a store made from another grid")] = False,
     replay: Annotated[Optional[str], typer.Option(help="judge the tuner against this complete sweep store of the grid instead (lookups, no simulation)")] = None,
     tuning_seeds: Annotated[Optional[int], typer.Option("--tuning-seeds", help="the grid's first K seeds tune (default: all; with --replay: half), the rest are held out")] = None,
-    splits: Annotated[int, typer.Option(help="with --replay: also the spread over this many seed splits")] = 1,
+    splits: Annotated[int, typer.Option(help="with --replay: score over this many seed splits")] = 16,
+    partial: Annotated[bool, typer.Option(help="with --replay: replay the store's finished cells only")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="with --replay: print the summary as one JSON line")] = False,
     arch: Arch = None, precision: Precision = None,
 ):
@@ -226,7 +227,8 @@ def tune(
     from . import tuning as t
 
     if replay is not None:
-        summary = t.replay(grid, replay, budget=budget, tuning_seeds=tuning_seeds, splits=splits)
+        summary = t.replay(grid, replay, budget=budget, tuning_seeds=tuning_seeds, splits=splits,
+                           partial=partial)
         print(json.dumps(summary) if as_json else t.format_replay(summary))
         return
     summary = t.tune(grid, out, budget=budget, tuning_seeds=tuning_seeds, overwrite=overwrite,

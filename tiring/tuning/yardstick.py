@@ -1,17 +1,26 @@
-"""The tuner judged on seeds it never saw: its method replayed against a complete exhaustive store.
+"""The tuner judged on seeds it never saw: its method replayed against an exhaustive store.
 
 Each cell's seeds are split: the first ``tuning_seeds`` are the tuning seeds (half of the grid's
 seeds unless told otherwise), the rest are held out. The tuner searches the tuning seeds only;
 since a tuner evaluation is bit-identical to the sweep's value for the same cell, c_r and seed,
 an evaluation is a lookup into the sweep store, and nothing is simulated. The exhaustive sweep's
 choice is the c_r with the best mean lambda over the same tuning seeds. Both choices are scored on
-the held-out seeds:
+the held-out seeds. The yardstick, over every cell of ``splits`` seed splits (split 0 the grid's
+order, split j a fixed permutation ``default_rng(j).permutation``):
 
-    regret = (held-out mean lambda at the exhaustive choice) - (held-out mean lambda at the tuner's)
+- *regret* per cell and split = (held-out mean lambda at the exhaustive choice) - (held-out mean
+  lambda at the tuner's), negative when the tuner's choice does better on the held-out seeds;
+  summarised by its mean and 95th percentile over all cells and splits (``regret_mean``,
+  ``regret_p95``);
+- the *Figure 5 error*: Figure 5 draws, per algorithm, the best lambda at each r averaged over
+  l_r (at N = 20). Drawn from each choice's held-out lambda, the tuned and the exhaustive curves
+  differ by a mean absolute difference over their (algorithm, r) points; ``figure5_error`` is that,
+  averaged over the splits;
+- the old yardstick beside them: ``within_0_02``, the share of cells with regret <= 0.02 (mostly
+  seed noise with few held-out seeds: a c_r picked at random passes in ``random_within_0_02``).
 
-(negative when the tuner's choice is better on the held-out seeds). ``within_0_02`` is the share
-of cells with regret <= 0.02; ``budget`` is the tuner's simulations over the exhaustive
-simulations on the tuning seeds (cells x C x tuning seeds).
+``budget`` is the tuner's simulations over the exhaustive simulations on the tuning seeds (cells x
+C x tuning seeds); ``store_share`` the same simulations over the store's (cells x C x all seeds).
 """
 from __future__ import annotations
 
@@ -23,8 +32,9 @@ from ..errors import ConfigError
 from . import driver, method
 
 
-def _sweep_lam(store_path, g) -> np.ndarray:
-    """lam [A, M, R, L, C, Z] of a complete sweep store of grid ``g``."""
+def _sweep_lam(store_path, g, partial: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """(lam [A, M, R, L, C, Z], done [A, M, R, L] bool) of a sweep store of grid ``g``: complete,
+    or with ``partial`` any number of finished cells (only those are replayed)."""
     import zarr
 
     from .. import store
@@ -37,12 +47,14 @@ def _sweep_lam(store_path, g) -> np.ndarray:
         raise ConfigError(f"replay: {path!r} holds grid {attrs.get('grid_name')!r}, not this grid "
                           f"({g.name!r}); give the grid the store was swept with")
     grp = zarr.open_group(path, mode="r")
-    done = np.asarray(grp["done"][...], dtype=bool)
+    done = np.asarray(grp["done"][...], dtype=bool) & g.selected
     missing = sum(1 for c in g.cells() if not done[c])
-    if missing:
+    if missing and not partial:
         raise ConfigError(f"replay: {path!r} is not complete ({missing} of {len(g.cells())} cells "
-                          f"not done); replay needs every cell")
-    return np.asarray(grp["lam"][...], dtype=np.float64)
+                          f"not done); replay needs every cell (or --partial: the finished ones)")
+    if not done.any():
+        raise ConfigError(f"replay: {path!r} has no finished cell yet")
+    return np.asarray(grp["lam"][...], dtype=np.float64), done
 
 
 def split_seeds(Z: int, tuning_seeds) -> int:
@@ -60,118 +72,187 @@ def split_order(Z: int, split: int) -> np.ndarray:
     return np.arange(Z) if split == 0 else np.random.default_rng(split).permutation(Z)
 
 
-def _replay_split(g, lam: np.ndarray, budget: float, k: int, order: np.ndarray) -> dict:
-    """The method replayed on every cell for one seed split (see ``replay_cells``)."""
+def regrets(held: np.ndarray, tuned: np.ndarray, exhaustive: np.ndarray) -> np.ndarray:
+    """Held-out regret per cell: ``held [K, C]`` (mean lambda over the held-out seeds of every
+    c_r), the tuner's and the exhaustive choices ``[K]`` (c_r indices). Returns [K]: held-out
+    lambda at the exhaustive choice minus at the tuner's (negative: the tuner's does better)."""
+    i = np.arange(len(held))
+    return held[i, exhaustive] - held[i, tuned]
+
+
+def figure5_error(cells: list, held: np.ndarray, tuned: np.ndarray, exhaustive: np.ndarray,
+                  n_index: int) -> dict:
+    """Figure 5 from both choices, on the held-out seeds: for every (algorithm, r) with cells at
+    grid N index ``n_index``, the held-out lambda at the chosen c_r averaged over those cells'
+    l_r (the curve of Figure 5), tuned and exhaustive. ``cells`` [K] grid index tuples (a, m, r,
+    l), ``held [K, C]``, choices [K]. Returns {"points": {(a, r): (tuned, exhaustive)}, "error":
+    the mean over the points of |tuned - exhaustive| (NaN without points)}."""
+    i = np.arange(len(held))
+    tu, ex = held[i, tuned], held[i, exhaustive]
+    groups = {}
+    for j, (a, m, r, _) in enumerate(cells):
+        if m == n_index:
+            groups.setdefault((a, r), []).append(j)
+    points = {key: (float(tu[js].mean()), float(ex[js].mean())) for key, js in groups.items()}
+    diffs = [abs(t - e) for t, e in points.values()]
+    return {"points": points, "error": float(np.mean(diffs)) if diffs else float("nan")}
+
+
+def figure5_n_index(g) -> int:
+    """The grid N index Figure 5 is drawn at (as ``tiring plot``: N = 20 if present, else the first)."""
+    ns = [int(n) for n in g.n_agents]
+    return ns.index(20) if 20 in ns else 0
+
+
+def _problems(g, done: np.ndarray) -> list:
+    """The grid's tuning problems restricted to the finished cells ``done [A, M, R, L]``."""
+    out = []
+    for p in driver.problems(g):
+        keep = [j for j, c in enumerate(p.cells) if done[c]]
+        if keep:
+            out.append(driver.Problem(p.algorithm, [p.cells[j] for j in keep], p.coords[keep]))
+    return out
+
+
+def _replay_split(g, lam: np.ndarray, done: np.ndarray, budget: float, k: int,
+                  order: np.ndarray) -> dict:
+    """The method replayed on every finished cell for one seed split (see ``replay_cells``)."""
     C = g.n_caut
     s = method.setting_for(C, k, budget)
-    out = {"tuner": {}, "exhaustive": {}, "regret": {}, "evaluations": {}, "random": {}}
-    for p in driver.problems(g):
+    out = {"tuner": {}, "exhaustive": {}, "regret": {}, "evaluations": {}, "random": {}, "held": {}}
+    for p in _problems(g, done):
         table = np.stack([lam[c][:, order[:k]] for c in p.cells])  # [K, C, k]
         held = np.stack([lam[c][:, order[k:]].mean(axis=1) for c in p.cells])  # [K, C]
         ev = np.full(table.shape, np.nan)
         chosen, _ = driver.search(p, ev, lambda want, t=table: [t[q] for q in want], s,
                                   driver.cap(p, C, k, budget))
         exhaustive = np.argmax(table.mean(axis=2), axis=1)
+        regret = regrets(held, chosen, exhaustive)
         for j, cell in enumerate(p.cells):
             out["tuner"][cell], out["exhaustive"][cell] = int(chosen[j]), int(exhaustive[j])
-            out["regret"][cell] = float(held[j, exhaustive[j]] - held[j, chosen[j]])
+            out["regret"][cell] = float(regret[j])
             out["evaluations"][cell] = ev[j]
+            out["held"][cell] = held[j]
             out["random"][cell] = float(np.mean(held[j, exhaustive[j]] - held[j] <= 0.02))
+    cells = list(out["regret"])
+    out["figure5"] = figure5_error(cells, np.array([out["held"][c] for c in cells]),
+                                   np.array([out["tuner"][c] for c in cells]),
+                                   np.array([out["exhaustive"][c] for c in cells]), figure5_n_index(g))
     out["seeds"] = [int(x) for x in g.seeds[order]]
     return out
 
 
-def _load(grid_or_path, store_path, budget, tuning_seeds):
+def _load(grid_or_path, store_path, budget, tuning_seeds, partial=False):
     from .. import grid as grid_mod
 
     g = grid_mod.load(grid_or_path)
     budget = driver.check_budget(budget)
     if "none" in g.algorithms:
         raise ConfigError("algorithms: 'none' has no cautiousness to tune")
-    lam = _sweep_lam(store_path, g)
-    return g, lam, budget, split_seeds(len(g.seeds), tuning_seeds)
+    k = split_seeds(len(g.seeds), tuning_seeds)
+    lam, done = _sweep_lam(store_path, g, partial)
+    return g, lam, done, budget, k
 
 
 def replay_cells(grid_or_path, store_path, *, budget: float = 0.1, tuning_seeds=None,
-                 split: int = 0) -> dict:
-    """The method replayed on every cell. Returns per-cell dicts keyed by cell (grid index tuple):
-    ``tuner`` and ``exhaustive`` (chosen c_r indices), ``regret``, ``random`` (the share of c_r
+                 split: int = 0, partial: bool = False) -> dict:
+    """The method replayed on every cell (with ``partial``: every finished cell). Returns per-cell
+    dicts keyed by cell (grid index tuple): ``tuner`` and ``exhaustive`` (chosen c_r indices),
+    ``regret``, ``held`` ([C] held-out mean lambda of every c_r), ``random`` (the share of c_r
     values within 0.02: the chance that a c_r picked at random is), ``evaluations`` {cell: [C, k]
-    lambda the tuner saw, NaN elsewhere}; and ``seeds`` (tuning seeds first)."""
-    g, lam, budget, k = _load(grid_or_path, store_path, budget, tuning_seeds)
-    return _replay_split(g, lam, budget, k, split_order(len(g.seeds), split))
+    lambda the tuner saw, NaN elsewhere}; ``figure5`` (``figure5_error``'s dict) and ``seeds``
+    (tuning seeds first)."""
+    g, lam, done, budget, k = _load(grid_or_path, store_path, budget, tuning_seeds, partial)
+    return _replay_split(g, lam, done, budget, k, split_order(len(g.seeds), split))
 
 
-def _score(r: dict, cells, C: int, k: int) -> tuple[float, float]:
-    """(within_0_02, budget) of one split's replay."""
+def _split_scores(r: dict, cells, C: int, k: int) -> dict:
+    """One split's summary: within_0_02, regret mean and 95th percentile, Figure 5 error, budget."""
     regret = np.array([r["regret"][c] for c in cells])
     sims = sum(int(np.sum(~np.isnan(r["evaluations"][c]))) for c in cells)
-    return float(np.mean(regret <= 0.02)), sims / (len(cells) * C * k)
+    return {"within_0_02": float(np.mean(regret <= 0.02)), "regret_mean": float(regret.mean()),
+            "regret_p95": float(np.percentile(regret, 95)), "figure5_error": r["figure5"]["error"],
+            "budget": sims / (len(cells) * C * k), "simulations": sims}
+
+
+def _pooled(runs: list, cells, C: int, k: int) -> dict:
+    """The yardstick over ``runs`` (one replay per split) and ``cells``: regret pooled over every
+    cell of every split (mean, 95th percentile, median, max), the Figure 5 error averaged over the
+    splits (and its worst split), the old within-0.02 share, the budget."""
+    regret = np.concatenate([[r["regret"][c] for c in cells] for r in runs])
+    per = [_split_scores(r, cells, C, k) for r in runs]
+    fig5 = np.array([p["figure5_error"] for p in per])
+    w = np.array([p["within_0_02"] for p in per])
+    return {"cells": len(cells), "regret_mean": float(regret.mean()),
+            "regret_p95": float(np.percentile(regret, 95)), "regret_median": float(np.median(regret)),
+            "regret_max": float(regret.max()),
+            "figure5_error": float(np.mean(fig5)) if np.isfinite(fig5).any() else float("nan"),
+            "figure5_error_worst_split": float(np.max(fig5)) if np.isfinite(fig5).any() else float("nan"),
+            "within_0_02": float(w.mean()), "within_0_02_min": float(w.min()),
+            "within_0_02_max": float(w.max()),
+            "budget": float(np.mean([p["budget"] for p in per])),
+            "same_choice": float(np.mean([r["tuner"][c] == r["exhaustive"][c] for r in runs for c in cells])),
+            "random_within_0_02": float(np.mean([r["random"][c] for r in runs for c in cells]))}
 
 
 def replay(grid_or_path, store_path, *, budget: float = 0.1, tuning_seeds=None,
-           splits: int = 1) -> dict:
-    """The held-out summary of the tuner on a complete exhaustive store (see the module text),
-    for the split that tunes on the first seeds; with ``splits`` > 1 also the spread of
-    ``within_0_02`` and ``budget`` over that many splits (``split_order``)."""
+           splits: int = 16, partial: bool = False) -> dict:
+    """The held-out yardstick of the tuner on an exhaustive store (see the module text), over
+    ``splits`` seed splits (``split_order``: split 0 tunes on the grid's first seeds, as a real
+    tune does). With ``partial`` only the store's finished cells are replayed (each algorithm's
+    surrogate then sees only those). Returns a JSON-able dict; ``per_algorithm`` and ``split0``
+    hold the same fields for one algorithm's cells and for split 0 alone."""
     if isinstance(splits, bool) or not isinstance(splits, (int, np.integer)) or not 1 <= splits <= 1000:
         raise ConfigError(f"splits: must be an integer in [1, 1000], got {splits!r}")
-    g, lam, budget, k = _load(grid_or_path, store_path, budget, tuning_seeds)
+    g, lam, done, budget, k = _load(grid_or_path, store_path, budget, tuning_seeds, partial)
     C, Z = g.n_caut, len(g.seeds)
-    r = _replay_split(g, lam, budget, k, split_order(Z, 0))
-    cells = list(r["regret"])
-    regret = np.array([r["regret"][c] for c in cells])
-    sims = np.array([int(np.sum(~np.isnan(r["evaluations"][c]))) for c in cells])
+    runs = [_replay_split(g, lam, done, budget, k, split_order(Z, j)) for j in range(splits)]
+    cells = list(runs[0]["regret"])
+    out = {"grid": g.name, "store": os.fspath(store_path), "grid_cells": len(g.cells()),
+           "partial": len(cells) < len(g.cells()), "splits": int(splits),
+           "tuning_seeds": runs[0]["seeds"][:k], "held_out_seeds": runs[0]["seeds"][k:],
+           "budget_limit": budget, "exhaustive_simulations": len(cells) * C * k,
+           "store_simulations": len(cells) * C * Z,
+           "figure5_points": len(runs[0]["figure5"]["points"]),
+           "figure5_n_agents": int(g.n_agents[figure5_n_index(g)])}
+    out.update(_pooled(runs, cells, C, k))
+    out["simulations"] = int(round(out["budget"] * out["exhaustive_simulations"]))
+    out["store_share"] = out["budget"] * k / Z
+    first = _split_scores(runs[0], cells, C, k)
+    out["split0"] = {**first, "regret_median": float(np.median([runs[0]["regret"][c] for c in cells])),
+                     "regret_max": float(max(runs[0]["regret"][c] for c in cells))}
     per_alg = {}
     for a, alg in enumerate(g.algorithms):
-        idx = [i for i, c in enumerate(cells) if c[0] == a]
-        if idx:
-            per_alg[alg] = {"cells": len(idx), "within_0_02": float(np.mean(regret[idx] <= 0.02)),
-                            "budget": float(sims[idx].sum() / (len(idx) * C * k)),
-                            "median_regret": float(np.median(regret[idx]))}
-    return {"grid": g.name, "store": os.fspath(store_path), "cells": len(cells),
-            "within_0_02": float(np.mean(regret <= 0.02)),
-            "budget": float(sims.sum() / (len(cells) * C * k)),
-            "median_regret": float(np.median(regret)),
-            "p95_regret": float(np.percentile(regret, 95)),
-            "max_regret": float(regret.max()), "mean_regret": float(regret.mean()),
-            "same_choice": float(np.mean([r["tuner"][c] == r["exhaustive"][c] for c in cells])),
-            "random_within_0_02": float(np.mean([r["random"][c] for c in cells])),
-            "simulations": int(sims.sum()), "exhaustive_simulations": len(cells) * C * k,
-            "tuning_seeds": r["seeds"][:k], "held_out_seeds": r["seeds"][k:],
-            "budget_limit": budget, "per_algorithm": per_alg, "splits": _spread(g, lam, budget, k, splits, r)}
-
-
-def _spread(g, lam, budget, k, splits, first: dict) -> dict:
-    """within_0_02 and budget over ``splits`` seed splits (``first``: split 0's replay): mean,
-    min, max; and the regret of every cell of every split pooled: median, 95th percentile, mean."""
-    runs = [first] + [_replay_split(g, lam, budget, k, split_order(len(g.seeds), j))
-                      for j in range(1, splits)]
-    scores = [_score(r, g.cells(), g.n_caut, k) for r in runs]
-    w, b = np.array(scores).T
-    regret = np.concatenate([[r["regret"][c] for c in g.cells()] for r in runs])
-    return {"n": splits, "within_0_02_mean": float(w.mean()), "within_0_02_min": float(w.min()),
-            "within_0_02_max": float(w.max()), "budget_mean": float(b.mean()),
-            "median_regret": float(np.median(regret)), "p95_regret": float(np.percentile(regret, 95)),
-            "mean_regret": float(regret.mean())}
+        mine = [c for c in cells if c[0] == a]
+        if mine:
+            sub = [{**r, "figure5": figure5_error(mine, np.array([r["held"][c] for c in mine]),
+                                                  np.array([r["tuner"][c] for c in mine]),
+                                                  np.array([r["exhaustive"][c] for c in mine]),
+                                                  figure5_n_index(g))} for r in runs]
+            per_alg[alg] = _pooled(sub, mine, C, k)
+    out["per_algorithm"] = per_alg
+    return out
 
 
 def format_replay(s: dict) -> str:
     """The replay summary as a few lines of text."""
-    lines = [f"{s['grid']} replayed on {s['store']}: {s['cells']} cells, tuning seeds "
-             f"{s['tuning_seeds']}, held-out seeds {s['held_out_seeds']}",
-             f"  within 0.02 of the exhaustive choice (held out): {s['within_0_02']:.1%}   "
-             f"budget: {s['budget']:.1%} ({s['simulations']} of {s['exhaustive_simulations']})",
-             f"  regret median {s['median_regret']:.3f}, 95% {s['p95_regret']:.3f}, "
-             f"max {s['max_regret']:.3f}; same c_r as the exhaustive choice in {s['same_choice']:.0%}; "
-             f"a c_r picked at random: within 0.02 in {s['random_within_0_02']:.0%}"]
-    sp = s["splits"]
-    if sp["n"] > 1:
-        lines.append(f"  over {sp['n']} seed splits: within 0.02 {sp['within_0_02_mean']:.1%} on average "
-                     f"({sp['within_0_02_min']:.1%} to {sp['within_0_02_max']:.1%}), budget "
-                     f"{sp['budget_mean']:.1%}; regret over every cell of every split: median "
-                     f"{sp['median_regret']:.3f}, 95% {sp['p95_regret']:.3f}, mean {sp['mean_regret']:.3f}")
+    part = (f" (partial: {s['cells']} of the grid's {s['grid_cells']} cells finished)"
+            if s["partial"] else "")
+    lines = [f"{s['grid']} replayed on {s['store']}: {s['cells']} cells{part}, {s['splits']} seed "
+             f"split(s); split 0 tunes on seeds {s['tuning_seeds']}, holds out {s['held_out_seeds']}",
+             f"  budget {s['budget']:.1%} of the exhaustive simulations on the tuning seeds "
+             f"({s['simulations']} of {s['exhaustive_simulations']}; {s['store_share']:.1%} of the "
+             f"store's {s['store_simulations']})",
+             f"  held-out regret over every cell of every split: mean {s['regret_mean']:.4f}, "
+             f"95% {s['regret_p95']:.3f}, median {s['regret_median']:.3f}, max {s['regret_max']:.3f}",
+             f"  Figure 5 error (N = {s['figure5_n_agents']}, {s['figure5_points']} points, held out): "
+             f"{s['figure5_error']:.4f} on average over the splits, {s['figure5_error_worst_split']:.4f} "
+             f"in the worst",
+             f"  old yardstick: within 0.02 of the exhaustive choice in {s['within_0_02']:.1%} "
+             f"({s['within_0_02_min']:.1%} to {s['within_0_02_max']:.1%} over the splits; a c_r "
+             f"picked at random: {s['random_within_0_02']:.0%}); same c_r in {s['same_choice']:.0%}"]
     for alg, a in s["per_algorithm"].items():
-        lines.append(f"  {alg:>9}: {a['cells']:3d} cells, within 0.02 {a['within_0_02']:.0%}, "
-                     f"budget {a['budget']:.1%}, median regret {a['median_regret']:.3f}")
+        lines.append(f"  {alg:>9}: {a['cells']:3d} cells, regret mean {a['regret_mean']:.4f}, 95% "
+                     f"{a['regret_p95']:.3f}, Figure 5 error {a['figure5_error']:.4f}, within 0.02 "
+                     f"{a['within_0_02']:.0%}, budget {a['budget']:.1%}")
     return "\n".join(lines)
