@@ -24,7 +24,6 @@ import warnings
 import numpy as np
 
 from . import plots
-from .registry import METHODS
 
 GOOD = ("orca", "cbc")  # the methods the paper finds better
 WEAK = ("potential", "gyro")
@@ -448,7 +447,7 @@ def analyse(store, *, boot: int = 2000, seed: int = 0) -> dict:
                                             for k, a in enumerate(sl.algs)}}
     if "cbc" in sl.algs and "fallbacks" in ds.data_vars:
         out["fallbacks_per_cbc_run"] = float(_nanmean(sl.metric("fallbacks")[sl.algs.index("cbc")], None))
-    out["labels"] = {a: METHODS[a].label for a in sl.algs if a in METHODS}
+    out["labels"] = {a: plots.label(a, ds) for a in sl.algs}  # plug-ins too (their store record)
     return out
 
 

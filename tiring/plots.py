@@ -21,7 +21,9 @@ Figures (``FIGURES``):
 (viridis over [0, 1]) in every figure. Cells whose ``done`` flag is not set, or whose values are NaN,
 are drawn grey ("not computed yet") and cells outside the grid's selection (``[[select]]``,
 the store's ``selected`` flags) white ("not in this grid"); both are left out of averages. Method
-names, c_r ranges, scales and meanings come from ``tiring.registry``.
+names, c_r ranges, scales and meanings come from the store's record of its plug-ins
+(``plugins`` attribute) or ``tiring.registry`` (``method_info``): a plug-in's figures need not load
+its code.
 """
 from __future__ import annotations
 
@@ -126,18 +128,39 @@ def _caut(ds, alg: str) -> np.ndarray:
     return np.asarray(c.values, dtype=float)
 
 
-def label(alg: str) -> str:
-    """A method's display name (the registry's ``label``), the code name when it has none."""
+def method_info(alg: str, ds=None) -> dict:
+    """What figures need of a method: label, caut_short, caut_scale, caut_min, caut_max. From the
+    store's ``plugins`` attribute first (a plug-in is labelled without loading its code), then the
+    registry (built-ins and plug-ins registered in this process), then the store's
+    ``cautiousness_scale``; the code name as label when nothing else is known."""
+    info = {"label": alg, "caut_short": "", "caut_scale": "linear", "caut_min": -np.inf,
+            "caut_max": np.inf}
+    attrs = getattr(ds, "attrs", None) or {}
+    scales = attrs.get("cautiousness_scale") or {}
+    if isinstance(scales, dict) and alg in scales:
+        info["caut_scale"] = scales[alg]
     m = METHODS.get(alg)
-    return m.label if m is not None and m.label else alg
+    if m is not None:
+        info.update(label=m.label or alg, caut_short=m.caut_short, caut_scale=m.caut_scale,
+                    caut_min=m.caut_min, caut_max=m.caut_max)
+    recorded = (attrs.get("plugins") or {}).get(alg) if isinstance(attrs.get("plugins"), dict) else None
+    if isinstance(recorded, dict) and recorded.get("kind", "method") == "method":
+        info.update({k: recorded[k] for k in info if recorded.get(k) not in (None, "")})
+    return info
 
 
-def _method_range(alg: str):
-    """(min, max) of c_r for a method from the registry, or None."""
-    m = METHODS.get(alg)
-    if m is None or not np.isfinite(m.caut_min) or not np.isfinite(m.caut_max):
+def label(alg: str, ds=None) -> str:
+    """A method's display name (``method_info``), the code name when it has none."""
+    return method_info(alg, ds)["label"] or alg
+
+
+def _method_range(alg: str, ds=None):
+    """(min, max) of c_r for a method (``method_info``), or None."""
+    m = method_info(alg, ds)
+    lo, hi = float(m["caut_min"]), float(m["caut_max"])
+    if not np.isfinite(lo) or not np.isfinite(hi):
         return None
-    return m.caut_min, m.caut_max
+    return lo, hi
 
 
 def _caut_axis(ds, alg: str):
@@ -145,12 +168,11 @@ def _caut_axis(ds, alg: str):
     c = _caut(ds, alg)
     if not np.isfinite(c).all():
         return np.arange(len(c), dtype=float), False, r"cautiousness index ($c_r$ unused)"
-    return c, _is_log(alg) and c.min() > 0, _c_label(alg)
+    return c, _is_log(alg, ds) and c.min() > 0, _c_label(alg, ds)
 
 
-def _is_log(alg: str) -> bool:
-    m = METHODS.get(alg)
-    return m is not None and m.caut_scale == "log"
+def _is_log(alg: str, ds=None) -> bool:
+    return method_info(alg, ds)["caut_scale"] == "log"
 
 
 def _quiet():
@@ -250,9 +272,8 @@ def _l_label(ds):
     return rf"sensing radius $\ell_r$ [{_length_units(ds, 'sensing')}]"
 
 
-def _c_label(alg):
-    m = METHODS.get(alg)
-    return rf"cautiousness $c_r$ [{m.caut_short if m is not None else ''}]"
+def _c_label(alg, ds=None):
+    return rf"cautiousness $c_r$ [{method_info(alg, ds)['caut_short']}]"
 
 
 def _edges(values, log=False) -> np.ndarray:
@@ -343,7 +364,7 @@ def _cloud_panel(ax, ds, alg, n, threshold):
     ax.tick_params(labelsize=7, pad=0)
     missing, outside = cell_state(ds, alg, ("radius", "sensing"), n_agents=_n_index(ds, n))
     in_grid = int((~outside).sum())
-    title = label(alg)
+    title = label(alg, ds)
     if missing.any():
         title += f"  ({in_grid - int(missing.sum())}/{in_grid} cells done)"
     if outside.any():
@@ -370,7 +391,7 @@ def fig_cloud(ds, *, n_agents=None, threshold=0.25, **_):
         ax = fig.add_subplot(rows, cols, k + 1, projection="3d")
         ax.set_box_aspect(None, zoom=0.85)
         mappable = _cloud_panel(ax, ds, alg, n, threshold)
-    meanings = ", ".join(f"{label(a)} {METHODS[a].caut_short}" for a in algs if a in METHODS)
+    meanings = ", ".join(f"{label(a, ds)} {method_info(a, ds)['caut_short']}" for a in algs)
     fig.suptitle(rf"Ring quality $\lambda$ over $r$, $c_r$, $\ell_r$ (N = {n}; points with "
                  rf"$\lambda < {threshold:g}$ omitted)" "\n"
                  rf"$r$, $\ell_r$ in length units; $c_r$: {meanings}", fontsize=10)
@@ -387,7 +408,7 @@ def _caut_range(ds, alg, found) -> tuple[float, float]:
     caut = caut[np.isfinite(caut)]
     if caut.size:
         return float(caut.min()), float(caut.max())
-    return _method_range(alg) or (np.nan, np.nan)
+    return _method_range(alg, ds) or (np.nan, np.nan)
 
 
 def _argmax_panel(fig, ax, ds, b, alg, outside):
@@ -398,14 +419,14 @@ def _argmax_panel(fig, ax, ds, b, alg, outside):
     c = b["best_cautiousness"].sel(algorithm=alg).values
     lo, hi = _caut_range(ds, alg, c[np.isfinite(c)])
     if np.isfinite(lo) and np.isfinite(hi):
-        log = _is_log(alg) and lo > 0
+        log = _is_log(alg, ds) and lo > 0
         norm = LogNorm(lo, hi if hi > lo else lo * 10) if log else Normalize(lo, hi if hi > lo else lo + 1)
         mc = _heat(ax, radius, sensing, c.T, outside=outside.T, cmap="plasma", norm=norm)
-        fig.colorbar(mc, ax=ax, label=_c_label(alg), shrink=0.9)
-        ax.set_title(f"{label(alg)}: best " + r"$c_r$", fontsize=9)
+        fig.colorbar(mc, ax=ax, label=_c_label(alg, ds), shrink=0.9)
+        ax.set_title(f"{label(alg, ds)}: best " + r"$c_r$", fontsize=9)
     else:
         _heat(ax, radius, sensing, np.full((len(sensing), len(radius)), np.nan), outside=outside.T)
-        ax.set_title(f"{label(alg)}: " + r"$c_r$ unused", fontsize=9)
+        ax.set_title(f"{label(alg, ds)}: " + r"$c_r$ unused", fontsize=9)
 
 
 def fig_best(ds, *, n_agents=None, argmax=True, **_):
@@ -426,7 +447,7 @@ def fig_best(ds, *, n_agents=None, argmax=True, **_):
         missing, outside, total = missing + int(miss.sum()), outside + int(out.sum()), total + miss.size
         z = b["best_lam"].sel(algorithm=alg).values  # [R, L]
         m = _heat(axes[0, k], radius, sensing, z.T, outside=out.T)
-        axes[0, k].set_title(f"{label(alg)}: best " + r"$\lambda$ over $c_r$", fontsize=9)
+        axes[0, k].set_title(f"{label(alg, ds)}: best " + r"$\lambda$ over $c_r$", fontsize=9)
         if argmax:
             _argmax_panel(fig, axes[1, k], ds, b, alg, out)
         axes[-1, k].set_xlabel(_r_label(ds))
@@ -449,6 +470,10 @@ def fig_lines(ds, *, n_agents=None, **_):
     fig.dpi = 110
     ax = fig.add_subplot()
     colours = {"cbc": "C0", "orca": "C1", "potential": "C2", "gyro": "C3", "none": "C7"}
+    extra = iter(("C4", "C5", "C6", "C8", "C9"))  # plug-ins, in the store's order
+    for alg in [str(a) for a in b["algorithm"].values]:
+        if alg not in colours:
+            colours[alg] = next(extra, None)
     ctx = _quiet()
     try:
         for alg in [str(a) for a in b["algorithm"].values]:
@@ -459,7 +484,7 @@ def fig_lines(ds, *, n_agents=None, **_):
             if not np.isfinite(mean).any():
                 continue
             col = colours.get(alg)
-            ax.plot(radius, mean, "-o", ms=3, color=col, label=label(alg))
+            ax.plot(radius, mean, "-o", ms=3, color=col, label=label(alg, ds))
             if np.isfinite(spread).any():
                 ax.fill_between(radius, mean - spread, mean + spread, color=col, alpha=0.2, lw=0)
     finally:
@@ -495,7 +520,7 @@ def fig_tuning(ds, *, radius=None, n_agents=None, **_):
         caut, log, xlabel = _caut_axis(ds, alg)
         m = _heat(axes[k], caut, sensing, mean, outside=np.broadcast_to(out[:, None], mean.shape), xlog=log)
         axes[k].set_xlabel(xlabel)
-        axes[k].set_title(label(alg), fontsize=10)
+        axes[k].set_title(label(alg, ds), fontsize=10)
     axes[0].set_ylabel(_l_label(ds))
     _value_ticks(axes[0], y=sensing)
     fig.colorbar(m, ax=axes.tolist(), label=LAM_LABEL, shrink=0.9)
@@ -546,7 +571,7 @@ def fig_scaling(ds, *, radius=None, sensing=None, **_):
             caut, log, xlabel = _caut_axis(ds, alg)
             m = _heat(axes[k], caut, ns, mean, outside=np.broadcast_to(out[:, None], mean.shape), xlog=log)
             axes[k].set_xlabel(xlabel)
-            axes[k].set_title(label(alg), fontsize=10)
+            axes[k].set_title(label(alg, ds), fontsize=10)
     finally:
         ctx.__exit__(None, None, None)
     axes[0].set_yticks(ns, [str(v) for v in ns])
