@@ -5,8 +5,11 @@ Progress goes to stderr, data to stdout or files.
 """
 from __future__ import annotations
 
+import functools
+import inspect
 import json
 import sys
+from dataclasses import fields
 from typing import Annotated, Optional
 
 import typer
@@ -17,32 +20,54 @@ from .progress import Progress
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="Simulate thousands of ring swarms with collisions and collision avoidance.")
 
-# ---- options shared by `run` and `animate` (SPEC section 1 names, with dashes) ----
-Algorithm = Annotated[str, typer.Option(help="none, potential, gyro, cbc or orca")]
-NAgents = Annotated[int, typer.Option("--n-agents", help="agents per swarm N")]
-Radius = Annotated[float, typer.Option(help="agent radius r")]
-Sensing = Annotated[float, typer.Option(help="sensing radius l_r")]
-Caut = Annotated[float, typer.Option(help="cautiousness c_r (meaning per method)")]
-Alpha = Annotated[float, typer.Option(help="attraction gain alpha")]
-Delay = Annotated[float, typer.Option(help="communication delay t_d, s")]
-Beta = Annotated[float, typer.Option(help="speed-keeping gain beta")]
-V0 = Annotated[float, typer.Option("--v0", help="set-point speed v_0")]
-AMax = Annotated[float, typer.Option("--a-max", help="acceleration bound a_max")]
-TEnd = Annotated[Optional[float], typer.Option("--t-end", help="simulated seconds (default per method)")]
-Window = Annotated[float, typer.Option(help="metric window T, s (0: the final state alone)")]
-Dt = Annotated[Optional[float], typer.Option(help="Euler step (default: the paper's rule)")]
-SampleEvery = Annotated[int, typer.Option("--sample-every", help="sample metrics every k steps")]
-Collisions = Annotated[bool, typer.Option("--collisions/--no-collisions", help="respawn colliding agents")]
-Neighbours = Annotated[str, typer.Option(help="auto, all_pairs or hash")]
-CbcSolver = Annotated[str, typer.Option("--cbc-solver", help="kernel or osqp")]
 Arch = Annotated[Optional[str], typer.Option(help="cpu, gpu or auto (default cpu)")]
 Precision = Annotated[Optional[str], typer.Option(help="f32 or f64 (default f64)")]
+DEFAULT_SEEDS = "0:8"  # the seeds of `tiring run` without --seeds
+_TYPES = {"str": str, "int": int, "float": float, "float | None": float, "bool": bool}
 
 
-def _params(**kw):
+def params_options() -> list[inspect.Parameter]:
+    """One command-line option per ``Params`` field (SPEC section 1 names, with dashes), its help
+    the field's doc and its default; every option's value is None when not given, so ``Params``
+    fills in its own defaults (the one source of them)."""
     from .params import Params
 
-    return Params(**kw)
+    out = []
+    for f in fields(Params):
+        kind = _TYPES[f.type] if isinstance(f.type, str) else f.type
+        dashed = f.name.replace("_", "-")
+        names = [f"--{dashed}/--no-{dashed}"] if kind is bool else [f"--{dashed}"]
+        doc = f.metadata.get("doc", f.name)
+        default = "" if f.default is None else f" (default {f.default})"
+        option = typer.Option(*names, help=doc + default, show_default=False)
+        out.append(inspect.Parameter(f.name, inspect.Parameter.KEYWORD_ONLY, default=None,
+                                     annotation=Annotated[Optional[kind], option]))
+    return out
+
+
+def with_params_options(command):
+    """``command(given, **own)`` as a typer command that also takes every ``Params`` option:
+    ``given`` is the dict of the Params fields given on the command line (None left out)."""
+    own = list(inspect.signature(command, eval_str=True).parameters.values())[1:]
+    extra = params_options()
+    names = [p.name for p in extra]
+
+    @functools.wraps(command)
+    def wrapper(**kw):
+        given = {name: kw.pop(name) for name in names}
+        return command({k: v for k, v in given.items() if v is not None}, **kw)
+
+    parameters = extra + own
+    wrapper.__signature__ = inspect.Signature([p.replace(kind=inspect.Parameter.KEYWORD_ONLY) for p in parameters])
+    wrapper.__annotations__ = {p.name: p.annotation for p in parameters}
+    del wrapper.__wrapped__  # typer reads the signature above, not the command's own
+    return wrapper
+
+
+def _params(given: dict):
+    from .params import Params
+
+    return Params(**given)
 
 
 def seeds_from_text(text: str):
@@ -85,14 +110,35 @@ def _table(res) -> str:
     return "\n".join(lines)
 
 
+GRID_ONLY = ("out", "workers", "scheduler", "overwrite")  # `tiring run` options for --grid alone
+
+
+def _refuse_mixed(grid, given: dict, single: dict, sweep: dict) -> None:
+    """ConfigError naming the first option that does not belong with (or without) --grid:
+    ``given`` the Params options given, ``single`` and ``sweep`` the other options of each mode
+    (name -> value, None or False when not given)."""
+    def dashed(name):
+        if name == "as_json":
+            return "--json"
+        flag = "--" + name.replace("_", "-")
+        return f"{flag}/--no-{flag[2:]}" if isinstance(given.get(name), bool) else flag
+
+    if grid is not None:
+        wrong = list(given) + [k for k, v in single.items() if v not in (None, False)]
+        if wrong:
+            raise ConfigError(f"{wrong[0]}: {dashed(wrong[0])} is a single-run option: a sweep "
+                              f"(--grid) takes its parameters and seeds from the grid")
+    else:
+        wrong = [k for k, v in sweep.items() if v not in (None, False)]
+        if wrong:
+            raise ConfigError(f"{wrong[0]}: {dashed(wrong[0])} is for sweeps; it needs --grid")
+
+
 @app.command()
+@with_params_options
 def run(
-    algorithm: Algorithm = "none", n_agents: NAgents = 20, radius: Radius = 0.0,
-    sensing: Sensing = 1.0, cautiousness: Caut = 1.0, alpha: Alpha = 0.001, delay: Delay = 2.5,
-    beta: Beta = 1.0, v0: V0 = 0.12, a_max: AMax = 0.6, t_end: TEnd = None, window: Window = 2000.0,
-    dt: Dt = None, sample_every: SampleEvery = 1, collisions: Collisions = True,
-    neighbours: Neighbours = "auto", cbc_solver: CbcSolver = "kernel",
-    seeds: Annotated[str, typer.Option(help="seeds: 0:8 (half-open) or 0,3,5")] = "0:8",
+    given: dict,
+    seeds: Annotated[Optional[str], typer.Option(help=f"seeds: 0:8 (half-open) or 0,3,5 (default {DEFAULT_SEEDS})")] = None,
     arch: Arch = None, precision: Precision = None,
     as_json: Annotated[bool, typer.Option("--json", help="print the Result summary as JSON")] = False,
     grid: Annotated[Optional[str], typer.Option(help="run a sweep: a preset name or a TOML file")] = None,
@@ -102,6 +148,8 @@ def run(
     overwrite: Annotated[bool, typer.Option(help="replace a store made from another grid")] = False,
 ):
     """Run one parameter set over seeds, or with --grid a whole sweep into a zarr store."""
+    _refuse_mixed(grid, given, {"seeds": seeds, "as_json": as_json},
+                  {"out": out, "workers": workers, "scheduler": scheduler, "overwrite": overwrite})
     if grid is not None:
         if out is None:
             raise ConfigError("out: --grid needs --out STORE")
@@ -111,14 +159,11 @@ def run(
                        arch=arch, precision=precision, progress=True)
         return
     from . import runtime
-    from .params import check_batch
+    from .memory import check_batch
 
     _, resolved_precision = runtime.check(arch, precision)
-    params = _params(algorithm=algorithm, n_agents=n_agents, radius=radius, sensing=sensing,
-                     cautiousness=cautiousness, alpha=alpha, delay=delay, beta=beta, v0=v0,
-                     a_max=a_max, t_end=t_end, window=window, dt=dt, sample_every=sample_every,
-                     collisions=collisions, neighbours=neighbours, cbc_solver=cbc_solver)
-    seed_list = seeds_from_text(seeds)
+    params = _params(given)
+    seed_list = seeds_from_text(DEFAULT_SEEDS if seeds is None else seeds)
     check_batch(params, 1, resolved_precision, field="n_agents")
     check_batch(params, len(seed_list), resolved_precision, field="seeds")
     from .engine import simulate
@@ -167,12 +212,9 @@ def plot(store: str,
 
 
 @app.command()
+@with_params_options
 def animate(
-    algorithm: Algorithm = "none", n_agents: NAgents = 20, radius: Radius = 0.0,
-    sensing: Sensing = 1.0, cautiousness: Caut = 1.0, alpha: Alpha = 0.001, delay: Delay = 2.5,
-    beta: Beta = 1.0, v0: V0 = 0.12, a_max: AMax = 0.6, t_end: TEnd = None, window: Window = 2000.0,
-    dt: Dt = None, collisions: Collisions = True, neighbours: Neighbours = "auto",
-    cbc_solver: CbcSolver = "kernel",
+    given: dict,
     seed: Annotated[int, typer.Option(help="the seed to animate")] = 0,
     out: Annotated[str, typer.Option(help="output .gif (or .mp4 when ffmpeg is available)")] = "ring.gif",
     frames: Annotated[int, typer.Option(help="frames in the animation")] = 200,
@@ -182,10 +224,7 @@ def animate(
     arch: Arch = None,
 ):
     """Animate one seed of one parameter set."""
-    params = _params(algorithm=algorithm, n_agents=n_agents, radius=radius, sensing=sensing,
-                     cautiousness=cautiousness, alpha=alpha, delay=delay, beta=beta, v0=v0,
-                     a_max=a_max, t_end=t_end, window=window, dt=dt, collisions=collisions,
-                     neighbours=neighbours, cbc_solver=cbc_solver)
+    params = _params(given)
     if seed < 0:
         raise ConfigError(f"seed: must be >= 0, got {seed}")
     from . import animate as anim

@@ -6,7 +6,7 @@ length/s^2. ``Params`` is frozen and validated on construction; an invalid value
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, asdict, replace
+from dataclasses import dataclass, field, fields, asdict, replace
 import math
 
 from .errors import ConfigError
@@ -63,23 +63,23 @@ class Params:
     buffer and neighbour lists, one swarm's memory against ``memory_limit()``).
     """
 
-    algorithm: str = "none"
-    n_agents: int = 20
-    radius: float = 0.0
-    sensing: float = 1.0
-    cautiousness: float = 1.0
-    alpha: float = 0.001
-    delay: float = 2.5
-    beta: float = 1.0
-    v0: float = 0.12
-    a_max: float = 0.6
-    t_end: float | None = None
-    window: float = 2000.0  # 0: the metrics of the final state alone (one sample)
-    dt: float | None = None
-    sample_every: int = 1
-    collisions: bool = True
-    neighbours: str = "auto"
-    cbc_solver: str = "kernel"
+    algorithm: str = field(default="none", metadata={"doc": "the avoidance method: none, potential, gyro, cbc or orca"})
+    n_agents: int = field(default=20, metadata={"doc": "agents per swarm N"})
+    radius: float = field(default=0.0, metadata={"doc": "agent radius r"})
+    sensing: float = field(default=1.0, metadata={"doc": "sensing radius l_r"})
+    cautiousness: float = field(default=1.0, metadata={"doc": "cautiousness c_r (meaning per method)"})
+    alpha: float = field(default=0.001, metadata={"doc": "attraction gain alpha"})
+    delay: float = field(default=2.5, metadata={"doc": "communication delay t_d, s"})
+    beta: float = field(default=1.0, metadata={"doc": "speed-keeping gain beta"})
+    v0: float = field(default=0.12, metadata={"doc": "set-point speed v_0"})
+    a_max: float = field(default=0.6, metadata={"doc": "acceleration bound a_max"})
+    t_end: float | None = field(default=None, metadata={"doc": "simulated seconds (default per method)"})
+    window: float = field(default=2000.0, metadata={"doc": "metric window T, s (0: the final state alone)"})
+    dt: float | None = field(default=None, metadata={"doc": "Euler step (default: the paper's rule)"})
+    sample_every: int = field(default=1, metadata={"doc": "sample metrics every k steps"})
+    collisions: bool = field(default=True, metadata={"doc": "respawn colliding agents"})
+    neighbours: str = field(default="auto", metadata={"doc": "auto, all_pairs or hash"})
+    cbc_solver: str = field(default="kernel", metadata={"doc": "kernel or osqp"})
 
     def __post_init__(self):
         method = registry.get(self.algorithm) if isinstance(self.algorithm, str) else None
