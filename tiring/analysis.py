@@ -23,7 +23,7 @@ import warnings
 
 import numpy as np
 
-from . import plots
+from . import storeview
 
 GOOD = ("orca", "cbc")  # the methods the paper finds better
 WEAK = ("potential", "gyro")
@@ -118,10 +118,10 @@ class Slice:
         self.sensing = sensing[self.li]
         self.caut = np.asarray(ds["cautiousness"].values, float)
         self.v0 = float(ds.attrs["params"][self.algs[0]]["v0"])
-        m = plots._n_index(ds, n)
+        m = storeview.n_index(ds, n)
         keep = []
         for alg in self.algs:
-            missing, outside = plots.cell_state(ds, alg, ("radius", "sensing"), n_agents=m)
+            missing, outside = storeview.cell_state(ds, alg, ("radius", "sensing"), n_agents=m)
             keep.append(~(missing | outside)[:, self.li])
         self.cells = np.array(keep)  # [A, R, L]
         self._m = m
@@ -357,9 +357,9 @@ def rise_then_fall(m: np.ndarray) -> np.ndarray:
 
 def claim_rise_fall_with_n(ds, w, radius=0.15, sensing=1.0) -> dict:
     """lambda first rises then falls with N for many c_r (Figure 7), per method with an N sweep."""
-    ri = plots._nearest(ds["radius"].values, radius)
-    li = plots._nearest(ds["sensing"].values, sensing)
-    algs = plots.n_sweep_algorithms(ds, ri, li)
+    ri = storeview.nearest(ds["radius"].values, radius)
+    li = storeview.nearest(ds["sensing"].values, sensing)
+    algs = storeview.n_sweep_algorithms(ds, ri, li)
     out = {"claim": "for many c_r, lambda first rises then falls with N",
            "measure": ("per c_r, max over interior N of min(lambda(N) - lambda(N_min), lambda(N) - "
                        f"lambda(N_max)); 'many' = at least {MANY:.0%} of the c_r values beyond the noise"),
@@ -367,7 +367,7 @@ def claim_rise_fall_with_n(ds, w, radius=0.15, sensing=1.0) -> dict:
            "methods": {}}
     signs = []
     for alg in algs:
-        missing, outside = plots.cell_state(ds, alg, ("n_agents",), radius=ri, sensing=li)
+        missing, outside = storeview.cell_state(ds, alg, ("n_agents",), radius=ri, sensing=li)
         keep = ~(missing | outside)
         ns = np.asarray(ds["n_agents"].values, int)[keep]
         if missing.any() or keep.sum() < 3:  # the whole N sweep, and an interior N needs three
@@ -422,8 +422,8 @@ def progress(ds) -> dict:
 
 def analyse(store, *, boot: int = 2000, seed: int = 0) -> dict:
     """Every number the report quotes, as a JSON-ready dict (see the module docstring)."""
-    ds = plots.open_store(store)
-    if plots.store_kind(ds) != "sweep":
+    ds = storeview.open_store(store)
+    if storeview.store_kind(ds) != "sweep":
         from .errors import ConfigError
 
         raise ConfigError(f"store: {store} is not a sweep store")
@@ -447,7 +447,7 @@ def analyse(store, *, boot: int = 2000, seed: int = 0) -> dict:
                                             for k, a in enumerate(sl.algs)}}
     if "cbc" in sl.algs and "fallbacks" in ds.data_vars:
         out["fallbacks_per_cbc_run"] = float(_nanmean(sl.metric("fallbacks")[sl.algs.index("cbc")], None))
-    out["labels"] = {a: plots.label(a, ds) for a in sl.algs}  # plug-ins too (their store record)
+    out["labels"] = {a: storeview.label(a, ds) for a in sl.algs}  # plug-ins too (their store record)
     return out
 
 
@@ -464,7 +464,7 @@ def compare_tune(store, tune_store) -> dict:
 
     from .errors import ConfigError
 
-    ds = plots.open_store(store)
+    ds = storeview.open_store(store)
     tu = xr.open_zarr(tune_store, consolidated=False)
     Z = ds.sizes["seed"]
     k = int(tu.attrs.get("tuning_seeds", Z))

@@ -200,13 +200,10 @@ def plot(store: str,
          n_agents: Annotated[Optional[int], typer.Option("--n-agents", help="N for the cloud/best/lines/tuning figures (default 20)")] = None):
     """Draw the paper's figures from a sweep (or tune) store. Never starts Taichi."""
     from . import plots
-    from . import store as store_mod
+    from .store import check_creatable
 
-    # a tiring store is read through open_results, which names a damaged array and cell
-    store_mod.check_creatable(out)
-    tiring_store = store_mod.path_kind(store) in ("sweep", "tiring-other")
-    data = store_mod.open_results(store) if tiring_store else store
-    written = plots.plot(data, figure, out, radius=radius, sensing=sensing, n_agents=n_agents)
+    check_creatable(out)
+    written = plots.plot(store, figure, out, radius=radius, sensing=sensing, n_agents=n_agents)
     for path in (written or []):
         print(path)
 

@@ -28,226 +28,30 @@ its code.
 from __future__ import annotations
 
 from pathlib import Path
-import warnings
 
 import numpy as np
 
 from .errors import ConfigError
-from .registry import METHODS
+from .storeview import (ORDER, algorithms, caut_values, cell_state, is_log, label, method_info, method_range,  # noqa: F401
+                        n_index, n_sweep_algorithms, nearest, open_store, pick_n, quiet, scaling_point,
+                        seed_mean, store_kind, best_over_cautiousness, lam_sweep)
 
 LAM_CMAP = "viridis"
 LAM_NORM = (0.0, 1.0)
 MISSING = "0.82"  # colour of selected cells not computed yet
 OUTSIDE = "white"  # colour of cells outside the grid's selection
-ORDER = ("cbc", "orca", "potential", "gyro", "none")  # the paper's panel order
 LAM_LABEL = r"ring quality $\lambda$"
 
 
 # ----------------------------------------------------------------------------------------------
 # reading the store
 
-def open_store(store):
-    """An ``xarray.Dataset`` from a store path (or the Dataset itself); lazy, no dask needed."""
-    import xarray as xr
-
-    if isinstance(store, xr.Dataset):
-        return store
-    path = Path(store)
-    if not path.exists():
-        raise ConfigError(f"store: {store} does not exist")
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            return xr.open_zarr(path, chunks=None, consolidated=None)
-    except Exception as e:  # noqa: BLE001 - any failure to read means it is not a usable store
-        raise ConfigError(f"store: {store} cannot be read as a zarr store ({type(e).__name__}: {e})") from None
-
-
-def store_kind(ds) -> str:
-    """'sweep' (per-seed metrics with caut_index and seed) or 'tune' (best c_r per cell)."""
-    if "lam" in ds.data_vars:
-        return "sweep"
-    if "best_lam" in ds.data_vars:
-        return "tune"
-    raise ConfigError("store: neither a sweep store (variable 'lam') nor a tune store (variable "
-                      f"'best_lam'); variables are {sorted(ds.data_vars)}")
-
-
-def _algorithms(ds) -> list[str]:
-    names = [str(a) for a in ds["algorithm"].values]
-    return sorted(names, key=lambda a: (ORDER.index(a) if a in ORDER else len(ORDER), a))
-
-
-def _flags(ds, var: str, alg: str, dims, index) -> np.ndarray | None:
-    """A cell flag (``done`` or ``selected``) of one algorithm as bool over ``dims``, the other cell
-    dimensions taken at the positions ``index``; None when the store has no such variable."""
-    if var not in ds.variables:
-        return None
-    d = ds[var].sel(algorithm=alg)
-    if index:
-        d = d.isel(**index)
-    return np.asarray(d.transpose(*dims).values).astype(bool)
-
-
-def cell_state(ds, alg: str, dims, **index) -> tuple[np.ndarray, np.ndarray]:
-    """(missing, outside), bool over ``dims`` (the remaining cell dimensions of ``algorithm``,
-    ``n_agents``, ``radius``, ``sensing`` after ``index``, positions by dimension): cells of the grid
-    that are not done yet, and cells outside the grid's selection. A store without ``done`` flags
-    counts every cell done; one without ``selected`` flags, every cell selected.
-    """
-    shape = tuple(ds.sizes[d] for d in dims)
-    done = _flags(ds, "done", alg, dims, index)
-    selected = _flags(ds, "selected", alg, dims, index)
-    done = np.ones(shape, bool) if done is None else done
-    selected = np.ones(shape, bool) if selected is None else selected
-    return selected & ~done, ~selected
-
-
-def _n_index(ds, n: int) -> int:
-    return [int(v) for v in ds["n_agents"].values].index(int(n))
-
-
-def _nearest(values, target: float) -> int:
-    values = np.asarray(values, dtype=float)
-    return int(np.argmin(np.abs(values - target)))
-
-
-def _pick_n(ds, n_agents) -> int:
-    ns = [int(n) for n in ds["n_agents"].values]
-    if n_agents is None:
-        return 20 if 20 in ns else ns[0]
-    if int(n_agents) not in ns:
-        raise ConfigError(f"n_agents: {n_agents} is not in the store (it has {ns})")
-    return int(n_agents)
-
-
-def _caut(ds, alg: str) -> np.ndarray:
-    c = ds["cautiousness"]
-    if "algorithm" in c.dims:
-        c = c.sel(algorithm=alg)
-    return np.asarray(c.values, dtype=float)
-
-
-def method_info(alg: str, ds=None) -> dict:
-    """What figures need of a method: label, caut_short, caut_scale, caut_min, caut_max. From the
-    store's ``plugins`` attribute first (a plug-in is labelled without loading its code), then the
-    registry (built-ins and plug-ins registered in this process), then the store's
-    ``cautiousness_scale``; the code name as label when nothing else is known."""
-    info = {"label": alg, "caut_short": "", "caut_scale": "linear", "caut_min": -np.inf,
-            "caut_max": np.inf}
-    attrs = getattr(ds, "attrs", None) or {}
-    scales = attrs.get("cautiousness_scale") or {}
-    if isinstance(scales, dict) and alg in scales:
-        info["caut_scale"] = scales[alg]
-    m = METHODS.get(alg)
-    if m is not None:
-        info.update(label=m.label or alg, caut_short=m.caut_short, caut_scale=m.caut_scale,
-                    caut_min=m.caut_min, caut_max=m.caut_max)
-    recorded = (attrs.get("plugins") or {}).get(alg) if isinstance(attrs.get("plugins"), dict) else None
-    if isinstance(recorded, dict) and recorded.get("kind", "method") == "method":
-        info.update({k: recorded[k] for k in info if recorded.get(k) not in (None, "")})
-    return info
-
-
-def label(alg: str, ds=None) -> str:
-    """A method's display name (``method_info``), the code name when it has none."""
-    return method_info(alg, ds)["label"] or alg
-
-
-def _method_range(alg: str, ds=None):
-    """(min, max) of c_r for a method (``method_info``), or None."""
-    m = method_info(alg, ds)
-    lo, hi = float(m["caut_min"]), float(m["caut_max"])
-    if not np.isfinite(lo) or not np.isfinite(hi):
-        return None
-    return lo, hi
-
-
 def _caut_axis(ds, alg: str):
     """(values, log scale?, axis label) of an algorithm's c_r axis; the index when c_r is unused (NaN)."""
-    c = _caut(ds, alg)
+    c = caut_values(ds, alg)
     if not np.isfinite(c).all():
         return np.arange(len(c), dtype=float), False, r"cautiousness index ($c_r$ unused)"
-    return c, _is_log(alg, ds) and c.min() > 0, _c_label(alg, ds)
-
-
-def _is_log(alg: str, ds=None) -> bool:
-    return method_info(alg, ds)["caut_scale"] == "log"
-
-
-def _quiet():
-    """Silence numpy's all-NaN warnings (missing cells are expected in partial stores)."""
-    ctx = warnings.catch_warnings()
-    ctx.__enter__()
-    warnings.simplefilter("ignore", category=RuntimeWarning)
-    return ctx
-
-
-def _lam_sweep(ds, alg: str, n: int) -> np.ndarray:
-    """Per-seed lambda [R, L, C, Z] for one algorithm and N, NaN where the cell is not done or not
-    in the grid."""
-    lam = ds["lam"].sel(algorithm=alg, n_agents=n).transpose("radius", "sensing", "caut_index", "seed")
-    a = np.array(lam.values, dtype=float)
-    missing, outside = cell_state(ds, alg, ("radius", "sensing"), n_agents=_n_index(ds, n))
-    a[missing | outside] = np.nan
-    return a
-
-
-def seed_mean(ds, alg: str, n: int) -> np.ndarray:
-    """Mean lambda over seeds [R, L, C] (NaN where missing)."""
-    ctx = _quiet()
-    try:
-        return np.nanmean(_lam_sweep(ds, alg, n), axis=-1)
-    finally:
-        ctx.__exit__(None, None, None)
-
-
-def best_over_cautiousness(store, *, n_agents=None):
-    """The Figure 4 quantities for every algorithm: an ``xarray.Dataset`` over
-    [algorithm, radius, sensing] with ``best_lam`` (max over c_r of the seed-mean lambda),
-    ``best_cautiousness`` (the c_r that gives it) and ``best_lam_std`` (seed standard deviation of
-    lambda at that c_r). From a tune store these are its own variables. NaN where missing.
-    """
-    import xarray as xr
-
-    ds = open_store(store)
-    kind = store_kind(ds)
-    n = _pick_n(ds, n_agents)
-    algs = _algorithms(ds)
-    radius = np.asarray(ds["radius"].values, dtype=float)
-    sensing = np.asarray(ds["sensing"].values, dtype=float)
-    R, L = len(radius), len(sensing)
-    best = np.full((len(algs), R, L), np.nan)
-    arg = np.full_like(best, np.nan)
-    std = np.full_like(best, np.nan)
-    ctx = _quiet()
-    try:
-        for k, alg in enumerate(algs):
-            if kind == "tune":
-                for name, dst in (("best_lam", best), ("best_cautiousness", arg), ("best_lam_std", std)):
-                    if name in ds.data_vars:
-                        v = ds[name].sel(algorithm=alg, n_agents=n).transpose("radius", "sensing")
-                        dst[k] = np.asarray(v.values, float)
-                missing, outside = cell_state(ds, alg, ("radius", "sensing"), n_agents=_n_index(ds, n))
-                for dst in (best, arg, std):
-                    dst[k][missing | outside] = np.nan
-                continue
-            per_seed = _lam_sweep(ds, alg, n)  # [R, L, C, Z]
-            mean = np.nanmean(per_seed, axis=-1)  # [R, L, C]
-            have = np.isfinite(mean).any(axis=-1)
-            idx = np.argmax(np.where(np.isfinite(mean), mean, -np.inf), axis=-1)  # [R, L]
-            caut = _caut(ds, alg)
-            b = np.take_along_axis(mean, idx[..., None], axis=-1)[..., 0]
-            s = np.nanstd(np.take_along_axis(per_seed, idx[..., None, None], axis=2)[:, :, 0, :], axis=-1)
-            best[k] = np.where(have, b, np.nan)
-            arg[k] = np.where(have, caut[idx], np.nan)
-            std[k] = np.where(have, s, np.nan)
-    finally:
-        ctx.__exit__(None, None, None)
-    coords = {"algorithm": algs, "radius": radius, "sensing": sensing}
-    dims = ("algorithm", "radius", "sensing")
-    return xr.Dataset({"best_lam": (dims, best), "best_cautiousness": (dims, arg),
-                       "best_lam_std": (dims, std)}, coords=coords, attrs={"n_agents": n})
+    return c, is_log(alg, ds) and c.min() > 0, _c_label(alg, ds)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -362,7 +166,7 @@ def _cloud_panel(ax, ds, alg, n, threshold):
     ax.set_ylabel(r"$\log_{10} c_r$" if log else r"$c_r$", labelpad=2)
     ax.set_zlabel(r"$\ell_r$", labelpad=2)
     ax.tick_params(labelsize=7, pad=0)
-    missing, outside = cell_state(ds, alg, ("radius", "sensing"), n_agents=_n_index(ds, n))
+    missing, outside = cell_state(ds, alg, ("radius", "sensing"), n_agents=n_index(ds, n))
     in_grid = int((~outside).sum())
     title = label(alg, ds)
     if missing.any():
@@ -379,8 +183,8 @@ def fig_cloud(ds, *, n_agents=None, threshold=0.25, **_):
     from matplotlib.figure import Figure
 
     _need(ds, "cloud")
-    n = _pick_n(ds, n_agents)
-    algs = _algorithms(ds)
+    n = pick_n(ds, n_agents)
+    algs = algorithms(ds)
     cols = 2 if len(algs) in (3, 4) else len(algs)
     rows = -(-len(algs) // cols)
     fig = Figure(figsize=(5.0 * cols + 1.2, 4.6 * rows + 0.5))
@@ -403,12 +207,12 @@ def fig_cloud(ds, *, n_agents=None, threshold=0.25, **_):
 def _caut_range(ds, alg, found) -> tuple[float, float]:
     """(min, max) of an algorithm's c_r axis: the store's values, else those found, else the
     registry's range; NaN when c_r is unused."""
-    caut = _caut(ds, alg) if store_kind(ds) == "sweep" and "cautiousness" in ds.variables else found
+    caut = caut_values(ds, alg) if store_kind(ds) == "sweep" and "cautiousness" in ds.variables else found
     caut = np.asarray(caut, float)
     caut = caut[np.isfinite(caut)]
     if caut.size:
         return float(caut.min()), float(caut.max())
-    return _method_range(alg, ds) or (np.nan, np.nan)
+    return method_range(alg, ds) or (np.nan, np.nan)
 
 
 def _argmax_panel(fig, ax, ds, b, alg, outside):
@@ -419,7 +223,7 @@ def _argmax_panel(fig, ax, ds, b, alg, outside):
     c = b["best_cautiousness"].sel(algorithm=alg).values
     lo, hi = _caut_range(ds, alg, c[np.isfinite(c)])
     if np.isfinite(lo) and np.isfinite(hi):
-        log = _is_log(alg, ds) and lo > 0
+        log = is_log(alg, ds) and lo > 0
         norm = LogNorm(lo, hi if hi > lo else lo * 10) if log else Normalize(lo, hi if hi > lo else lo + 1)
         mc = _heat(ax, radius, sensing, c.T, outside=outside.T, cmap="plasma", norm=norm)
         fig.colorbar(mc, ax=ax, label=_c_label(alg, ds), shrink=0.9)
@@ -443,7 +247,7 @@ def fig_best(ds, *, n_agents=None, argmax=True, **_):
     m = None
     missing = outside = total = 0
     for k, alg in enumerate(algs):
-        miss, out = cell_state(ds, alg, ("radius", "sensing"), n_agents=_n_index(ds, n))
+        miss, out = cell_state(ds, alg, ("radius", "sensing"), n_agents=n_index(ds, n))
         missing, outside, total = missing + int(miss.sum()), outside + int(out.sum()), total + miss.size
         z = b["best_lam"].sel(algorithm=alg).values  # [R, L]
         m = _heat(axes[0, k], radius, sensing, z.T, outside=out.T)
@@ -474,7 +278,7 @@ def fig_lines(ds, *, n_agents=None, **_):
     for alg in [str(a) for a in b["algorithm"].values]:
         if alg not in colours:
             colours[alg] = next(extra, None)
-    ctx = _quiet()
+    ctx = quiet()
     try:
         for alg in [str(a) for a in b["algorithm"].values]:
             z = b["best_lam"].sel(algorithm=alg).values  # [R, L]
@@ -502,12 +306,12 @@ def fig_lines(ds, *, n_agents=None, **_):
 def fig_tuning(ds, *, radius=None, n_agents=None, **_):
     """Figure 6: lambda against c_r and l_r at the grid radius nearest ``radius`` (default 0.08)."""
     _need(ds, "tuning")
-    n = _pick_n(ds, n_agents)
+    n = pick_n(ds, n_agents)
     radii = np.asarray(ds["radius"].values, float)
     target = 0.08 if radius is None else float(radius)
-    ri = _nearest(radii, target)
+    ri = nearest(radii, target)
     sensing = np.asarray(ds["sensing"].values, float)
-    algs = _algorithms(ds)
+    algs = algorithms(ds)
     fig = _figure(3.4 * len(algs) + 0.8, 3.4)
     fig.dpi = 110
     axes = fig.subplots(1, len(algs), squeeze=False, sharey=True)[0]
@@ -515,7 +319,7 @@ def fig_tuning(ds, *, radius=None, n_agents=None, **_):
     missing = outside = total = 0
     for k, alg in enumerate(algs):
         mean = seed_mean(ds, alg, n)[ri]  # [L, C]
-        miss, out = cell_state(ds, alg, ("sensing",), n_agents=_n_index(ds, n), radius=ri)
+        miss, out = cell_state(ds, alg, ("sensing",), n_agents=n_index(ds, n), radius=ri)
         missing, outside, total = missing + int(miss.sum()), outside + int(out.sum()), total + miss.size
         caut, log, xlabel = _caut_axis(ds, alg)
         m = _heat(axes[k], caut, sensing, mean, outside=np.broadcast_to(out[:, None], mean.shape), xlog=log)
@@ -530,27 +334,10 @@ def fig_tuning(ds, *, radius=None, n_agents=None, **_):
     return fig
 
 
-def _scaling_point(ds, radius=None, sensing=None) -> tuple[int, int]:
-    """Positions of the grid (r, l_r) nearest ``radius`` and ``sensing`` (default 0.15 and 1.0)."""
-    ri = _nearest(ds["radius"].values, 0.15 if radius is None else float(radius))
-    li = _nearest(ds["sensing"].values, 1.0 if sensing is None else float(sensing))
-    return ri, li
-
-
-def n_sweep_algorithms(ds, ri: int, li: int) -> list[str]:
-    """The algorithms whose grid holds an N sweep (2 or more N) at grid position (ri, li)."""
-    out = []
-    for alg in _algorithms(ds):
-        missing, outside = cell_state(ds, alg, ("n_agents",), radius=ri, sensing=li)
-        if (~outside).sum() >= 2:
-            out.append(alg)
-    return out
-
-
 def fig_scaling(ds, *, radius=None, sensing=None, **_):
     """Figure 7: lambda against N and c_r at (r, l_r) nearest (0.15, 1.0), for the algorithms with an
     N sweep there; each N is drawn at its value (rows between the midpoints, a tick at each N)."""
-    ri, li = _scaling_point(ds, radius, sensing)
+    ri, li = scaling_point(ds, radius, sensing)
     _need(ds, "scaling", radius=radius, sensing=sensing)
     algs = n_sweep_algorithms(ds, ri, li)
     ns = np.asarray(ds["n_agents"].values, int)
@@ -559,7 +346,7 @@ def fig_scaling(ds, *, radius=None, sensing=None, **_):
     axes = fig.subplots(1, len(algs), squeeze=False, sharey=True)[0]
     m = None
     missing = outside = total = 0
-    ctx = _quiet()
+    ctx = quiet()
     try:
         for k, alg in enumerate(algs):
             lam = ds["lam"].sel(algorithm=alg).isel(radius=ri, sensing=li)
@@ -619,7 +406,7 @@ def supports(store, name: str, *, radius=None, sensing=None) -> tuple[bool, str]
     if short:
         return False, f"the {name} figure needs at least 2 values of {', '.join(short)}"
     if name == "scaling":
-        ri, li = _scaling_point(ds, radius, sensing)
+        ri, li = scaling_point(ds, radius, sensing)
         if not n_sweep_algorithms(ds, ri, li):
             return False, (f"the scaling figure needs an N sweep: no method of this grid has 2 or "
                            f"more N at r = {ds['radius'].values[ri]:g}, l_r = {ds['sensing'].values[li]:g}")

@@ -232,7 +232,7 @@ def tune(grid_or_path, out, *, budget: float = 0.1, tuning_seeds=None, overwrite
 
 
 def open_tune(path):
-    """A tune store as an ``xarray.Dataset``."""
-    import xarray as xr
+    """A tune store as an ``xarray.Dataset`` (``tiring.store.open_results``, the one opener)."""
+    from ..store import open_results
 
-    return xr.open_zarr(os.fspath(path), consolidated=False)
+    return open_results(path)
