@@ -4,7 +4,9 @@ Each workload runs B swarms x N agents for a fixed number of steps after a warm-
 compiles the kernel (compile time is excluded and reported separately). Anchors:
   none, potential, gyro: the vectorised numpy model (``tiring.reference``), same step, same B x N;
   orca: RVO2 through pyrvo stepping the same agents (swarms placed far apart);
-  cbc:  the per-agent OSQP stage (``Params(cbc_solver="osqp")``) on fewer swarms, scaled.
+  cbc:  the per-agent OSQP stage (``Params(cbc_solver="osqp")``) on fewer swarms, scaled;
+  a plug-in method (docs/METHODS.md): potential's workload at the middle of the method's c_r
+        range (``plugin_workload``), anchored on potential measured in the same run.
 Ratios, not only absolute numbers: the machine is shared and noisy.
 
 ``--workload paper`` (``run_paper``): the paper's own workloads, N = 20, r = 0.15, l_r = 1, 1024
@@ -52,6 +54,24 @@ WORKLOADS = {
     "potential-N1000": (dict(algorithm="potential", n_agents=1000, radius=0.01, sensing=0.5,
                              cautiousness=0.2), 20, 1000, 400, 100),
 }
+
+
+def plugin_workload(name: str):
+    """The anchors workload of a method without one of its own (a plug-in): potential's, with
+    the method's c_r in the middle of its range (geometric middle on a log scale), and potential
+    as its anchor, measured in the same run."""
+    import math
+
+    m = registry.get(name)
+    lo, hi = m.caut_min, m.caut_max
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        c = 1.0
+    elif m.caut_scale == "log":
+        c = math.sqrt(lo * hi)
+    else:
+        c = 0.5 * (lo + hi)
+    kw, B, N, steps, qsteps = WORKLOADS["potential"]
+    return dict(kw, algorithm=name, cautiousness=c), B, N, steps, qsteps
 
 
 def _engine_rate(kw, B, N, steps, arch, precision):
@@ -132,12 +152,21 @@ def run(arch=None, precision="f32", algorithm=None, quick=False) -> dict:
 
     available = registry.available()
     names = [n for n in WORKLOADS if n.split("-")[0] in available]
+    plugins = [a for a in available if a not in {n.split("-")[0] for n in WORKLOADS}]
     if algorithm is not None:
         registry.get(algorithm)
         names = [n for n in names if n.split("-")[0] == algorithm]
+        plugins = [algorithm] if algorithm not in {n.split("-")[0] for n in WORKLOADS} else []
+    workloads = {n: WORKLOADS[n] for n in names}
+    if plugins and "potential" not in names:
+        names.append("potential")  # the plug-ins' anchor
+        workloads["potential"] = WORKLOADS["potential"]
+    for a in plugins:
+        names.append(a)
+        workloads[a] = plugin_workload(a)
     rows = []
     for name in names:
-        kw, B, N, steps, qsteps = WORKLOADS[name]
+        kw, B, N, steps, qsteps = workloads[name]
         steps = qsteps if quick else steps
         rate, warm, res = _engine_rate(kw, B, N, steps, arch, precision)
         row = {"workload": name, "swarms": B, "agents": N, "steps": steps,
@@ -154,6 +183,9 @@ def run(arch=None, precision="f32", algorithm=None, quick=False) -> dict:
                 anchor = ("RVO2 (pyrvo)", _pyrvo_rate(kw, B, N, steps))
             elif name == "cbc":
                 anchor = ("OSQP stage", _osqp_rate(kw, B, N, steps, precision))
+            elif name in plugins:  # potential's workload, measured above in this run
+                anchor = ("potential", next(x["agent_steps_per_s"] for x in rows
+                                            if x["workload"] == "potential"))
         except Exception as e:  # an anchor that cannot run is reported, not fatal
             row["anchor_error"] = f"{type(e).__name__}: {e}"
         if anchor:
