@@ -456,6 +456,60 @@ STRIP_CASES = ((0.0, 0.5, 0.1, 1), (0.1, 0.5, 0.1, 0), (0.15, 0.5, 0.1, 0), (0.1
 STRIP_TRAIL = 15.0
 
 
+def read_situations(path) -> tuple[Situation, ...]:
+    """Situations from a TOML file, for ``tiring snapshots --situations`` (any method or rule,
+    plug-ins included)::
+
+        [[situation]]
+        key = "social_ring"                 # the PNG's name (letters, digits, _ and -)
+        caption = "Social force, l_r = 1"   # optional (default: the key)
+        seed = 0                            # optional (default 0)
+        trail = 15.0                        # optional, simulated seconds (default 15)
+        [situation.params]                  # tiring.Params fields
+        algorithm = "social"
+        radius = 0.1
+
+    Every entry is checked here (ConfigError naming it): nothing is simulated before all are valid."""
+    import re
+    import tomllib
+
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except FileNotFoundError:
+        raise ConfigError(f"situations: {path} not found") from None
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
+        raise ConfigError(f"situations: {path} cannot be read as TOML ({e})") from None
+    unknown = set(data) - {"situation"}
+    items = data.get("situation")
+    if unknown or not isinstance(items, list) or not items:
+        raise ConfigError(f"situations: {path} needs one or more [[situation]] tables and nothing else")
+    out = []
+    for n, item in enumerate(items):
+        where = f"situations: situation {n + 1}"
+        extra = set(item) - {"key", "caption", "seed", "trail", "params"}
+        if extra:
+            raise ConfigError(f"{where}: unknown key {sorted(extra)[0]!r}")
+        key = item.get("key")
+        if not isinstance(key, str) or not re.fullmatch(r"[A-Za-z0-9_-]{1,64}", key):
+            raise ConfigError(f"{where}: key must be a name of letters, digits, _ and -, got {key!r}")
+        seed, trail = item.get("seed", 0), item.get("trail", 15.0)
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ConfigError(f"{where}: seed must be an integer >= 0, got {seed!r}")
+        if isinstance(trail, bool) or not isinstance(trail, (int, float)) or not trail > 0:
+            raise ConfigError(f"{where}: trail must be seconds > 0, got {trail!r}")
+        params = item.get("params", {})
+        if not isinstance(params, dict):
+            raise ConfigError(f"{where}: params must be a table of tiring.Params fields")
+        try:
+            Params(**params)
+        except TypeError as e:
+            raise ConfigError(f"{where}: params: {e}") from None
+        out.append(Situation(key, str(item.get("caption", key)), dict(params), seed=seed,
+                             trail=float(trail)))
+    return tuple(out)
+
+
 def _available() -> set[str]:
     from .registry import available
 
@@ -501,10 +555,11 @@ def _snapshot_record(params: Params, seed: int, trail: float, arch=None) -> Reco
     return Recording.from_result(res)
 
 
-def snapshots(out_dir, *, only=None, arch=None, strip=True) -> list[str]:
+def snapshots(out_dir, *, only=None, arch=None, strip=True, situations=None) -> list[str]:
     """Render the Figure 1 situations (one PNG each plus ``figure1.png``) and ``figure2.png``.
 
-    only: iterable of situation keys (default all). Returns the paths written. Situations whose
+    only: iterable of situation keys (default all). ``situations``: your own (``read_situations``)
+    instead of the paper's; then no ``figure2.png``. Returns the paths written. Situations whose
     method is not available print a message to stderr and are left out.
     """
     from matplotlib.figure import Figure
@@ -513,7 +568,9 @@ def snapshots(out_dir, *, only=None, arch=None, strip=True) -> list[str]:
     out.mkdir(parents=True, exist_ok=True)
     have = _available()
     written, panels = [], []
-    for sit in SITUATIONS:
+    if situations is not None:
+        strip = False
+    for sit in SITUATIONS if situations is None else situations:
         if only is not None and sit.key not in only:
             continue
         p = Params(**sit.params)

@@ -22,6 +22,8 @@ app = typer.Typer(add_completion=False, no_args_is_help=True,
 
 Arch = Annotated[Optional[str], typer.Option(help="cpu, gpu or auto (default cpu)")]
 Precision = Annotated[Optional[str], typer.Option(help="f32 or f64 (default f64)")]
+Methods = Annotated[Optional[list[str]], typer.Option(
+    "--methods", help="a plug-in file (Python defining PLUGINS, docs/METHODS.md) to load first; repeatable")]
 DEFAULT_SEEDS = "0:8"  # the seeds of `tiring run` without --seeds
 _TYPES = {"str": str, "int": int, "float": float, "float | None": float, "bool": bool}
 
@@ -62,6 +64,14 @@ def with_params_options(command):
     wrapper.__annotations__ = {p.name: p.annotation for p in parameters}
     del wrapper.__wrapped__  # typer reads the signature above, not the command's own
     return wrapper
+
+
+def load_methods(paths) -> None:
+    """Register the plug-ins of the ``--methods`` files (before any option names them)."""
+    if paths:
+        from .plugins import load_files
+
+        load_files(paths)
 
 
 def _params(given: dict):
@@ -146,8 +156,10 @@ def run(
     workers: Annotated[Optional[int], typer.Option(help="Dask LocalCluster process workers")] = None,
     scheduler: Annotated[Optional[str], typer.Option(help="address of a running Dask scheduler")] = None,
     overwrite: Annotated[bool, typer.Option(help="replace a store made from another grid")] = False,
+    methods: Methods = None,
 ):
     """Run one parameter set over seeds, or with --grid a whole sweep into a zarr store."""
+    load_methods(methods)
     _refuse_mixed(grid, given, {"seeds": seeds, "as_json": as_json},
                   {"out": out, "workers": workers, "scheduler": scheduler, "overwrite": overwrite})
     if grid is not None:
@@ -219,8 +231,10 @@ def animate(
     every: Annotated[Optional[int], typer.Option(help="simulation steps between frames (default: spread the frames over the whole run; otherwise only the steps shown are simulated)")] = None,
     trail: Annotated[float, typer.Option(help="trail length, simulated seconds")] = 10.0,
     arch: Arch = None,
+    methods: Methods = None,
 ):
     """Animate one seed of one parameter set."""
+    load_methods(methods)
     params = _params(given)
     if seed < 0:
         raise ConfigError(f"seed: must be >= 0, got {seed}")
@@ -235,14 +249,18 @@ def animate(
 
 
 @app.command()
-def snapshots(out: Annotated[str, typer.Option(help="output directory")] = "results/snapshots"):
+def snapshots(out: Annotated[str, typer.Option(help="output directory")] = "results/snapshots",
+              situations: Annotated[Optional[str], typer.Option(help="a TOML file of your own situations ([[situation]] key, caption, seed, [situation.params]) instead of the paper's")] = None,
+              methods: Methods = None):
     """Render the six situations of the paper's Figure 1 and a strip of rings with their lambda."""
     from . import animate as anim
     from .store import check_creatable
 
+    load_methods(methods)
+    own = anim.read_situations(situations) if situations is not None else None
     check_creatable(out)
 
-    for path in anim.snapshots(out) or []:
+    for path in anim.snapshots(out, situations=own) or []:
         print(path)
 
 
@@ -258,10 +276,12 @@ def tune(
     partial: Annotated[bool, typer.Option(help="with --replay: replay the store's finished cells only")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="with --replay: print the summary as one JSON line")] = False,
     arch: Arch = None, precision: Precision = None,
+    methods: Methods = None,
 ):
     """Find each cell's best cautiousness with a fraction of the simulations (resumable)."""
     from . import tuning as t
 
+    load_methods(methods)
     if replay is not None:
         summary = t.replay(grid, replay, budget=budget, tuning_seeds=tuning_seeds, splits=splits,
                            partial=partial)
@@ -282,10 +302,12 @@ def bench(
     workload: Annotated[str, typer.Option(help="'anchors' (beside numpy, RVO2, OSQP), 'paper' "
                                               "(the paper's workloads, f64, threads) or 'large' "
                                               "(one N = 10 000 swarm, default vs wide path)")] = "anchors",
+    methods: Methods = None,
 ):
     """Agent-steps per second per method, beside anchors measured in the same run."""
     from . import bench as b
 
+    load_methods(methods)
     report, text = b.run_workload(workload, arch=arch, precision=precision, algorithm=algorithm,
                                   quick=quick)
     print(json.dumps(report, indent=1) if as_json else text)
