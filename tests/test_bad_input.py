@@ -147,9 +147,10 @@ def test_window_zero_is_the_final_state():
     p = Params(window=0.0, t_end=30.0)
     assert p.window_steps == 1
     assert "``window = 0`` therefore means the final state alone" in Params.__doc__
-    from tiring.cli import Window
+    from tiring.cli import params_options
 
-    assert "0: the final state alone" in Window.__metadata__[0].help  # the --window help text
+    window = next(o for o in params_options() if o.name == "window").annotation
+    assert "0: the final state alone" in window.__metadata__[0].help  # the --window help text
 
 
 def test_simulate_refuses_a_batch_beyond_memory_before_listing_its_seeds():
