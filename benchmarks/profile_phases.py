@@ -81,13 +81,16 @@ def main():
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--settle", type=float, default=150.0)
     ap.add_argument("--methods", default=",".join(bench.PAPER_C_R))
+    ap.add_argument("--starts", default=",".join(bench.STARTS))
+    ap.add_argument("--repeats", type=int, default=2,
+                    help="timed runs per kernel, interleaved over the kernels; the fastest counts")
     a = ap.parse_args()
     S = a.swarms
     print(f"ns per agent-step, one thread: {os.environ.get('TIRING_CPU_THREADS')}; {S} swarms x "
           f"{a.steps} steps from t = {a.settle:g} s")
     print(f"{'method':<10}{'start':<6}" + "".join(f"{p:>11}" for p in PHASES) + f"{'total':>9}")
     for method in a.methods.split(","):
-        for start in bench.STARTS:
+        for start in a.starts.split(","):
             spec = bench.paper_spec(method, start, S, a.settle)
             p = tiring.Params(**spec["params"])
             init = {}
@@ -101,34 +104,42 @@ def main():
             snap = {f: getattr(sw, f).to_numpy() for f in ("pos", "vel", "hist", "step", "u", "ustar")}
             long = p.replace(t_end=1e6, window=1e6)  # every step is in the window: metrics sampled
             plist = [long] * sw.S
-            costs, prev = {}, 0.0
-            for k in range(1, len(PHASES) + 1):
-                kern = build(method, PHASES[:k])
-                if method == "cbc":
-                    from tiring import cbc_stage
+            kernels = [build(method, PHASES[:k]) for k in range(1, len(PHASES) + 1)]
+            if method == "cbc":
+                from tiring import cbc_stage
 
-                    sk_d2, sk_q2 = cbc_stage.skip_thresholds(plist)
-                    sw.cbc_skip_d2.from_numpy(sk_d2)
-                    sw.cbc_skip_q2.from_numpy(sk_q2)
-                    sw.cbc_tol.from_numpy(np.full(sw.S, 1e-9))
-                best = None
-                for _ in range(2):
-                    engine.load_swarm_data(sw, plist, np.float64, active=S)
-                    for f, v in snap.items():
-                        getattr(sw, f).from_numpy(v)
-                    kern(sw, 2)  # compile
-                    for f, v in snap.items():
-                        getattr(sw, f).from_numpy(v)
+                sk_d2, sk_q2 = cbc_stage.skip_thresholds(plist)
+                sw.cbc_skip_d2.from_numpy(sk_d2)
+                sw.cbc_skip_q2.from_numpy(sk_q2)
+                sw.cbc_tol.from_numpy(np.full(sw.S, 1e-9))
+            import taichi as ti
+
+            def reload():
+                for f, v in snap.items():
+                    getattr(sw, f).from_numpy(v)
+
+            engine.load_swarm_data(sw, plist, np.float64, active=S)
+            if method == "cbc":
+                sw.cbc_skip_d2.from_numpy(sk_d2)
+                sw.cbc_skip_q2.from_numpy(sk_q2)
+                sw.cbc_tol.from_numpy(np.full(sw.S, 1e-9))
+            for kern in kernels:  # compile
+                reload()
+                kern(sw, 2)
+            best = [None] * len(kernels)
+            for _ in range(a.repeats):  # interleaved: every kernel sees the same load
+                for q, kern in enumerate(kernels):
+                    reload()
+                    ti.sync()
                     t0 = cpu()
                     kern(sw, a.steps)
-                    runtime.ensure()  # (no-op) keep the launch synchronous before the clock
-                    import taichi as ti
-
                     ti.sync()
                     t = cpu() - t0
-                    best = t if best is None else min(best, t)
-                ns = best / (S * p.n_agents * a.steps) * 1e9
-                costs[PHASES[k - 1]] = ns - prev
+                    best[q] = t if best[q] is None else min(best[q], t)
+            costs, prev = {}, 0.0
+            for q, t in enumerate(best):
+                ns = t / (S * p.n_agents * a.steps) * 1e9
+                costs[PHASES[q]] = ns - prev
                 prev = ns
             print(f"{method:<10}{start:<6}" + "".join(f"{costs[q]:>11.1f}" for q in PHASES)
                   + f"{prev:>9.1f}", flush=True)

@@ -21,10 +21,10 @@ the busiest, over Taichi's worker threads: how many cores the launches would kee
 machine, whatever the load).
 
 ``--workload large`` (``run_large``): one swarm of N = 10 000 from the SPEC start, potential, gyro
-and orca at the paper's c_r, r = 0.15, l_r = 1, the spatial hash, 300 steps, on the default path
-(one thread per swarm) and on the wide path (``tiring.kernels.wide``: the agents in parallel),
-with every thread and with one; per thread count one fresh process (the same worker) alternates
-between the paths, and each path's fastest of LARGE_REPEATS runs is reported.
+and orca at the paper's c_r, r = 0.15, l_r = 1, the spatial hash, 300 steps, with every thread
+and with one (a fresh process each, the fastest of LARGE_REPEATS runs): a swarm runs on one
+thread, so a single swarm uses one core whatever the thread count (benchmarks/README.md, "One
+large swarm").
 """
 from __future__ import annotations
 
@@ -278,13 +278,9 @@ def measure(spec: dict) -> dict:
     """Run one workload in this process with whichever ``tiring`` is importable; compile and
     allocation are done by a 2-step warm-up of the same batch shape and excluded. With
     ``spec["repeats"]`` (default 1) the workload runs that many times and the fastest run is
-    reported (``wall_s_all``: every run's wall time). With ``spec["paths"]`` (engine paths,
-    'default' / 'wide': TIRING_WIDE off / on) the runs alternate between the paths and the result
-    holds one such report per path (``measure_paths``)."""
+    reported (``wall_s_all``: every run's wall time)."""
     import tiring
 
-    if "paths" in spec:
-        return measure_paths(spec)
     p = tiring.Params(**spec["params"])
     S = spec["swarms"]
     init = {}
@@ -299,33 +295,6 @@ def measure(spec: dict) -> dict:
     out.update(method=spec["method"], start=spec["start"], warmup_s=warm,
                wall_s_all=[r["wall_s"] for r in runs])
     return out
-
-
-def measure_paths(spec: dict) -> dict:
-    """``measure`` for each path of ``spec["paths"]``, the timed runs interleaved (path a, path b,
-    a, b, ...) so that both see the same load; per path the fastest of ``repeats`` runs."""
-    import tiring
-
-    p = tiring.Params(**spec["params"])
-    S = spec["swarms"]
-    flag = {"default": "off", "wide": "on"}
-    runs = {path: [] for path in spec["paths"]}
-    for path in runs:  # warm-up: compile both paths' kernels
-        os.environ["TIRING_WIDE"] = flag[path]
-        tiring.simulate(p.replace(t_end=2 * p.time_step, window=p.time_step), range(S),
-                        precision="f64")
-    for _ in range(int(spec.get("repeats", 1))):
-        for path in runs:
-            os.environ["TIRING_WIDE"] = flag[path]
-            runs[path].append(_timed_run(p, S, {}))
-    out = {}
-    for path, rs in runs.items():
-        best = min(rs, key=lambda r: r["wall_s"])
-        best.update(method=spec["method"], start=spec["start"], path=path,
-                    wall_s_all=[r["wall_s"] for r in rs],
-                    cpu_s_all=[r["cpu_s"] for r in rs])
-        out[path] = best
-    return {"paths": out}
 
 
 def _timed_run(p, S: int, init: dict) -> dict:
@@ -430,13 +399,12 @@ def format_paper(rep: dict) -> str:
     return "\n".join(lines)
 
 
-# one large swarm (tiring bench --workload large): the default path against the wide path
+# one large swarm (tiring bench --workload large): every thread against one
 
 LARGE_METHODS = ("potential", "gyro", "orca")
 LARGE_BASE = dict(n_agents=10000, radius=0.15, sensing=1.0, neighbours="hash")
 LARGE_STEPS = 300
 LARGE_REPEATS = 5  # runs per measurement, the fastest reported (a shared machine is noisy)
-PATHS = ("default", "wide")
 
 
 def large_spec(method: str, steps: int = LARGE_STEPS, n_agents: int = LARGE_BASE["n_agents"],
@@ -453,9 +421,8 @@ def large_spec(method: str, steps: int = LARGE_STEPS, n_agents: int = LARGE_BASE
 
 
 def run_large(quick: bool = False, algorithm: str | None = None) -> dict:
-    """Per method, one N = 10 000 swarm on the default and the wide path (runs interleaved in one
-    process), with every thread and with one (the wide path's overhead). ``quick``: 60 steps
-    instead of 300."""
+    """Per method, one N = 10 000 swarm with every thread and with one (a fresh process each).
+    ``quick``: 60 steps instead of 300."""
     methods = list(LARGE_METHODS)
     if algorithm is not None:
         registry.get(algorithm)
@@ -463,16 +430,11 @@ def run_large(quick: bool = False, algorithm: str | None = None) -> dict:
     steps = LARGE_STEPS // 5 if quick else LARGE_STEPS
     rows = []
     for method in methods:
-        spec = dict(large_spec(method, steps), paths=list(PATHS))
-        row = {"method": method}
-        for suffix, threads in (("", None), ("_one", 1)):
-            for path, x in run_worker(spec, threads=threads)["paths"].items():
-                row[path + suffix] = x
-        row["speedup"] = row["wide"]["agent_steps_per_s"] / row["default"]["agent_steps_per_s"]
-        row["one_thread"] = (row["wide_one"]["agent_steps_per_s"]
-                             / row["default_one"]["agent_steps_per_s"])
-        row["identical"] = len({(row[k]["lam_mean"], row[k]["collisions"]) for k in
-                                ("default", "wide", "default_one", "wide_one")}) == 1
+        spec = large_spec(method, steps)
+        row = {"method": method, "all": run_worker(spec), "one": run_worker(spec, threads=1)}
+        row["speedup"] = row["all"]["agent_steps_per_s"] / row["one"]["agent_steps_per_s"]
+        row["identical"] = len({(row[k]["lam_mean"], row[k]["collisions"])
+                                for k in ("all", "one")}) == 1
         rows.append(row)
     return {"date": time.strftime("%Y-%m-%d %H:%M"), "commit": _commit(),
             "machine": f"{platform.machine()} cpus={os.cpu_count()}",
@@ -486,19 +448,16 @@ def format_large(rep: dict) -> str:
     lines = [f"tiring bench --workload large  {rep['date']}  commit {rep['commit']}  "
              f"{rep['machine']}  f64  1 swarm x {rep['agents']} agents, {rep['steps']} steps, "
              f"fastest of {rep['repeats']}" + (f"  load {la[0]:.1f}" if la else ""),
-             f"{'method':<10}{'path':<8}{'threads':>8}{'agent-steps/s':>15}{'per CPU-s':>11}"
-             f"{'CPU-s/s':>8}{'balance':>8}"]
+             f"{'method':<10}{'threads':>8}{'agent-steps/s':>15}{'per CPU-s':>11}{'CPU-s/s':>8}"]
     for r in rep["rows"]:
-        for key in ("default", "wide", "default_one", "wide_one"):
+        for key in ("all", "one"):
             x = r[key]
-            lines.append(f"{r['method']:<10}{x['path']:<8}{x['threads']:>8}"
-                         f"{x['agent_steps_per_s']:>15.3g}{x['agent_steps_per_cpu_s']:>11.3g}"
-                         f"{x['cpu_per_wall']:>8.2f}{x.get('thread_balance') or float('nan'):>8.2f}")
-        lines.append(f"{'':<10}wide / default: {r['speedup']:.2f}x with every thread, "
-                     f"{r['one_thread']:.2f}x with one; same results: {r['identical']}")
-    lines.append("balance: CPU time of all threads / the busiest thread's (the default path's "
-                 "one swarm moves between threads from launch to launch, so above 1 it only "
-                 "means that); CPU-s/s: as measured, under the machine's load")
+            lines.append(f"{r['method']:<10}{x['threads']:>8}{x['agent_steps_per_s']:>15.3g}"
+                         f"{x['agent_steps_per_cpu_s']:>11.3g}{x['cpu_per_wall']:>8.2f}")
+        lines.append(f"{'':<10}every thread / one: {r['speedup']:.2f}x; same results: "
+                     f"{r['identical']}")
+    lines.append("one swarm runs on one thread (a swarm's step is serial); CPU-s/s: as measured, "
+                 "under the machine's load")
     return "\n".join(lines)
 
 

@@ -301,7 +301,7 @@ def bench(
     quick: Annotated[bool, typer.Option(help="shorter workloads (less stable figures)")] = False,
     workload: Annotated[str, typer.Option(help="'anchors' (beside numpy, RVO2, OSQP), 'paper' "
                                               "(the paper's workloads, f64, threads) or 'large' "
-                                              "(one N = 10 000 swarm, default vs wide path)")] = "anchors",
+                                              "(one N = 10 000 swarm, every thread vs one)")] = "anchors",
     methods: Methods = None,
 ):
     """Agent-steps per second per method, beside anchors measured in the same run."""

@@ -71,13 +71,13 @@ def _check_initial(name: str, arr, S: int, N: int) -> np.ndarray:
     return a
 
 
-def swarm_state(S, N, H, K, R, is64, L=None, blocks=1):
+def swarm_state(S, N, H, K, R, is64, L=None):
     """The state of S swarms (``tiring.kernels.state.SwarmState``), reused for the same shape."""
     from .kernels import cache
     from .kernels.state import SwarmState
 
-    key = ("state", S, N, H, K, R, is64, L, blocks)
-    return cache.state(key, lambda: SwarmState(S, N, H, K, R, is64, L, blocks=blocks))
+    key = ("state", S, N, H, K, R, is64, L)
+    return cache.state(key, lambda: SwarmState(S, N, H, K, R, is64, L))
 
 
 def _stage(params: Params):
@@ -211,7 +211,7 @@ def _pad(plist, arrays, S):
             [np.concatenate([a, np.repeat(a[:1], extra, axis=0)]) for a in arrays])
 
 
-def _prepare(plist, pos0, vel0, K, precision, record_every, blocks=1):
+def _prepare(plist, pos0, vel0, K, precision, record_every):
     """Pad the batch, allocate (or reuse) its state and load it. Returns (sw, plist, fdt, S_real)."""
     S_real, N = pos0.shape[0], pos0.shape[1]
     S = padded_size(S_real, N)
@@ -221,7 +221,7 @@ def _prepare(plist, pos0, vel0, K, precision, record_every, blocks=1):
     D = max(p.delay_steps for p in plist)
     H = history_slots(D)
     R = (CHUNK_MAX // record_every + 2) if record_every else 1
-    sw = swarm_state(S, N, H, K, R, is64, blocks=blocks)
+    sw = swarm_state(S, N, H, K, R, is64)
     load_swarm_data(sw, plist, fdt, active=S_real)
     sw.pos.from_numpy(pos0.astype(fdt))
     sw.vel.from_numpy(vel0.astype(fdt))
@@ -311,11 +311,8 @@ def _results(sw, plist, fdt, S_real, record_every, records, **extra) -> dict:
 def _run(plist, seeds, pos0, vel0, mode, K, precision, record_every, progress):
     """One attempt at the batch with neighbour capacity K: the results, or None when a list
     overflowed K."""
-    from .stage import stage_for
-
-    stage_class, blocks = stage_for(plist[0], len(plist))
-    sw, plist, fdt, S_real = _prepare(plist, pos0, vel0, K, precision, record_every, blocks)
-    stage = stage_class(sw, plist, mode, precision, fdt)
+    sw, plist, fdt, S_real = _prepare(plist, pos0, vel0, K, precision, record_every)
+    stage = _stage(plist[0])(sw, plist, mode, precision, fdt)
     total = max(p.n_steps for p in plist)
     records = ([pos0.copy()[:, None]], [vel0.copy()[:, None]])
     done, chunk = 0, stage.chunk or first_chunk(S_real, sw.N)

@@ -19,7 +19,7 @@ HASH_LIST_START = 32  # the spatial hash's first neighbour-list capacity (lists 
 HASH_CROSSOVER = 40  # neighbours = "auto" uses the spatial hash from this N on (benchmarks/README.md)
 PAIR_LISTS_MAX_N = 64  # the all-pairs mode keeps Verlet pair lists up to this N (kernels/pairs.py)
 HASH_PAIRS = 64  # colliding pairs the hash's collision pass holds per swarm and step
-GROUPS = ("common", "orca", "wide", "cbc", "hash", "pairs")  # the state's field groups
+GROUPS = ("common", "orca", "cbc", "hash", "pairs")  # the state's field groups
 
 
 def history_slots(delay_steps: int) -> int:
@@ -50,8 +50,7 @@ def hash_buckets(n_agents: int) -> int:
 @dataclass(frozen=True)
 class StateShape:
     """The per-swarm sizes of a state: N agents, H delay-buffer slots, K neighbour-list entries,
-    R recorded states per chunk, L scratch half-planes (default K + 4), ``blocks`` scratch rows
-    per swarm (1, or the wide path's blocks), T hash buckets (default ``hash_buckets(N)``) and the
+    R recorded states per chunk, L scratch half-planes (default K + 4), T hash buckets (default ``hash_buckets(N)``) and the
     bytes of a float (4 for f32, 8 for f64)."""
 
     n_agents: int
@@ -59,7 +58,6 @@ class StateShape:
     neighbours: int
     records: int = 1
     lines: int | None = None
-    blocks: int = 1
     buckets: int | None = None
     float_bytes: int = 8
 
@@ -73,21 +71,17 @@ def _group_bytes(shape: StateShape) -> dict[str, int]:
     """Bytes of one swarm's fields, per group of ``SwarmState`` (its ``_<group>_fields``)."""
     N, H, K, R, f = shape.n_agents, shape.history, max(shape.neighbours, 1), shape.records, shape.float_bytes
     L = shape.lines if shape.lines is not None else shape.neighbours + 4
-    lanes = shape.blocks
     T = shape.buckets if shape.buckets is not None else hash_buckets(N)
     vec2 = 2 * f
     pair_lists = N <= PAIR_LISTS_MAX_N
     P = N * (N - 1) // 2 if pair_lists else 1
     return {
-        # pos, vel, ustar, u, respawned, nbr_count [N]; hist [H, N]; nbr [N, K]; lines [lanes, L]
-        # vec4; rec_pos, rec_vel [R, N]; 11 floats, 13 i32 and 4 f64 per swarm
+        # pos, vel, ustar, u, respawned, nbr_count [N]; hist [H, N]; nbr [N, K]; lines [L] vec4;
+        # rec_pos, rec_vel [R, N]; 11 floats, 13 i32 and 4 f64 per swarm
         "common": (4 * N * vec2 + H * N * vec2 + neighbour_list_bytes(N, K) + 2 * 4 * N + 1 * 4
-                   + lanes * L * 4 * f + 2 * R * N * vec2 + 11 * f + 13 * 4 + 4 * 8),
-        # proj_lines [lanes, L] vec4, orca_order [N, K], orca_count [N], orca_dist2 [lanes, K],
-        # orca_mark [lanes, N]
-        "orca": lanes * L * 4 * f + 4 * N * K + 4 * N + lanes * K * f + 4 * lanes * N,
-        # wide_box vec4, wide_sum vec2, wide_fast2, wide_closest; wide_query, _active, _scan, _pairs
-        "wide": 4 * f + vec2 + 2 * f + 4 * 4,
+                   + L * 4 * f + 2 * R * N * vec2 + 11 * f + 13 * 4 + 4 * 8),
+        # proj_lines [L] vec4, orca_order [N, K], orca_count [N], orca_dist2 [K], orca_mark [N]
+        "orca": L * 4 * f + 4 * N * K + 4 * N + K * f + 4 * N,
         # cbc_flag [N], cbc_pair [N, K] vec2, cbc_pair_next [N]; cbc_hold; cbc_tol, cbc_skip_*
         "cbc": 4 * N + N * K * vec2 + 4 * N + 4 + 3 * f,
         # grid_start [T + 1], grid_sorted/_key/_bucket [N], grid_pos [N] vec2, grid_corner vec2,

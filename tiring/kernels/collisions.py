@@ -179,13 +179,11 @@ def scan_limits(sw: ti.template(), s):
 
 
 @ti.func
-def scan_entry(sw: ti.template(), s, a, lists, closest, n_pairs, shared: ti.template()):
+def scan_entry(sw: ti.template(), s, a, lists, closest, n_pairs):
     """The half walk from bucket-ordered entry a: every pair it meets lowers ``closest`` (squared
     length, starting at max(l_r, 2r)^2), goes into ``grid_pairs`` when closer than 2r (at slot
-    ``n_pairs``, or, with ``shared``, at a slot taken from the swarm's count ``sw.wide_pairs[s]``
-    so that entries can be scanned in parallel; the pairs are sorted before use) and, with
-    ``lists``, into the next step's neighbour lists when within l_r (with ``shared``, appended
-    atomically: ``spatial_hash.sort_list`` orders them). Returns (closest, n_pairs)."""
+    ``n_pairs``; the pairs are sorted before use) and, with ``lists``, into the next step's
+    neighbour lists when within l_r. Returns (closest, n_pairs)."""
     limits = scan_limits(sw, s)
     limit2, base2, l_r2 = limits[0], limits[1], limits[2]
     out = closest
@@ -201,14 +199,11 @@ def scan_entry(sw: ti.template(), s, a, lists, closest, n_pairs, shared: ti.temp
                 d2 = dp.dot(dp)
                 if lists and d2 <= l_r2:
                     # d2 is the same number from either side: a - b = -(b - a) exactly
-                    grid.add_pair(sw, s, sw.grid_sorted[s, a], sw.grid_sorted[s, idx], shared)
+                    grid.add_pair(sw, s, sw.grid_sorted[s, a], sw.grid_sorted[s, idx])
                 if d2 < base2:
                     out = ti.min(out, d2)
                     if d2 < limit2:
-                        slot = count
-                        if ti.static(shared):
-                            slot = ti.atomic_add(sw.wide_pairs[s], 1)
-                        keep_pair(sw, s, a, idx, slot)
+                        keep_pair(sw, s, a, idx, count)
                         count += 1
     return out, count
 
@@ -234,7 +229,7 @@ def scan_grid(sw: ti.template(), s, lists):
     closest = base * base  # the closest pair of the step if closer than max(l_r, 2r)
     n_pairs = 0
     for a in range(ti.static(sw.N)):
-        closest, n_pairs = scan_entry(sw, s, a, lists, closest, n_pairs, False)
+        closest, n_pairs = scan_entry(sw, s, a, lists, closest, n_pairs)
     record_closest(sw, s, closest)
     return n_pairs
 

@@ -95,7 +95,7 @@ def build_grid(sw: ti.template(), s):
         sw.grid_start[s, key & mask] += 1
     bucket_ends(sw, s)
     for ii in range(N):
-        bin_agent(sw, s, N - 1 - ii, False)
+        bin_agent(sw, s, N - 1 - ii)
 
 
 @ti.func
@@ -139,19 +139,13 @@ def bucket_ends(sw: ti.template(), s):
 
 
 @ti.func
-def bin_agent(sw: ti.template(), s, i, shared: ti.template()):
+def bin_agent(sw: ti.template(), s, i):
     """Agent i into the last free place of its bucket (grid_start[s, b] ends at the bucket's
-    start): agents binned in descending index leave every bucket ascending. With ``shared``
-    the place is taken atomically, for agents binned in parallel (the order within a bucket is
-    then arbitrary: every use of the grid is independent of it)."""
+    start): agents binned in descending index leave every bucket ascending."""
     key = sw.grid_key[s, i]
     b = key & ti.static(sw.T - 1)
-    at = 0
-    if ti.static(shared):
-        at = ti.atomic_sub(sw.grid_start[s, b], 1) - 1
-    else:
-        at = sw.grid_start[s, b] - 1
-        sw.grid_start[s, b] = at
+    at = sw.grid_start[s, b] - 1
+    sw.grid_start[s, b] = at
     sw.grid_sorted[s, at] = i
     sw.grid_pos[s, at] = sw.pos[s, i]
     sw.grid_bucket[s, at] = key
@@ -316,33 +310,19 @@ def start_pair_lists(sw: ti.template(), s, k):
 
 
 @ti.func
-def add_neighbour(sw: ti.template(), s, i, j, shared: ti.template()):
-    """Put j in agent i's ascending list; sw.nbr_count holds the raw count meanwhile. With
-    ``shared`` (pairs added in parallel) j is appended at a place taken atomically, and the list
-    must be sorted (``sort_list``) before use."""
-    if ti.static(shared):
-        c = ti.atomic_add(sw.nbr_count[s, i], 1)
-        if c < ti.static(sw.K):
-            sw.nbr[s, i, c] = j
-    else:
-        c = sw.nbr_count[s, i]
-        if c < ti.static(sw.K):
-            insert_sorted(sw, s, i, c, j)
-        sw.nbr_count[s, i] = c + 1
+def add_neighbour(sw: ti.template(), s, i, j):
+    """Put j in agent i's ascending list; sw.nbr_count holds the raw count meanwhile."""
+    c = sw.nbr_count[s, i]
+    if c < ti.static(sw.K):
+        insert_sorted(sw, s, i, c, j)
+    sw.nbr_count[s, i] = c + 1
 
 
 @ti.func
-def add_pair(sw: ti.template(), s, i, j, shared: ti.template()):
+def add_pair(sw: ti.template(), s, i, j):
     """i and j are within l_r of each other: each goes into the other's list."""
-    add_neighbour(sw, s, i, j, shared)
-    add_neighbour(sw, s, j, i, shared)
-
-
-@ti.func
-def sort_list(sw: ti.template(), s, i):
-    """Agent i's list (filled by ``add_pair`` with ``shared``, count capped) in ascending order."""
-    for m in range(1, sw.nbr_count[s, i]):
-        insert_sorted(sw, s, i, m, sw.nbr[s, i, m])
+    add_neighbour(sw, s, i, j)
+    add_neighbour(sw, s, j, i)
 
 
 @ti.func

@@ -9,9 +9,7 @@ Every array has the swarm dimension first. Shapes and units:
   nbr:             [S, N, K] i32, neighbour indices of each agent in ascending order
   nbr_count:       [S, N] i32, how many of nbr are valid
   nbr_need:        [S] i32, the largest neighbour count seen (> K means the list overflowed)
-  lines:           [lanes, L] vec4, scratch half-planes (point, direction) for ORCA and CBC; lanes
-                   = S (a row per swarm) or S * blocks in the wide path (a row per block of
-                   agents, ``tiring.kernels.wide``)
+  lines:           [S, L] vec4, scratch half-planes (point, direction) for ORCA and CBC
   per-swarm data:  radius, sensing, caut, dt, alpha, beta, v0, a_max  ([S] float)
                    delay_steps, n_steps, win_first, sample_every, collide  ([S] i32)
   counters:        step, collisions, collisions_window, brakes, lp3, fallbacks, failed_step ([S] i32)
@@ -21,7 +19,7 @@ Every array has the swarm dimension first. Shapes and units:
   rec_pos, rec_vel: [S, R, N] vec2, recorded states of the current chunk (R = 1 when unused)
   respawned:       [S, N] i32, 1 for the agents that respawned in the current collision pass
 Then the fields only one part of the engine uses, each group commented where it is made: ORCA's
-neighbour order and scratch lines, the wide path's per-swarm values, CBC's flags and thresholds,
+neighbour order and scratch lines, CBC's flags and thresholds,
 the spatial hash's grid and its collision pass's buffers, the all-pairs mode's Verlet pair lists.
 """
 
@@ -31,16 +29,12 @@ import taichi as ti
 @ti.data_oriented
 class SwarmState:
     def __init__(self, S: int, N: int, H: int, K: int, R: int = 1, is64: bool = True,
-                 L: int | None = None, hash_table_size: int | None = None, blocks: int = 1):
+                 L: int | None = None, hash_table_size: int | None = None):
         self.S, self.N, self.H, self.K, self.R = S, N, H, K, R
         self.L = L if L is not None else K + 4
         self.is64 = is64
-        # scratch rows: one per swarm, or one per block of agents in the wide path
-        self.blocks = blocks
-        self.lanes = S * blocks
         self._common_fields(S, N, H, K, R)
         self._orca_fields(S, N, K)
-        self._wide_fields(S)
         self._cbc_fields(S, N)
         self._hash_fields(S, N, hash_table_size)
         self._pair_fields(S, N)
@@ -56,7 +50,7 @@ class SwarmState:
         self.nbr = ti.field(ti.i32, shape=(S, N, max(K, 1)))
         self.nbr_count = ti.field(ti.i32, shape=(S, N))
         self.nbr_need = ti.field(ti.i32, shape=S)
-        self.lines = ti.Vector.field(4, float, shape=(self.lanes, self.L))
+        self.lines = ti.Vector.field(4, float, shape=(S, self.L))
         self.respawned = ti.field(ti.i32, shape=(S, N))
         self.rec_pos = v2.field(shape=(S, R, N))
         self.rec_vel = v2.field(shape=(S, R, N))
@@ -71,35 +65,16 @@ class SwarmState:
             setattr(self, name, ti.field(ti.f64, shape=S))
 
     def _orca_fields(self, S, N, K):
-        # ORCA's scratch and order (tiring/kernels/avoid/orca.py): LP3's projected lines [lanes,
-        # L] vec4; each agent's neighbours in RVO2's order, ascending (squared distance, index):
+        # ORCA's scratch and order (tiring/kernels/avoid/orca.py): LP3's projected lines [S, L]
+        # vec4; each agent's neighbours in RVO2's order, ascending (squared distance, index):
         # orca_order [S, N, K] i32 and orca_count [S, N] i32 persist between steps (the last order
-        # seeds the next sort; any start gives the same order); orca_dist2 [lanes, K] float and
-        # orca_mark [lanes, N] i32 (all 0 between agents) are scratch
-        self.proj_lines = ti.Vector.field(4, float, shape=(self.lanes, self.L))
+        # seeds the next sort; any start gives the same order); orca_dist2 [S, K] float and
+        # orca_mark [S, N] i32 (all 0 between agents) are scratch
+        self.proj_lines = ti.Vector.field(4, float, shape=(S, self.L))
         self.orca_order = ti.field(ti.i32, shape=(S, N, max(K, 1)))
         self.orca_count = ti.field(ti.i32, shape=(S, N))
-        self.orca_dist2 = ti.field(float, shape=(self.lanes, max(K, 1)))
-        self.orca_mark = ti.field(ti.i32, shape=(self.lanes, N))
-
-    def _wide_fields(self, S):
-        # the wide path's per-swarm values passed between the phases of one step
-        # (tiring/kernels/wide.py): wide_active [S] i32 (1: the swarm takes this step),
-        # wide_sum [S] vec2 the delayed sum of positions, wide_fast2 [S] float the largest
-        # squared speed after the move, wide_scan [S] i32 (1: the collision scan runs, 2: and
-        # builds the next step's lists),
-        # wide_closest [S] float the closest squared distance the scan met, wide_pairs [S] i32
-        # the colliding pairs it met; wide_query [S] i32 (1: the agents query their neighbour
-        # lists)
-        # wide_box [S] vec4 the bounding box (x_min, y_min, x_max, y_max) of the moved agents
-        self.wide_box = ti.math.vec4.field(shape=S)
-        self.wide_query = ti.field(ti.i32, shape=S)
-        self.wide_active = ti.field(ti.i32, shape=S)
-        self.wide_sum = ti.math.vec2.field(shape=S)
-        self.wide_fast2 = ti.field(float, shape=S)
-        self.wide_scan = ti.field(ti.i32, shape=S)
-        self.wide_closest = ti.field(float, shape=S)
-        self.wide_pairs = ti.field(ti.i32, shape=S)
+        self.orca_dist2 = ti.field(float, shape=(S, max(K, 1)))
+        self.orca_mark = ti.field(ti.i32, shape=(S, N))
 
     def _cbc_fields(self, S, N):
         # CBC's in-kernel solver and its OSQP stage (tiring/kernels/avoid/cbc.py): cbc_flag [S, N]

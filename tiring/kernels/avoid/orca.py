@@ -13,8 +13,7 @@ Units: positions length, velocities length/s, F length/s^2. Fields (one swarm pe
 `sw.orca_order[s, i, :]` ([S, N, K]) and `sw.orca_count[s, i]` the sorted neighbours (kept
 between steps to seed the next sort), scratch `sw.orca_dist2[s, :]` ([S, K]),
 `sw.orca_mark[s, :]` ([S, N]), and the half-planes `sw.lines[s, :]`, `sw.proj_lines[s, :]`
-([S, L], L = K + 4 >= K); ``avoid_lane`` takes the scratch row as an argument (the wide path's
-blocks of agents each have their own: rows [S * blocks]).
+([S, L], L = K + 4 >= K).
 
 One deviation: where RVO2 divides by zero (two overlapping agents whose relative velocity equals
 relative_position / dt exactly, which includes coincident agents at equal velocity), unit_w is
@@ -30,26 +29,26 @@ NEEDS_NEIGHBOURS = True
 
 
 @ti.func
-def insert_neighbour(sw: ti.template(), s, lane, i, m, j, dist_sq):
+def insert_neighbour(sw: ti.template(), s, i, m, j, dist_sq):
     """Insert neighbour j (squared distance dist_sq) into the sorted prefix orca_order[s, i, :m]
-    (their distances in scratch row ``lane`` of orca_dist2)."""
+    (their distances in row s of orca_dist2)."""
     while m > 0:
-        d_prev = sw.orca_dist2[lane, m - 1]
+        d_prev = sw.orca_dist2[s, m - 1]
         j_prev = sw.orca_order[s, i, m - 1]
         if dist_sq < d_prev or (dist_sq == d_prev and j < j_prev):
-            sw.orca_dist2[lane, m] = d_prev
+            sw.orca_dist2[s, m] = d_prev
             sw.orca_order[s, i, m] = j_prev
             m -= 1
         else:
             break
-    sw.orca_dist2[lane, m] = dist_sq
+    sw.orca_dist2[s, m] = dist_sq
     sw.orca_order[s, i, m] = j
 
 
 @ti.func
-def sort_neighbours(sw: ti.template(), s, lane, i, count):
+def sort_neighbours(sw: ti.template(), s, i, count):
     """Agent i's neighbours in RVO2's order into `sw.orca_order[s, i, :count]` and their squared
-    distances into `sw.orca_dist2[lane, :count]` (marks in `sw.orca_mark[lane, :]`): ascending
+    distances into `sw.orca_dist2[s, :count]` (marks in `sw.orca_mark[s, :]`): ascending
     squared distance (RVO2's `insertAgentNeighbor`), ties by ascending index.
 
     The order is unique, so any starting permutation gives it: the insertion sort takes the
@@ -58,24 +57,24 @@ def sort_neighbours(sw: ti.template(), s, lane, i, count):
     """
     p = sw.pos[s, i]
     for k in range(count):
-        sw.orca_mark[lane, sw.nbr[s, i, k]] = 1
+        sw.orca_mark[s, sw.nbr[s, i, k]] = 1
     m = 0
     # last step's order (entries k >= m are read before the sorted prefix can reach them)
     for k in range(sw.orca_count[s, i]):
         j = sw.orca_order[s, i, k]
-        if sw.orca_mark[lane, j] != 0:
-            sw.orca_mark[lane, j] = 0
+        if sw.orca_mark[s, j] != 0:
+            sw.orca_mark[s, j] = 0
             dp = p - sw.pos[s, j]
-            insert_neighbour(sw, s, lane, i, m, j, dp.dot(dp))
+            insert_neighbour(sw, s, i, m, j, dp.dot(dp))
             m += 1
     # then the new neighbours (none when all count were kept); every mark is 0 again afterwards
     if m < count:
         for k in range(count):
             j = sw.nbr[s, i, k]
-            if sw.orca_mark[lane, j] != 0:
-                sw.orca_mark[lane, j] = 0
+            if sw.orca_mark[s, j] != 0:
+                sw.orca_mark[s, j] = 0
                 dp = p - sw.pos[s, j]
-                insert_neighbour(sw, s, lane, i, m, j, dp.dot(dp))
+                insert_neighbour(sw, s, i, m, j, dp.dot(dp))
                 m += 1
     sw.orca_count[s, i] = count
 
@@ -135,13 +134,6 @@ def orca_line(sw: ti.template(), s, i, j, position, velocity, combined_radius, i
 @ti.func
 def avoid(sw: ti.template(), s, i, u_star):
     """F = (v_safe - v_i) / dt with v_safe from ORCA's linear programs (length/s^2)."""
-    return avoid_lane(sw, s, i, u_star, s)
-
-
-@ti.func
-def avoid_lane(sw: ti.template(), s, i, u_star, lane):
-    """``avoid`` with the scratch rows ``lane`` of lines, proj_lines, orca_dist2 and orca_mark
-    (``tiring.kernels.wide`` gives each block of agents its own)."""
     check_capacity(sw.lines, sw.K)
     check_capacity(sw.proj_lines, sw.K)
     count = sw.nbr_count[s, i]
@@ -153,16 +145,16 @@ def avoid_lane(sw: ti.template(), s, i, u_star, lane):
     combined_radius = safety_distance(sw, s)
     inv_time_horizon = 1.0 / sw.caut[s]
     inv_time_step = 1.0 / dt
-    sort_neighbours(sw, s, lane, i, count)
+    sort_neighbours(sw, s, i, count)
     for k in range(count):
         point, direction = orca_line(sw, s, i, sw.orca_order[s, i, k], position, velocity,
                                      combined_radius, inv_time_horizon, inv_time_step)
-        store_line(sw.lines, lane, k, point, direction)
-    new_velocity, line_fail = linear_program2(sw.lines, lane, count, max_speed, pref_velocity,
+        store_line(sw.lines, s, k, point, direction)
+    new_velocity, line_fail = linear_program2(sw.lines, s, count, max_speed, pref_velocity,
                                               False)
     if line_fail < count:
         # linear program 2 is infeasible: minimise the largest violation
-        new_velocity = linear_program3(sw.lines, sw.proj_lines, lane, count, line_fail, max_speed,
+        new_velocity = linear_program3(sw.lines, sw.proj_lines, s, count, line_fail, max_speed,
                                        new_velocity)
         sw.lp3[s] += 1
     return (new_velocity - velocity) * inv_time_step
