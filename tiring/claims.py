@@ -35,11 +35,9 @@ HOST = socket.gethostname()
 
 
 def claim_ttl() -> float:
-    try:
-        ttl = float(os.environ.get("TIRING_CLAIM_TTL", "") or DEFAULT_CLAIM_TTL)
-    except ValueError:
-        return DEFAULT_CLAIM_TTL
-    return ttl if ttl > 0 else DEFAULT_CLAIM_TTL
+    from . import env
+
+    return env.value("TIRING_CLAIM_TTL")
 
 
 def _alive(pid: int) -> bool:

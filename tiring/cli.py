@@ -7,14 +7,18 @@ from __future__ import annotations
 
 import functools
 import inspect
+import contextlib
 import json
+import signal
 import sys
 from dataclasses import fields
+import threading
 from typing import Annotated, Optional
 
 import typer
 
-from .errors import ConfigError, SimulationError
+from . import env
+from .errors import ConfigError, Interrupted, SimulationError
 from .progress import Progress
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
@@ -313,16 +317,45 @@ def bench(
     print(json.dumps(report, indent=1) if as_json else text)
 
 
-def main(argv=None):
-    """Entry point: map errors to exit codes (2 bad input, 1 failure, 130 interrupted)."""
+def _raise_interrupted(signum, frame):
+    raise Interrupted(signum)
+
+
+@contextlib.contextmanager
+def _signals_raise():
+    """SIGINT and SIGTERM raise ``Interrupted`` while the command runs (in the main thread only;
+    the previous handlers come back afterwards)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {s: signal.signal(s, _raise_interrupted) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        app(args=argv, standalone_mode=False, prog_name="tiring")
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+def _exit_interrupted(name: str, code: int):
+    print("tiring: interrupted" if name == "SIGINT" else f"tiring: terminated ({name})",
+          file=sys.stderr)
+    sys.exit(code)
+
+
+def main(argv=None):
+    """Entry point: map errors to exit codes (2 bad input, 1 failure, 130 interrupted by SIGINT,
+    143 terminated by SIGTERM). The environment variables are checked first, like options."""
+    try:
+        with _signals_raise():
+            env.check_all()
+            code = app(args=argv, standalone_mode=False, prog_name="tiring")
     except ConfigError as e:
         print(f"tiring: error: {e}", file=sys.stderr)
         sys.exit(2)
+    except Interrupted as e:
+        _exit_interrupted(e.signal_name, e.exit_code)
     except KeyboardInterrupt:
-        print("tiring: interrupted", file=sys.stderr)
-        sys.exit(130)
+        _exit_interrupted("SIGINT", 130)
     except (SimulationError, OSError) as e:  # OSError: a disk or file failure while running
         print(f"tiring: failed: {e}", file=sys.stderr)
         sys.exit(1)
@@ -334,11 +367,16 @@ def main(argv=None):
                 print(f"tiring: error: {message}", file=sys.stderr)
             sys.exit(2)
         if "Abort" in names:
-            print("tiring: interrupted", file=sys.stderr)
-            sys.exit(130)
+            _exit_interrupted("SIGINT", 130)
         if "Exit" in names:
             sys.exit(getattr(e, "exit_code", 0))
         raise
+    # without standalone mode typer returns what would have been the exit code (130 for a
+    # KeyboardInterrupt it caught itself)
+    if code == 130:
+        _exit_interrupted("SIGINT", 130)
+    if isinstance(code, int) and not isinstance(code, bool) and code:
+        sys.exit(code)
 
 
 if __name__ == "__main__":

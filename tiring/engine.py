@@ -34,10 +34,10 @@ MAX_NEIGHBOUR_MB = 4096  # default cap on the neighbour lists [S, N, K] i32 (TIR
 def grow_neighbour_capacity(K: int, N: int, S: int) -> int:
     """The capacity after a neighbour list overflowed K: 2K (at most N - 1). Raises
     SimulationError, saying what to raise, when the lists of S swarms would pass the cap."""
-    import os
+    from . import env
 
     new = min(N - 1, 2 * K)
-    limit = float(os.environ.get("TIRING_MAX_NEIGHBOUR_MB") or MAX_NEIGHBOUR_MB)
+    limit = env.value("TIRING_MAX_NEIGHBOUR_MB")
     mib = padded_size(S, N) * neighbour_list_bytes(N, new) / 2**20
     if mib > limit:
         raise SimulationError(

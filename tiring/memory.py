@@ -117,12 +117,11 @@ def swarm_bytes(params, precision: str = "f32", groups=GROUPS) -> int:
 
 def memory_limit() -> int:
     """Bytes a batch may take: ``TIRING_MAX_MEMORY_MB`` if set, else this machine's memory."""
-    text = os.environ.get("TIRING_MAX_MEMORY_MB", "")
-    try:
-        if text:
-            return int(float(text) * 2**20)
-    except (ValueError, OverflowError):
-        pass
+    from . import env
+
+    mib = env.value("TIRING_MAX_MEMORY_MB")
+    if mib is not None:
+        return max(1, int(min(mib, 2.0**42) * 2**20))
     try:
         return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
     except (ValueError, OSError, AttributeError):
@@ -145,5 +144,16 @@ def check_batch(params, swarms: int, precision: str = "f32", field: str = "n_age
     if need > limit:
         many = f"{swarms} swarms" if swarms > 1 else "one swarm"
         raise ConfigError(f"{field}: {many} of {params.n_agents} agents with a {params.delay_steps}-step "
-                          f"delay need at least {approx(need // 2**30)} GiB, over the limit of "
-                          f"{limit / 2**30:.3g} GiB (this machine's memory, or TIRING_MAX_MEMORY_MB)")
+                          f"delay need at least {bytes_text(need)}, over the limit of {bytes_text(limit)} "
+                          f"(this machine's memory, or TIRING_MAX_MEMORY_MB)")
+
+
+def bytes_text(n: int) -> str:
+    """'3.2 GiB', '1.5 MiB', '512 bytes', '9.36e+305 GiB': a size in the largest unit under it."""
+    n = int(n)
+    if n >= 2**40:
+        return f"{approx(n // 2**30)} GiB"
+    for unit, size in (("GiB", 2**30), ("MiB", 2**20), ("KiB", 2**10)):
+        if n >= size:
+            return f"{n / size:.3g} {unit}"
+    return f"{n} bytes"

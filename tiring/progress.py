@@ -12,7 +12,6 @@ only what it computed itself); the ETA is the remaining amount at that rate.
 from __future__ import annotations
 
 import math
-import os
 import sys
 import threading
 import time
@@ -29,12 +28,9 @@ def hms(seconds) -> str:
 
 
 def _interval() -> float:
-    text = os.environ.get("TIRING_PROGRESS_SECONDS", "")
-    try:
-        value = float(text) if text else DEFAULT_INTERVAL
-    except ValueError:
-        value = DEFAULT_INTERVAL
-    return value if math.isfinite(value) and value > 0 else DEFAULT_INTERVAL
+    from . import env
+
+    return env.value("TIRING_PROGRESS_SECONDS")
 
 
 class Progress:

@@ -77,16 +77,9 @@ def ensure(arch: str | None = None, precision: str | None = None):
 
 def cpu_threads() -> int | None:
     """The thread count asked for with TIRING_CPU_THREADS (None: Taichi's default, every core)."""
-    threads = os.environ.get("TIRING_CPU_THREADS")
-    if not threads:
-        return None
-    try:
-        n = int(threads)
-    except ValueError:
-        n = 0
-    if n < 1:
-        raise ConfigError(f"TIRING_CPU_THREADS: expected an integer >= 1, got {threads!r}")
-    return n
+    from . import env
+
+    return env.value("TIRING_CPU_THREADS")
 
 
 def settings_key(arch: str, precision: str, kwargs: dict) -> str:

@@ -37,7 +37,7 @@ import numpy as np
 
 from . import grid as grid_mod
 from . import store as store_mod
-from .errors import ConfigError, SimulationError
+from .errors import ConfigError, SimulationError, interruption_name
 from .progress import Progress, hms
 from .result import METRICS
 
@@ -95,11 +95,9 @@ def run_task(payload: dict, progress=None) -> dict:
 # ---------------------------------------------------------------- driver
 
 def _crash_hook():
-    spec = os.environ.get("TIRING_SWEEP_CRASH", "")
-    if not spec:
-        return None
-    where, _, k = spec.partition(":")
-    return where, int(k or 1)
+    from . import env
+
+    return env.value("TIRING_SWEEP_CRASH")
 
 
 def _check_options(workers, scheduler):
@@ -409,20 +407,26 @@ def _drive(g, st, client, arch, precision, progress, executor):
     done0 = st.done()
     tasks = _pending(g, st, done0)
     session = uuid.uuid4().hex
-    st.add_session({"id": session, "started": started, "executor": executor,
-                    "host": socket.gethostname(), "pid": os.getpid(), "tasks": len(tasks),
-                    "simulations": sum(t.simulations for t in tasks), "repaired_cells": repaired})
     claims = Claims(st.path, session)
     bar = Progress(g.name, g.total_simulations, done=_done_simulations(g, done0), unit="sims",
                    enabled=progress and bool(tasks))
     w = _Writer(g, st, claims, bar)
+    ended = {}  # how the session ended, when not by finishing its work
     try:
+        st.add_session({"id": session, "started": started, "executor": executor,
+                        "host": socket.gethostname(), "pid": os.getpid(), "tasks": len(tasks),
+                        "simulations": sum(t.simulations for t in tasks),
+                        "repaired_cells": repaired})
         with bar:
             _fill(w, client, arch, precision)
+    except BaseException as e:
+        stop = interruption_name(e)
+        ended = {"interrupted": stop} if stop else {"error": f"{type(e).__name__}: {e}"[:300]}
+        raise
     finally:
         claims.close()
         st.update_session(session, finished=time.time(), tasks_run=w.tasks_run,
-                          simulations_run=w.simulations_run, failed=len(w.failures))
+                          simulations_run=w.simulations_run, failed=len(w.failures), **ended)
     return _summary(g, st, w, tasks, time.time() - started, progress)
 
 

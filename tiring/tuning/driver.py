@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .. import env
 from ..errors import ConfigError, SimulationError
 from . import method
 
@@ -100,7 +101,7 @@ class _Run:
         self.g, self.grp, self.arch, self.precision, self.bar = g, grp, arch, precision, bar
         self.rounds = 0
         self.ran = 0
-        self.crash_after = int(os.environ.get("TIRING_TUNE_CRASH", "0") or 0)  # test hook
+        self.crash_after = env.value("TIRING_TUNE_CRASH") or 0  # test hook
 
     def evaluate(self, problem: Problem, ev: np.ndarray, want: list) -> list:
         from ..engine import run_batch

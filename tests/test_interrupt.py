@@ -1,0 +1,146 @@
+"""Ctrl-C and SIGTERM: real signals sent to real `tiring` processes (a sweep, a tune, a single
+run, a plot) while they work. SIGINT exits 130 with "tiring: interrupted", SIGTERM 143 with
+"tiring: terminated (SIGTERM)", and a sweep's session record says it was interrupted.
+
+Each process is signalled once it is inside its command (its store or session exists, its first
+progress line is out, or matplotlib is loaded), a few seconds per case.
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+HERE = os.path.dirname(__file__)
+ROOT = os.path.dirname(HERE)
+QUICK = os.path.join(ROOT, "results", "quick.zarr")
+ENV = {**os.environ, "ENABLE_TAICHI_HEADER_PRINT": "0", "TIRING_PROGRESS_SECONDS": "0.2",
+       "PYTHONPATH": ROOT + os.pathsep + os.environ.get("PYTHONPATH", "")}
+# a sweep and a tune long enough to be caught working: 4 cells of potential at t_end = 3000 s
+SLOW_GRID = """name = "slow"
+algorithms = ["potential"]
+n_agents = [5]
+radius = [0.0, 0.05]
+sensing = [0.5, 1.0]
+seeds = {range = [0, 2]}
+task_swarms = 4
+[cautiousness]
+count = 2
+[params]
+t_end = 3000
+window = 10
+"""
+EXPECTED = {signal.SIGINT: (130, "tiring: interrupted"),
+            signal.SIGTERM: (143, "tiring: terminated (SIGTERM)")}
+
+
+def _sessions(store):
+    try:
+        with open(os.path.join(store, "zarr.json"), encoding="utf-8") as f:
+            return json.load(f)["attributes"].get("sessions", [])
+    except (OSError, ValueError, KeyError):
+        return []
+
+
+def _has_mapped(pid: int, word: str) -> bool:
+    try:
+        with open(f"/proc/{pid}/maps", encoding="utf-8", errors="replace") as f:
+            return word in f.read()
+    except OSError:
+        return False
+
+
+class _Lines:
+    """stderr lines of a process, collected by a thread."""
+
+    def __init__(self, stream):
+        self.lines: list[str] = []
+        self._t = threading.Thread(target=self._read, args=(stream,), daemon=True)
+        self._t.start()
+
+    def _read(self, stream):
+        for line in stream:
+            self.lines.append(line.rstrip("\n"))
+
+    def join(self):
+        self._t.join(timeout=30)
+
+
+def _signal_when(args, ready, sig, timeout=180):
+    """Start `python -m tiring.cli ARGS`, send ``sig`` once ``ready(proc, stderr_lines)`` holds;
+    returns (exit code, stderr lines)."""
+    proc = subprocess.Popen([sys.executable, "-m", "tiring.cli", *args], env=ENV, cwd=ROOT,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    err = _Lines(proc.stderr)
+    try:
+        t0 = time.time()
+        while not ready(proc, err.lines):
+            assert proc.poll() is None, f"{args} ended before it was signalled: {err.lines[-5:]}"
+            assert time.time() - t0 < timeout, f"{args} never became ready"
+            time.sleep(0.05)
+        proc.send_signal(sig)
+        code = proc.wait(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    err.join()
+    return code, err.lines
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_sweep_interrupted(tmp_path, sig):
+    grid = tmp_path / "slow.toml"
+    grid.write_text(SLOW_GRID)
+    out = str(tmp_path / "s.zarr")
+    code, lines = _signal_when(["run", "--grid", str(grid), "--out", out],
+                               lambda p, e: bool(_sessions(out)), sig)
+    want_code, want_line = EXPECTED[sig]
+    assert code == want_code, lines[-5:]
+    assert lines[-1] == want_line
+    assert not any("Traceback" in line for line in lines)
+    (session,) = _sessions(out)
+    assert session["interrupted"] == sig.name and "finished" in session
+    assert session["tasks_run"] < session["tasks"]  # it really stopped part way
+
+
+def test_tune_interrupted(tmp_path):
+    grid = tmp_path / "slow.toml"
+    grid.write_text(SLOW_GRID)
+    out = str(tmp_path / "t.zarr")
+    code, lines = _signal_when(["tune", "--grid", str(grid), "--out", out],
+                               lambda p, e: os.path.isfile(os.path.join(out, "zarr.json")),
+                               signal.SIGINT)
+    assert (code, lines[-1]) == EXPECTED[signal.SIGINT], lines[-5:]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_single_run_interrupted(sig):
+    # the first progress line comes when the run starts, before Taichi does
+    code, lines = _signal_when(["run", "--algorithm", "none", "--n-agents", "5", "--t-end", "100000",
+                                "--window", "10", "--seeds", "0:2"],
+                               lambda p, e: any(line.startswith("tiring: none") for line in e), sig)
+    assert (code, lines[-1]) == EXPECTED[sig], lines[-5:]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_plot_interrupted(tmp_path, sig):
+    # drawing every figure of the quick store takes tens of seconds; matplotlib is loaded
+    # inside the command
+    code, lines = _signal_when(["plot", QUICK, "--figure", "all", "--out", str(tmp_path / "figs")],
+                               lambda p, e: _has_mapped(p.pid, "matplotlib"), sig)
+    assert (code, lines[-1]) == EXPECTED[sig], lines[-5:]
+    assert not any("Traceback" in line for line in lines)
+
+
+def test_env_table_in_readme_matches_the_module():
+    from tiring import env
+
+    text = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
+    assert env.markdown_table() in text
