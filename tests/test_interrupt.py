@@ -22,7 +22,7 @@ ROOT = os.path.dirname(HERE)
 QUICK = os.path.join(ROOT, "results", "quick.zarr")
 ENV = {**os.environ, "ENABLE_TAICHI_HEADER_PRINT": "0", "TIRING_PROGRESS_SECONDS": "0.2",
        "PYTHONPATH": ROOT + os.pathsep + os.environ.get("PYTHONPATH", "")}
-# a sweep and a tune long enough to be caught working: 4 cells of potential at t_end = 3000 s
+# a sweep and a tune long enough to be caught working: 4 cells of potential at t_end = 30000 s (minutes)
 SLOW_GRID = """name = "slow"
 algorithms = ["potential"]
 n_agents = [5]
@@ -33,7 +33,7 @@ task_swarms = 4
 [cautiousness]
 count = 2
 [params]
-t_end = 3000
+t_end = 30000
 window = 10
 """
 EXPECTED = {signal.SIGINT: (130, "tiring: interrupted"),
@@ -84,14 +84,16 @@ def _signal_when(args, ready, sig, timeout=180):
             assert proc.poll() is None, f"{args} ended before it was signalled: {err.lines[-5:]}"
             assert time.time() - t0 < timeout, f"{args} never became ready"
             time.sleep(0.05)
+        waited = time.time() - t0
         proc.send_signal(sig)
         code = proc.wait(timeout=120)
+        timing = f"(signalled after {waited:.1f} s, ended after {time.time() - t0:.1f} s)"
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
     err.join()
-    return code, err.lines
+    return code, err.lines + ([timing] if code not in (130, 143) else [])
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])

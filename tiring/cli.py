@@ -7,17 +7,14 @@ from __future__ import annotations
 
 import functools
 import inspect
-import contextlib
 import json
-import signal
 import sys
 from dataclasses import fields
-import threading
 from typing import Annotated, Optional
 
 import typer
 
-from . import env
+from . import env, signals
 from .errors import ConfigError, Interrupted, SimulationError
 from .progress import Progress
 
@@ -317,26 +314,21 @@ def bench(
     print(json.dumps(report, indent=1) if as_json else text)
 
 
-def _raise_interrupted(signum, frame):
-    raise Interrupted(signum)
-
-
-@contextlib.contextmanager
-def _signals_raise():
-    """SIGINT and SIGTERM raise ``Interrupted`` while the command runs (in the main thread only;
-    the previous handlers come back afterwards)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = {s: signal.signal(s, _raise_interrupted) for s in (signal.SIGINT, signal.SIGTERM)}
-    try:
-        yield
-    finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+def _interruption_inside(error: BaseException):
+    """(signal name, exit code) when ``error`` was raised while handling an interruption."""
+    seen = set()
+    while error is not None and id(error) not in seen:
+        seen.add(id(error))
+        if isinstance(error, Interrupted):
+            return error.signal_name, error.exit_code
+        if isinstance(error, KeyboardInterrupt):
+            return "SIGINT", 130
+        error = error.__cause__ or error.__context__
+    return None
 
 
 def _exit_interrupted(name: str, code: int):
+    signals.settle()
     print("tiring: interrupted" if name == "SIGINT" else f"tiring: terminated ({name})",
           file=sys.stderr)
     sys.exit(code)
@@ -346,7 +338,7 @@ def main(argv=None):
     """Entry point: map errors to exit codes (2 bad input, 1 failure, 130 interrupted by SIGINT,
     143 terminated by SIGTERM). The environment variables are checked first, like options."""
     try:
-        with _signals_raise():
+        with signals.raising():
             env.check_all()
             code = app(args=argv, standalone_mode=False, prog_name="tiring")
     except ConfigError as e:
@@ -360,6 +352,9 @@ def main(argv=None):
         print(f"tiring: failed: {e}", file=sys.stderr)
         sys.exit(1)
     except Exception as e:  # typer vendors click: recognise its exceptions by class name
+        stop = _interruption_inside(e)
+        if stop is not None:  # a library turned the signal's exception into another one
+            _exit_interrupted(*stop)
         names = {cls.__name__ for cls in type(e).__mro__}
         if "UsageError" in names:
             message = e.format_message().replace("\n", " ").strip()

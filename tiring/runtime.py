@@ -50,7 +50,10 @@ def ensure(arch: str | None = None, precision: str | None = None):
     global _current, _actual_arch
     arch, precision = check(arch, precision)
     os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")  # keep stdout for data
-    import taichi as ti
+    from . import signals
+
+    with signals.protected():  # taichi turns an exception inside its import into ImportError
+        import taichi as ti
 
     if _current == (arch, precision):
         return ti

@@ -19,6 +19,7 @@ import uuid
 
 import numpy as np
 
+from . import signals
 from .errors import ConfigError
 from .result import METRICS, METRIC_INFO
 
@@ -393,7 +394,7 @@ class Store:
         """Mark cells done (after their results are written), with their share of wall time."""
         rs = np.array([c[0] for c in cells])
         ls = np.array([c[1] for c in cells])
-        with self.lock:
+        with self.lock, signals.protected():
             # timings first: a cell is done only once everything about it is in the store
             for name, value in (("task_seconds", seconds), ("finished_at", finished_at),
                                 ("done", True)):
@@ -403,17 +404,17 @@ class Store:
                 arr[a, m] = blk
 
     def update_attrs(self, **kw) -> None:
-        with self.lock:
+        with self.lock, signals.protected():
             self._fresh().attrs.update(kw)
 
     def add_session(self, info: dict) -> None:
         """Append this writer's session record (``info`` has a unique "id")."""
-        with self.lock:
+        with self.lock, signals.protected():
             g = self._fresh()
             g.attrs["sessions"] = list(g.attrs.get("sessions", [])) + [info]
 
     def update_session(self, session_id: str, **kw) -> None:
-        with self.lock:
+        with self.lock, signals.protected():
             g = self._fresh()
             sessions = list(g.attrs.get("sessions", []))
             for k, s in enumerate(sessions):
