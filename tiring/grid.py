@@ -328,6 +328,59 @@ class Grid:
         return hashlib.sha256(text.encode()).hexdigest()
 
 
+MAX_UPGRADE_ULPS = 4  # an earlier scheme's float values this close to this one's are the same grid
+
+
+def ulps_apart(a, b) -> np.ndarray:
+    """Distance in units in the last place between float64 arrays ``a`` and ``b`` (same shape),
+    as int64 (0 where both are NaN; huge where only one is)."""
+    def ordered(x):
+        bits = np.asarray(x, dtype=np.float64).view(np.int64)
+        return np.where(bits < 0, np.int64(-2**63) - bits, bits)  # monotone in the float's value
+
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    both_nan = np.isnan(a) & np.isnan(b)
+    with np.errstate(over="ignore"):
+        d = np.abs(ordered(a).astype(object) - ordered(b).astype(object))
+    return np.where(both_nan, 0, np.minimum(d, 2**62)).astype(np.int64)
+
+
+def compare(stored: "Grid", grid: "Grid") -> tuple:
+    """How grid ``stored`` (as a store recorded it) differs from ``grid``: (the first difference
+    as text naming the field, the index and both values, or None; the largest distance in ulps
+    between their float axes). Float values count as equal within MAX_UPGRADE_ULPS (an earlier
+    scheme's log-spaced values differ in the last bit on some CPUs); everything else must be
+    equal exactly."""
+    exact = (("algorithms", list(stored.algorithms), list(grid.algorithms)),
+             ("n_agents", stored.n_agents.tolist(), grid.n_agents.tolist()),
+             ("seeds", stored.seeds.tolist(), grid.seeds.tolist()))
+    for name, a, b in exact:
+        if a != b:
+            return f"{name}: the store has {a!r}, this grid {b!r}", 0
+    worst = 0
+    floats = [("radius", stored.radius, grid.radius), ("sensing", stored.sensing, grid.sensing)]
+    floats += [(f"cautiousness.{alg}", stored.cautiousness[k], grid.cautiousness[k])
+               for k, alg in enumerate(grid.algorithms)]
+    for name, a, b in floats:
+        if a.shape != b.shape:
+            return f"{name}: the store has {a.size} values, this grid {b.size}", worst
+        d = ulps_apart(a, b)
+        if d.size and int(d.max()) > MAX_UPGRADE_ULPS:
+            i = int(np.argmax(d > MAX_UPGRADE_ULPS))
+            return (f"{name}[{i}]: the store has {float(a[i])!r}, this grid {float(b[i])!r}"), worst
+        worst = max(worst, int(d.max()) if d.size else 0)
+    for alg in grid.algorithms:
+        a, b = stored.resolved_params(alg), grid.resolved_params(alg)
+        for key in sorted(set(a) | set(b)):
+            if a.get(key) != b.get(key):
+                return f"params.{alg}.{key}: the store has {a.get(key)!r}, this grid {b.get(key)!r}", worst
+    if not np.array_equal(stored.selected, grid.selected):
+        cell = tuple(int(i) for i in np.argwhere(stored.selected != grid.selected)[0])
+        return (f"select: cell {cell} is {'in' if stored.selected[cell] else 'not in'} the store's "
+                f"grid and {'in' if grid.selected[cell] else 'not in'} this one"), worst
+    return None, worst
+
+
 def parse(spec: dict, *, source: str = "", default_name: str = "grid", check_kernels: bool = True) -> Grid:
     """Validate a grid given as a dict (a parsed TOML file) and build the ``Grid``.
 

@@ -120,13 +120,8 @@ def choose_action(path, grid, *, overwrite: bool = False, arch: str | None = Non
         _check_writable_dir(os.path.dirname(os.path.abspath(path)))
         a, p = runtime.check(arch, precision)
         return {"action": "replace", "arch": a, "precision": p}
-    fp = grid.fingerprint()
-    if attrs.get("fingerprint") != fp:
-        other = str(attrs.get("grid_name", "?"))
-        raise ConfigError(
-            f"out: {path!r} holds another grid ({other!r}, fingerprint "
-            f"{str(attrs.get('fingerprint'))[:12]}, this grid {fp[:12]}); use --overwrite to "
-            f"replace it or choose another --out")
+    upgrade = same_grid(path, attrs, grid, field="out",
+                        advice="use --overwrite to replace it or choose another --out")
     if attrs.get("tiring_store") != STORE_FORMAT:
         raise ConfigError(f"out: {path!r} has store format {attrs.get('tiring_store')!r}; "
                           f"this tiring writes format {STORE_FORMAT}")
@@ -141,7 +136,47 @@ def choose_action(path, grid, *, overwrite: bool = False, arch: str | None = Non
                           f"{arch} could change values (use --arch {s_arch} or --overwrite)")
     a, p = runtime.check(s_arch, s_prec)
     _check_arrays(path, grid, metrics)
-    return {"action": "resume", "arch": a, "precision": p}
+    return {"action": "resume", "arch": a, "precision": p, "upgrade": upgrade}
+
+
+def same_grid(path, attrs: dict, grid, *, field: str, advice: str):
+    """Check that the store at ``path`` (its attributes ``attrs``) holds ``grid``. Returns None
+    when its fingerprint is this grid's, or the upgrade to apply (``upgrade_fingerprint``) when
+    it was made by an earlier scheme of the grid's values that agrees within
+    ``tiring.grid.MAX_UPGRADE_ULPS`` (docs/GRID.md, "Values"). Raises ConfigError naming the
+    first field, index and both values that differ."""
+    from . import grid as grid_mod
+
+    fp = grid.fingerprint()
+    if attrs.get("fingerprint") == fp:
+        return None
+    where = (f"{os.fspath(path)!r} holds another grid ({str(attrs.get('grid_name', '?'))!r}, "
+             f"fingerprint {str(attrs.get('fingerprint'))[:12]}, this grid {fp[:12]})")
+    try:
+        stored = grid_mod.parse(attrs.get("grid"), check_kernels=False)
+    except (ConfigError, TypeError, KeyError, AttributeError):
+        raise ConfigError(f"{field}: {where}; {advice}") from None
+    diff, ulps = grid_mod.compare(stored, grid)
+    if diff is not None:
+        raise ConfigError(f"{field}: {where}: {diff}; {advice}")
+    return {"from_fingerprint": attrs.get("fingerprint"), "to_fingerprint": fp, "max_ulps": ulps}
+
+
+def upgrade_fingerprint(path, grid, upgrade: dict | None) -> None:
+    """Record this scheme's fingerprint and grid in the store at ``path`` whose values agree
+    with it within a few ulps (``upgrade`` from ``same_grid``; None: nothing to do). The
+    coordinates keep the values the finished cells were computed with."""
+    if not upgrade:
+        return
+    import zarr
+
+    from .claims import StoreLock
+
+    with StoreLock(os.fspath(path)), signals.protected():
+        g = zarr.open_group(os.fspath(path), mode="r+")
+        history = list(g.attrs.get("fingerprint_upgrades", []))
+        g.attrs.update(fingerprint=grid.fingerprint(), grid=grid.spec(),
+                       fingerprint_upgrades=history + [{**upgrade, "when": _now()}])
 
 
 def _check_writable_dir(path: str) -> None:

@@ -43,9 +43,7 @@ def _sweep_lam(store_path, g, partial: bool = False) -> tuple[np.ndarray, np.nda
     attrs = store.check_store(path)
     if attrs.get("tiring_kind", store.KIND) != store.KIND:
         raise ConfigError(f"replay: {path!r} is a {attrs.get('tiring_kind')} store, not a sweep store")
-    if attrs.get("fingerprint") != g.fingerprint():
-        raise ConfigError(f"replay: {path!r} holds grid {attrs.get('grid_name')!r}, not this grid "
-                          f"({g.name!r}); give the grid the store was swept with")
+    store.same_grid(path, attrs, g, field="replay", advice="give the grid the store was swept with")
     grp = zarr.open_group(path, mode="r")
     done = np.asarray(grp["done"][...], dtype=bool) & g.selected
     missing = sum(1 for c in g.cells() if not done[c])
