@@ -151,7 +151,7 @@ def same_grid(path, attrs: dict, grid, *, field: str, advice: str):
     if attrs.get("fingerprint") == fp:
         return None
     where = (f"{os.fspath(path)!r} holds another grid ({str(attrs.get('grid_name', '?'))!r}, "
-             f"fingerprint {str(attrs.get('fingerprint'))[:12]}, this grid {fp[:12]})")
+             f"fingerprint {str(attrs.get('fingerprint'))[:12]}), not this grid ({fp[:12]})")
     try:
         stored = grid_mod.parse(attrs.get("grid"), check_kernels=False)
     except (ConfigError, TypeError, KeyError, AttributeError):
