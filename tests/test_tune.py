@@ -69,6 +69,40 @@ def test_method_within_budget_and_near_best():
     assert np.mean(gaps <= 0.05) >= 0.8  # a c_r picked at random: 7%; 20% of the budget: 100%
 
 
+def test_method_at_the_paper_resolution():
+    """100 c_r values, 4 cells (as tuner-ref: 2 r x 2 l_r), 5 seeds, 5% of the budget (25
+    simulations per cell): a broad bump drifting over the cells and a narrow lower peak, noise 0.15
+    per seed. The surrogate's c bandwidths there include widths in steps of a 24-value grid
+    (``caut_bandwidths``); the chosen c_r lies within 0.05 of the true best mean in most cells
+    (a c_r picked at random: 6%)."""
+    rng = np.random.default_rng(7)
+    K, C, Z, budget = 4, 100, 5, 0.05
+    coords = np.array([(0, 0), (0, 1), (1, 0), (1, 1)])
+    s = method.setting_for(C, Z, budget)
+    assert max(method.caut_bandwidths(C, s)) > 4 * max(s.caut_bandwidths)
+    assert method.caut_bandwidths(24, s) == list(s.caut_bandwidths)
+    x = np.linspace(0, 1, C)
+    gaps, random_gaps = [], []
+    for _ in range(8):
+        centre, second = rng.uniform(0.2, 0.8), rng.uniform(0, 1)
+        truth = np.array([0.1 + 0.7 * np.exp(-((x - centre - 0.05 * k) / 0.12) ** 2)
+                          + 0.45 * np.exp(-((x - second) / 0.04) ** 2) for k in range(K)])
+        table = np.clip(truth[:, :, None] + rng.normal(0, 0.15, (K, C, Z)), 0, 1)
+        ev, rounds = np.full(table.shape, np.nan), method.Rounds(table.shape)
+        while (want := rounds.next(ev, coords, s, int(budget * K * C * Z))[0]):
+            for q in want:
+                ev[q] = table[q]
+        best = method.answers(ev, coords, s)[0]
+        assert np.sum(~np.isnan(ev)) <= budget * K * C * Z
+        gaps.extend(truth.max(axis=1) - truth[np.arange(K), best])
+        random_gaps.extend(truth.max(axis=1)[:, None] - truth)
+    gaps = np.array(gaps)
+    print(f"mean gap {gaps.mean():.3f}, within 0.05 in {np.mean(gaps <= 0.05):.0%}, random "
+          f"{np.mean(np.array(random_gaps) <= 0.05):.0%}")
+    assert np.mean(gaps <= 0.05) >= 0.5 and gaps.mean() <= 0.07
+    assert np.mean(np.array(random_gaps) <= 0.05) <= 0.2
+
+
 def test_method_is_a_pure_function_of_evaluations():
     """Replaying any partial table gives the same requests: what resume relies on."""
     rng = np.random.default_rng(5)
@@ -337,7 +371,7 @@ def test_yardstick_against_a_direct_computation(tmp_path):
     s = json.loads(proc.stdout)
     k, Z = 3, 6
     cells = [(a, 0, r, l) for a in range(2) for r in range(3) for l in range(2)]
-    all_regret, fig5, within = [], [], []
+    all_regret, fig5, within, first_regret = [], [], [], []
     for j in range(4):
         order = list(range(Z)) if j == 0 else [int(i) for i in np.random.default_rng(j).permutation(Z)]
         r = tuning.yardstick.replay_cells(str(gpath), path, budget=0.25, split=j)
@@ -347,6 +381,8 @@ def test_yardstick_against_a_direct_computation(tmp_path):
             assert r["regret"][c] == pytest.approx(regret[c], abs=1e-12)
         all_regret += [regret[c] for c in cells]
         fig5.append(f5)
+        first = {c: int(np.argmax(lam[c][:, order[0]])) for c in cells}  # the first_seed reference
+        first_regret += list(_held_out_by_hand(lam, cells, first, order, k)[0].values())
         within.append(np.mean([regret[c] <= 0.02 for c in cells]))
     assert s["cells"] == 12 and s["splits"] == 4 and s["tuning_seeds"] == [0, 1, 2]
     assert s["regret_mean"] == pytest.approx(np.mean(all_regret), abs=1e-12)
@@ -358,6 +394,7 @@ def test_yardstick_against_a_direct_computation(tmp_path):
     assert s["figure5_error_worst_split"] == pytest.approx(max(fig5), abs=1e-12)
     assert s["within_0_02"] == pytest.approx(np.mean(within), abs=1e-12)
     assert s["figure5_points"] == 6 and 0 < s["budget"] <= 0.25
+    assert s["references"]["first_seed"]["regret_mean"] == pytest.approx(np.mean(first_regret), abs=1e-12)
     assert s["store_share"] == pytest.approx(s["budget"] * k / Z)
     assert set(s["per_algorithm"]) == {"potential", "orca"}
     assert s["per_algorithm"]["orca"]["cells"] == 6

@@ -13,7 +13,10 @@ tuning seeds. The method estimates that mean for every (cell, c) (``estimates``)
 - the *surrogate* mu [K, C]: a kernel average (Gaussian in grid steps, over cells and over c) of
   every evaluation of the algorithm so far; its two bandwidths are chosen among a few by
   leave-one-out prediction of the measured (cell, c) means, so a densely sampled algorithm gets
-  local averages and a sparsely sampled one wide ones;
+  local averages and a sparsely sampled one wide ones; on a grid finer than 24 c_r values (the
+  paper's 100) the c bandwidths are tried both in index steps and in steps of a 24-value grid,
+  since neighbouring values there are close and a wide average may predict better (version 4;
+  on 24 values or fewer the method is version 3's, choice for choice);
 - a value's true mean is its seeds' mean shrunk toward the surrogate, theta = (n ybar + w mu) /
   (n + w) after n seeds (w pseudo-seeds); the mean over all Z seeds is then (n ybar + (Z - n)
   theta) / Z, known exactly once all Z seeds are run, with a variance from the pooled per-seed
@@ -53,7 +56,7 @@ from scipy.special import ndtr
 
 @dataclass(frozen=True)
 class Setting:
-    version: int = 3  # of the method's rules: a store tuned by other rules is not resumed
+    version: int = 4  # of the method's rules: a store tuned by other rules is not resumed
     screen: int = 6  # values spread over the index range, on seed 0
     stagger: bool = True  # every other cell screens the midpoints (see screen_values)
     weight: float = 1.5  # pseudo-seeds of the surrogate in a value's estimate of its true mean
@@ -63,6 +66,8 @@ class Setting:
     prior_weight: float = 4.0  # pseudo-observations of sd_prior in the pooled spread
     cell_bandwidths: tuple = (0.3, 0.5, 0.7, 1.0, 1.5)  # surrogate bandwidths tried, grid steps
     caut_bandwidths: tuple = (0.5, 1.0, 1.5, 2.5, 4.0)  # over cells and over c index
+    caut_reference: int = 24  # the c_r count caut_bandwidths was chosen on (quick's)
+    caut_scaled: str = "both"  # on a finer grid also those widths in its steps (caut_bandwidths)
 
     def as_dict(self) -> dict:
         return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self).items()}
@@ -80,6 +85,17 @@ def depth(ev: np.ndarray) -> np.ndarray:
     return np.argmin(np.concatenate([run, np.zeros(ev.shape[:2] + (1,), bool)], axis=2), axis=2)
 
 
+def caut_bandwidths(C: int, s: Setting) -> list[float]:
+    """The c bandwidths the surrogate tries, in index steps: ``s.caut_bandwidths``, and on a grid
+    finer than ``s.caut_reference`` values also the same widths in steps of the reference grid
+    (so that a fine grid can average over as much of the c_r range as a coarse one)."""
+    span = (C - 1) / (s.caut_reference - 1)
+    if span <= 1 or s.caut_scaled == "off":
+        return list(s.caut_bandwidths)
+    scaled = [h * span for h in s.caut_bandwidths]
+    return scaled if s.caut_scaled == "scaled" else sorted(set(s.caut_bandwidths) | set(scaled))
+
+
 def surrogate(tot: np.ndarray, n: np.ndarray, coords: np.ndarray, s: Setting) -> np.ndarray:
     """Kernel average of the evaluations: ``tot [K, C]`` (sum of lambda over the seeds run),
     ``n [K, C]`` (seeds run), cells at ``coords [K, D]``. Returns mu [K, C], lambda.
@@ -90,14 +106,14 @@ def surrogate(tot: np.ndarray, n: np.ndarray, coords: np.ndarray, s: Setting) ->
     from every other (cell, c)) has the least seed-weighted squared error."""
     C = tot.shape[1]
     d2 = np.sum((coords[:, None, :] - coords[None, :, :]) ** 2, axis=2).astype(float)
-    dc2 = (np.arange(C)[:, None] - np.arange(C)[None, :]).astype(float) ** 2
+    dc2 = ((np.arange(C)[:, None] - np.arange(C)[None, :])).astype(float) ** 2
     g = tot.sum() / max(n.sum(), 1.0)
     run = n > 0
     ybar = tot[run] / n[run]
     best, mu = np.inf, None
     for hk in s.cell_bandwidths:
         wk = np.exp(-0.5 * d2 / hk ** 2)
-        for hc in s.caut_bandwidths:
+        for hc in caut_bandwidths(C, s):
             wc = np.exp(-0.5 * dc2 / hc ** 2)
             num, den = wk @ tot @ wc.T, wk @ n @ wc.T
             loo = (num - tot + 0.5 * g) / (den - n + 0.5)  # the (cell, c) itself has weight 1

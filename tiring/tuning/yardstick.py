@@ -96,6 +96,27 @@ def figure5_error(cells: list, held: np.ndarray, tuned: np.ndarray, exhaustive: 
     return {"points": points, "error": float(np.mean(diffs)) if diffs else float("nan")}
 
 
+REFERENCES = {
+    "second_best": "the second-best c_r by tuning-seed mean (all the tuning seeds' values)",
+    "first_seed": "the best c_r on the first tuning seed alone, every c_r run (costs 1/k of the budget)",
+    "smoothed": "the best tuning-seed mean after a Gaussian smoothing over 1 c_r index step (all values)",
+    "random": "a c_r drawn at random (a fixed draw per split)",
+}
+
+
+def reference_choices(table: np.ndarray, order: np.ndarray) -> dict:
+    """Choices made by simple rules from the full tuning table ``table [K, C, k]`` (``REFERENCES``):
+    what the yardstick gives to an answer that is not a tuner's. Returns {name: [K] int}."""
+    from scipy.ndimage import gaussian_filter1d
+
+    mean = table.mean(axis=2)
+    rng = np.random.default_rng(int(order[0]) * 1000 + int(order[-1]))  # fixed per split
+    return {"second_best": np.argsort(-mean, axis=1, kind="stable")[:, 1],
+            "first_seed": np.argmax(table[:, :, 0], axis=1),
+            "smoothed": np.argmax(gaussian_filter1d(mean, 1.0, axis=1, mode="nearest"), axis=1),
+            "random": rng.integers(0, table.shape[1], len(table))}
+
+
 def figure5_n_index(g) -> int:
     """The grid N index Figure 5 is drawn at (as ``tiring plot``: N = 20 if present, else the first)."""
     ns = [int(n) for n in g.n_agents]
@@ -132,6 +153,11 @@ def _replay_split(g, lam: np.ndarray, done: np.ndarray, budget: float, k: int,
             out["evaluations"][cell] = ev[j]
             out["held"][cell] = held[j]
             out["random"][cell] = float(np.mean(held[j, exhaustive[j]] - held[j] <= 0.02))
+    out["references"] = {}
+    for p in _problems(g, done):
+        table = np.stack([lam[c][:, order[:k]] for c in p.cells])
+        for name, choice in reference_choices(table, order).items():
+            out["references"].setdefault(name, {}).update(zip(p.cells, (int(x) for x in choice)))
     cells = list(out["regret"])
     out["figure5"] = figure5_error(cells, np.array([out["held"][c] for c in cells]),
                                    np.array([out["tuner"][c] for c in cells]),
@@ -229,7 +255,24 @@ def replay(grid_or_path, store_path, *, budget: float = 0.1, tuning_seeds=None,
                                                   figure5_n_index(g))} for r in runs]
             per_alg[alg] = _pooled(sub, mine, C, k)
     out["per_algorithm"] = per_alg
+    out["references"] = {name: _reference_scores(g, runs, cells, name) for name in REFERENCES}
     return out
+
+
+def _reference_scores(g, runs: list, cells, name: str) -> dict:
+    """The yardstick (regret mean and 95th percentile over cells and splits, Figure 5 error, within
+    0.02) of the reference rule ``name`` over the same splits and cells as the tuner."""
+    regret, fig5 = [], []
+    for r in runs:
+        choice = np.array([r["references"][name][c] for c in cells])
+        held = np.array([r["held"][c] for c in cells])
+        ex = np.array([r["exhaustive"][c] for c in cells])
+        regret.append(regrets(held, choice, ex))
+        fig5.append(figure5_error(cells, held, choice, ex, figure5_n_index(g))["error"])
+    regret = np.concatenate(regret)
+    return {"rule": REFERENCES[name], "regret_mean": float(regret.mean()),
+            "regret_p95": float(np.percentile(regret, 95)), "figure5_error": float(np.mean(fig5)),
+            "within_0_02": float(np.mean(regret <= 0.02))}
 
 
 def format_replay(s: dict) -> str:
@@ -249,6 +292,10 @@ def format_replay(s: dict) -> str:
              f"  old yardstick: within 0.02 of the exhaustive choice in {s['within_0_02']:.1%} "
              f"({s['within_0_02_min']:.1%} to {s['within_0_02_max']:.1%} over the splits; a c_r "
              f"picked at random: {s['random_within_0_02']:.0%}); same c_r in {s['same_choice']:.0%}"]
+    for name, ref in s["references"].items():
+        lines.append(f"  reference {name:>11}: regret mean {ref['regret_mean']:.4f}, 95% "
+                     f"{ref['regret_p95']:.3f}, Figure 5 error {ref['figure5_error']:.4f}, within 0.02 "
+                     f"{ref['within_0_02']:.0%} ({ref['rule']})")
     for alg, a in s["per_algorithm"].items():
         lines.append(f"  {alg:>9}: {a['cells']:3d} cells, regret mean {a['regret_mean']:.4f}, 95% "
                      f"{a['regret_p95']:.3f}, Figure 5 error {a['figure5_error']:.4f}, within 0.02 "
