@@ -261,7 +261,7 @@ def test_replay_agrees_with_a_real_tuning_run(tmp_path):
     assert spread["within_0_02_min"] <= spread["split0"]["within_0_02"] <= spread["within_0_02_max"]
     # replay refuses another grid's store and an incomplete one
     proc = _cli(tmp_path, "tune", "--replay", str(sweep), seeds=2)
-    assert proc.returncode == 2 and "not this grid" in proc.stderr
+    assert proc.returncode == 2 and "holds another grid" in proc.stderr and "seeds" in proc.stderr
     proc = _cli(tmp_path, "tune", "--replay", str(real), seeds=2)
     assert proc.returncode == 2 and "not a sweep store" in proc.stderr
 
