@@ -2,8 +2,13 @@
 
 Every array of a store made by this tiring ends its codecs with a crc32c checksum of the
 compressed chunk, so a damaged chunk file raises on read instead of decoding to garbage; in older
-stores (no checksum) a damaged chunk is found when zstd cannot decompress it. A chunk file that is
-missing is not damage: zarr deletes chunks equal to the fill value.
+stores (no checksum) a damaged chunk is found when zstd cannot decompress it.
+
+zarr deletes chunks equal to the fill value (NaN), so a missing chunk file alone is not damage;
+but a done cell always has finite values in every metric but ``min_distance`` (NaN for r = 0,
+where nothing collides): a done cell whose chunk of such a metric is missing or all NaN has lost
+its values, and so has a cell marked done without a ``finished_at`` (written before ``done``).
+Both count as damaged: named by ``tiring status`` and recomputed by a rerun.
 
 What a damaged chunk costs, by array (docs/STORE_LAYOUT.md):
 - a metric (one chunk per cell): that cell's values; the rerun recomputes the cell;
@@ -38,14 +43,26 @@ class Damage:
     cells:       {(a, m, r, l): [metric names]} done cells whose metric chunks are damaged
     cell_blocks: {array name: [algorithm indices]} damaged chunks of the per-cell arrays
     coordinates: names of damaged coordinate arrays
+    empty:       {(a, m, r, l): [metric names]} done cells whose chunks are missing or all NaN
+    unfinished:  [(a, m, r, l)] cells marked done without a finished_at
     """
 
     cells: dict = field(default_factory=dict)
     cell_blocks: dict = field(default_factory=dict)
     coordinates: list = field(default_factory=list)
+    empty: dict = field(default_factory=dict)
+    unfinished: list = field(default_factory=list)
 
     def __bool__(self) -> bool:
-        return bool(self.cells or self.cell_blocks or self.coordinates)
+        return bool(self.cells or self.cell_blocks or self.coordinates or self.empty
+                    or self.unfinished)
+
+    def lost_cells(self) -> set:
+        """Every done cell this damage makes not done."""
+        return set(self.cells) | set(self.empty) | set(self.unfinished)
+
+
+MAY_BE_ALL_NAN = ("min_distance",)  # NaN in every simulation of a cell with r = 0
 
 
 def has_checksums(group) -> bool:
@@ -90,7 +107,30 @@ def scan(group) -> Damage:
             for m, r, l in _damaged_cells_of(group[name], a):
                 if done[a, m, r, l]:
                     dmg.cells.setdefault((a, m, r, l), []).append(name)
+    _scan_lost_values(group, done, dmg)
     return dmg
+
+
+def _scan_lost_values(group, done: np.ndarray, dmg: Damage) -> None:
+    """Done cells whose metric chunks are missing or all NaN, or without a finished_at."""
+    for a in range(done.shape[0]):
+        if not done[a].any():
+            continue
+        if a not in dmg.cell_blocks.get("finished_at", []):
+            fin = np.asarray(group["finished_at"][a], dtype=np.float64)
+            dmg.unfinished.extend((a, *map(int, c)) for c in np.argwhere(done[a] & ~np.isfinite(fin)))
+        for name in METRICS:
+            if name in MAY_BE_ALL_NAN:
+                continue
+            try:
+                values = np.asarray(group[name][a], dtype=np.float64)  # [M, R, L, C, Z]
+            except Exception:  # noqa: BLE001 - damaged: already named cell by cell
+                continue
+            empty = done[a] & np.all(np.isnan(values), axis=(-2, -1))
+            for c in np.argwhere(empty):
+                cell = (a, *map(int, c))
+                if name not in dmg.cells.get(cell, []):
+                    dmg.empty.setdefault(cell, []).append(name)
 
 
 def _cell_names(group) -> tuple:
@@ -126,10 +166,17 @@ def describe_damage(group, dmg: Damage, *, limit: int = 20) -> list[str]:
         for a in blocks:
             alg = algs[a] if algs is not None else f"index {a}"
             lines.append(f"array {name!r} is damaged for algorithm {alg!r} ({_BLOCK_COST[name]})")
-    cells = sorted(dmg.cells)
+    cells = sorted(dmg.lost_cells())
     for cell in cells[:limit]:
-        arrays = ", ".join(repr(n) for n in dmg.cells[cell])
-        lines.append(f"cell {cell_text(names, cell)}: damaged {arrays} (a rerun recomputes it)")
+        what = []
+        if cell in dmg.cells:
+            what.append("damaged " + ", ".join(repr(n) for n in dmg.cells[cell]))
+        if cell in dmg.empty:
+            what.append("no values in " + ", ".join(repr(n) for n in dmg.empty[cell])
+                        + " (chunk missing or all NaN)")
+        if cell in dmg.unfinished:
+            what.append("marked done without finished_at")
+        lines.append(f"cell {cell_text(names, cell)}: {'; '.join(what)} (a rerun recomputes it)")
     if len(cells) > limit:
         lines.append(f"... and {len(cells) - limit} more damaged cells")
     return lines
@@ -164,9 +211,10 @@ def repair(group, grid, dmg: Damage, coords: dict) -> int:
         rebuilt &= grid.selected[a]
         group["done"][a] = rebuilt
         lost += int((grid.selected[a] & ~rebuilt).sum())
-    for a in {cell[0] for cell in dmg.cells}:
+    lost_cells = dmg.lost_cells()
+    for a in {cell[0] for cell in lost_cells}:
         blk = np.asarray(group["done"][a], dtype=bool)
-        for (a2, m, r, l) in dmg.cells:
+        for (a2, m, r, l) in lost_cells:
             if a2 == a and blk[m, r, l]:
                 blk[m, r, l] = False
                 lost += 1

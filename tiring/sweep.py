@@ -493,7 +493,9 @@ def status(store, *, verify: bool = True) -> dict:
         if bad:
             dmg.cell_blocks[name] = sorted(set(dmg.cell_blocks.get(name, [])) | set(bad))
     done &= sel
-    for cell in dmg.cells:
+    if not verify:  # cheap without reading the metrics: a done mark without its finished_at
+        dmg.unfinished = [tuple(int(i) for i in c) for c in np.argwhere(done & ~np.isfinite(fin))]
+    for cell in dmg.lost_cells():
         done[cell] = False
     try:
         algs = [str(a) for a in np.asarray(zg["algorithm"][...])]
@@ -502,7 +504,7 @@ def status(store, *, verify: bool = True) -> dict:
     out = _completion(zg, algs, sel, done, secs, fin, attrs)
     out.update(store=os.fspath(store), verified=verify,
                damaged=integrity.describe_damage(zg, dmg) if dmg else [],
-               damaged_cells=len(dmg.cells), checksums=integrity.has_checksums(zg),
+               damaged_cells=len(dmg.lost_cells()), checksums=integrity.has_checksums(zg),
                writers=active_writers(os.fspath(store)))
     return out
 
