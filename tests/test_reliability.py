@@ -192,13 +192,13 @@ def test_claim_of_another_host_waits_for_its_ttl(reference, tmp_path, monkeypatc
     out = _copy(OLD_STORE, tmp_path)
     folder = os.path.join(out, K.CLAIMS_DIR)
     os.makedirs(folder)
+    claimed = time.time()
     with open(os.path.join(folder, "task-3.json"), "w") as f:  # a live-looking writer elsewhere
-        json.dump({"pid": 1, "host": "elsewhere", "time": time.time(), "token": "x"}, f)
+        json.dump({"pid": 1, "host": "elsewhere", "time": claimed, "token": "x"}, f)
     monkeypatch.setenv("TIRING_CLAIM_TTL", "1.5")
     assert "writing now: elsewhere pid 1 (1 tasks claimed)" in sweep.status_text(out)
-    t0 = time.time()
     summary = sweep.run_grid(GRID, out, progress=False)
-    assert time.time() - t0 >= 1.4  # waited until the claim went stale, then took it over
+    assert time.time() - claimed >= 1.4  # waited until the claim went stale, then took it over
     assert summary["complete"] and summary["tasks_run"] == 3
     _assert_same(_values(reference), _values(out))
 
