@@ -82,18 +82,21 @@ class _Exchange:
     """Host buffers between ``advance`` launches of one run (see ``CBCStage._answer_held``)."""
 
     def __init__(self, S, N, K):
-        self.state = np.zeros((S, N, 6))
-        self.flag = np.zeros((S, N), dtype=np.int32)
-        self.nbr = np.zeros((S, N, K + 1), dtype=np.int32)
-        self.hold = np.zeros(S, dtype=np.int32)
-        self.resume = np.zeros(S, dtype=np.int32)
-        self.u = np.zeros((S, N, 2))
-        self.take = np.zeros((S, N), dtype=np.int32)
-        self.add = np.zeros((S, 2), dtype=np.int32)
+        from .kernels import cbc_hold as c
 
-    def launch(self, advance, sw, n, target, record_every, base):
-        advance(sw, n, target, record_every, base, self.resume, self.u, self.take, self.add,
-                self.state, self.flag, self.nbr, self.hold)
+        # three buffers the kernel takes (columns: tiring.kernels.cbc_hold), and views of them
+        self.swarm_io = np.zeros((S, 4), dtype=np.int32)
+        self.agent_f = np.zeros((S, N, 8))
+        self.agent_i = np.zeros((S, N, K + 3), dtype=np.int32)
+        self.resume, self.hold = self.swarm_io[:, c.RESUME], self.swarm_io[:, c.HOLD]
+        self.add = self.swarm_io[:, c.ADD_BRAKES:c.ADD_FALLBACKS + 1]
+        self.u, self.state = self.agent_f[..., c.U_IN:c.U_IN + 2], self.agent_f[..., c.STATE:]
+        self.take, self.flag = self.agent_i[..., c.TAKE], self.agent_i[..., c.FLAG]
+        self.nbr = self.agent_i[..., c.COUNT:]  # (count, neighbours...)
+
+    def launch(self, advance, sw, steps):
+        """One ``advance`` launch; ``steps`` = (n_iter, target, record_every, record_base)."""
+        advance(sw, steps, self.swarm_io, self.agent_f, self.agent_i)
 
 
 class CBCStage:
@@ -129,7 +132,7 @@ class CBCStage:
             self.exchange = _Exchange(sw.S, sw.N, sw.K)
         kernel = _kernel("run", self.mode, self.is_osqp)
         while True:
-            self.exchange.launch(kernel, sw, n, target, record_every, record_base)
+            self.exchange.launch(kernel, sw, (n, target, record_every, record_base))
             if not self._answer_held():
                 break
 

@@ -16,16 +16,27 @@ from .avoid import cbc
 from . import neighbours, step
 
 
+# the host buffers of a run (``tiring.cbc_stage._Exchange``), by column:
+# swarm_io [S, 4] i32: resume (the host answered the held swarm), hold (it holds), the brakes and
+#     the fallbacks the host's answers add;
+# agent_f [S, N, 8] f64: the host's input u (2), then the exported state pos, vel, u* (6);
+# agent_i [S, N, K + 3] i32: take (1: use the host's u), the agent's flag, its neighbour count,
+#     then its neighbours
+RESUME, HOLD, ADD_BRAKES, ADD_FALLBACKS = 0, 1, 2, 3
+U_IN, STATE = 0, 2
+TAKE, FLAG, COUNT = 0, 1, 2
+
+
 @ti.func
-def resume_held(sw: ti.template(), s, u_in: ti.template(), take: ti.template(),
-                add: ti.template()):
-    """Swarm s takes the host's inputs u_in[s, i] for the agents with take[s, i], adds add[s]
-    to (brakes, fallbacks) and is no longer held."""
+def resume_held(sw: ti.template(), s, swarm_io: ti.template(), agent_f: ti.template(),
+                agent_i: ti.template()):
+    """Swarm s takes the host's inputs u for the agents with take, adds the host's brakes and
+    fallbacks and is no longer held."""
     for i in range(sw.N):
-        if take[s, i] != 0:
-            sw.u[s, i] = vec2(u_in[s, i, 0], u_in[s, i, 1])
-    sw.brakes[s] += add[s, 0]
-    sw.fallbacks[s] += add[s, 1]
+        if agent_i[s, i, TAKE] != 0:
+            sw.u[s, i] = vec2(agent_f[s, i, U_IN], agent_f[s, i, U_IN + 1])
+    sw.brakes[s] += swarm_io[s, ADD_BRAKES]
+    sw.fallbacks[s] += swarm_io[s, ADD_FALLBACKS]
     sw.cbc_hold[s] = 0
 
 
@@ -48,47 +59,47 @@ def inputs(sw: ti.template(), s, force: ti.template()):
 
 
 @ti.func
-def export_held(sw: ti.template(), s, state: ti.template(), flag: ti.template(),
-                nbr: ti.template()):
-    """For the host: state[s, i] = (pos, vel, u*) as float64, flag[s, i] and
-    nbr[s, i] = (count, neighbours...) of every agent of the held swarm s."""
+def export_held(sw: ti.template(), s, agent_f: ti.template(), agent_i: ti.template()):
+    """For the host: (pos, vel, u*) as float64, the flag, the neighbour count and the neighbours
+    of every agent of the held swarm s."""
     for i in range(sw.N):
         for c in ti.static(range(2)):
-            state[s, i, c] = ti.cast(sw.pos[s, i][c], ti.f64)
-            state[s, i, 2 + c] = ti.cast(sw.vel[s, i][c], ti.f64)
-            state[s, i, 4 + c] = ti.cast(sw.ustar[s, i][c], ti.f64)
-        flag[s, i] = sw.cbc_flag[s, i]
+            agent_f[s, i, STATE + c] = ti.cast(sw.pos[s, i][c], ti.f64)
+            agent_f[s, i, STATE + 2 + c] = ti.cast(sw.vel[s, i][c], ti.f64)
+            agent_f[s, i, STATE + 4 + c] = ti.cast(sw.ustar[s, i][c], ti.f64)
+        agent_i[s, i, FLAG] = sw.cbc_flag[s, i]
         count = sw.nbr_count[s, i]
-        nbr[s, i, 0] = count
+        agent_i[s, i, COUNT] = count
         for k in range(count):
-            nbr[s, i, 1 + k] = sw.nbr[s, i, k]
+            agent_i[s, i, COUNT + 1 + k] = sw.nbr[s, i, k]
 
 
 def make_run_kernel(mode: str, force: bool):
-    """Kernel ``advance(sw, n_iter, target, record_every, record_base, resume, u_in, take, add,
-    state, flag, nbr, hold)`` for neighbour mode ``mode``; ``force`` sends every QP to the host.
+    """Kernel ``advance(sw, steps, swarm_io, agent_f, agent_i)`` for neighbour mode ``mode``;
+    ``force`` sends every QP to the host. ``steps`` = (n_iter, target, record_every,
+    record_base) (ivec4); the host buffers are described above ``resume_held``.
 
     Advances every swarm towards step ``target`` (at most n_iter steps). A swarm held by the
-    previous launch with resume[s] != 0 first resumes (``resume_held``) and moves by its held
-    step. A swarm whose step has an agent flagged for OSQP holds before moving; for it, hold[s]
-    = 1 and its state is exported (``export_held``); hold[s] = 0 for the others. Records as in
+    previous launch with resume != 0 first resumes (``resume_held``) and moves by its held
+    step. A swarm whose step has an agent flagged for OSQP holds before moving; for it, hold
+    = 1 and its state is exported (``export_held``); hold = 0 for the others. Records as in
     ``step.make_run_kernel``."""
     build_neighbours = neighbours.for_mode(mode)
     move = step.make_advance(mode)  # integrate, collisions, history, metrics, records
-    i32_1, i32_2, i32_3 = (ti.types.ndarray(dtype=ti.i32, ndim=d) for d in (1, 2, 3))
+    i32_2, i32_3 = (ti.types.ndarray(dtype=ti.i32, ndim=d) for d in (2, 3))
     f64_3 = ti.types.ndarray(dtype=ti.f64, ndim=3)
 
     @ti.kernel
-    def advance(sw: ti.template(), n_iter: ti.i32, target: ti.i32, record_every: ti.i32,
-                record_base: ti.i32, resume: i32_1, u_in: f64_3, take: i32_2, add: i32_2,
-                state: f64_3, flag: i32_2, nbr: i32_3, hold: i32_1):
+    def advance(sw: ti.template(), steps: ti.types.vector(4, ti.i32), swarm_io: i32_2,
+                agent_f: f64_3, agent_i: i32_3):
+        n_iter, target, record_every, record_base = steps[0], steps[1], steps[2], steps[3]
         for s in range(sw.S):
-            resumable = resume[s] != 0 and sw.cbc_hold[s] != 0
+            resumable = swarm_io[s, RESUME] != 0 and sw.cbc_hold[s] != 0
             for _ in range(n_iter + 1):  # + 1: the resumed step
                 k = sw.step[s]
                 go = False
                 if resumable:
-                    resume_held(sw, s, u_in, take, add)
+                    resume_held(sw, s, swarm_io, agent_f, agent_i)
                     resumable = False
                     go = True
                 elif k < sw.n_steps[s] and k < target and sw.failed_step[s] < 0 \
@@ -101,9 +112,9 @@ def make_run_kernel(mode: str, force: bool):
                         go = True
                 if go:
                     move(sw, s, k, record_every, record_base)
-            hold[s] = sw.cbc_hold[s]
+            swarm_io[s, HOLD] = sw.cbc_hold[s]
             if sw.cbc_hold[s] != 0:
-                export_held(sw, s, state, flag, nbr)
+                export_held(sw, s, agent_f, agent_i)
 
     return advance
 

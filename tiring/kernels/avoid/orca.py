@@ -26,6 +26,7 @@ from ..common import vec2, safety_distance
 from ..halfplane import (det, check_capacity, store_line, linear_program2, linear_program3)
 
 NEEDS_NEIGHBOURS = True
+SMALL_SORT = 8  # up to this many neighbours the sort ignores the last step's order
 
 
 @ti.func
@@ -51,31 +52,39 @@ def sort_neighbours(sw: ti.template(), s, i, count):
     distances into `sw.orca_dist2[s, :count]` (marks in `sw.orca_mark[s, :]`): ascending
     squared distance (RVO2's `insertAgentNeighbor`), ties by ascending index.
 
-    The order is unique, so any starting permutation gives it: the insertion sort takes the
-    agent's order of the previous step first (without agents that left), which is nearly sorted
-    and costs about one comparison each, then the new neighbours.
+    The order is unique, so any starting permutation gives it. Up to SMALL_SORT neighbours the
+    insertion sort takes them in list order; above, it takes the agent's order of the previous
+    step first (without agents that left), which is nearly sorted and costs about one comparison
+    each, then the new neighbours.
     """
     p = sw.pos[s, i]
-    for k in range(count):
-        sw.orca_mark[s, sw.nbr[s, i, k]] = 1
-    m = 0
-    # last step's order (entries k >= m are read before the sorted prefix can reach them)
-    for k in range(sw.orca_count[s, i]):
-        j = sw.orca_order[s, i, k]
-        if sw.orca_mark[s, j] != 0:
-            sw.orca_mark[s, j] = 0
-            dp = p - sw.pos[s, j]
-            insert_neighbour(sw, s, i, m, j, dp.dot(dp))
-            m += 1
-    # then the new neighbours (none when all count were kept); every mark is 0 again afterwards
-    if m < count:
+    if count <= SMALL_SORT:
+        # few neighbours: straight from the list (no marks, no pass over the last order)
         for k in range(count):
             j = sw.nbr[s, i, k]
+            dp = p - sw.pos[s, j]
+            insert_neighbour(sw, s, i, k, j, dp.dot(dp))
+    else:
+        for k in range(count):
+            sw.orca_mark[s, sw.nbr[s, i, k]] = 1
+        m = 0
+        # last step's order (entries k >= m are read before the sorted prefix can reach them)
+        for k in range(sw.orca_count[s, i]):
+            j = sw.orca_order[s, i, k]
             if sw.orca_mark[s, j] != 0:
                 sw.orca_mark[s, j] = 0
                 dp = p - sw.pos[s, j]
                 insert_neighbour(sw, s, i, m, j, dp.dot(dp))
                 m += 1
+        # then the new neighbours (none when all count were kept); every mark is 0 again
+        if m < count:
+            for k in range(count):
+                j = sw.nbr[s, i, k]
+                if sw.orca_mark[s, j] != 0:
+                    sw.orca_mark[s, j] = 0
+                    dp = p - sw.pos[s, j]
+                    insert_neighbour(sw, s, i, m, j, dp.dot(dp))
+                    m += 1
     sw.orca_count[s, i] = count
 
 
