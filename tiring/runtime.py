@@ -26,7 +26,7 @@ import sys
 
 from .errors import ConfigError
 
-ARCHS = ("cpu", "gpu", "auto")
+ARCHS = ("cpu", "gpu", "auto")  # auto: the GPU where there is one, else the CPU
 PRECISIONS = ("f32", "f64")
 DEFAULT_PRECISION = "f64"  # see README "Precision": f32 changes lambda by more than f64 noise
 DEFAULT_ARCH = "cpu"
@@ -36,13 +36,46 @@ _actual_arch: str | None = None
 
 
 def check(arch: str | None, precision: str | None) -> tuple[str, str]:
+    """(arch, precision) with the defaults filled in; ConfigError for an unknown one, and for
+    ``gpu`` where no GPU backend is found (``gpu_backend``: probed once per process)."""
     arch = DEFAULT_ARCH if arch is None else arch
     precision = DEFAULT_PRECISION if precision is None else precision
     if arch not in ARCHS:
         raise ConfigError(f"arch: {arch!r} is not one of {', '.join(ARCHS)}")
     if precision not in PRECISIONS:
         raise ConfigError(f"precision: {precision!r} is not one of {', '.join(PRECISIONS)}")
+    if arch == "gpu" and gpu_backend() is None:
+        raise ConfigError("arch: 'gpu' was asked for but Taichi found no CUDA, Vulkan or Metal "
+                          "device here (use --arch cpu, or auto to take a GPU only where there is one)")
     return arch, precision
+
+
+_PROBE = ("import os, sys\n"
+          "os.environ['ENABLE_TAICHI_HEADER_PRINT'] = '0'\n"
+          "import taichi as ti\n"
+          "ti.init(arch=ti.gpu, log_level=ti.ERROR, offline_cache=False)\n"
+          "print('tiring-backend', str(ti.lang.impl.current_cfg().arch).split('.')[-1])\n")
+_gpu_probe: list = []  # [backend name or None] once probed
+
+
+def gpu_backend() -> str | None:
+    """The GPU backend Taichi finds ('cuda', 'vulkan', 'metal', ...), or None. Asked in a child
+    process (``ti.init(arch=ti.gpu)`` crashes the process on some machines without a GPU, and
+    cannot be undone in this one), once per process; a child that crashes or finds only the CPU
+    means None."""
+    if not _gpu_probe:
+        import subprocess
+
+        env = {k: v for k, v in os.environ.items() if k != "TI_OFFLINE_CACHE_FILE_PATH"}
+        try:
+            out = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True,
+                                 timeout=300, env=env, stdin=subprocess.DEVNULL)
+            words = [l.split() for l in out.stdout.splitlines() if l.startswith("tiring-backend ")]
+            found = words[-1][1] if out.returncode == 0 and words else None
+        except (OSError, subprocess.SubprocessError):
+            found = None
+        _gpu_probe.append(None if found in (None, "x64", "arm64", "cpu") else found)
+    return _gpu_probe[0]
 
 
 def ensure(arch: str | None = None, precision: str | None = None):
@@ -63,16 +96,8 @@ def ensure(arch: str | None = None, precision: str | None = None):
 
         cache.clear()
     kwargs = init_kwargs(ti, arch, precision)
-    if arch == "cpu":
-        _init(ti, ti.cpu, kwargs)
-    elif arch == "gpu":
-        _init(ti, ti.gpu, kwargs)
-        if ti.lang.impl.current_cfg().arch == ti.cpu:
-            ti.reset()
-            _current = None
-            raise ConfigError("arch: 'gpu' was asked for but Taichi found no CUDA, Vulkan or Metal device")
-    else:
-        _init(ti, ti.gpu, kwargs)
+    # 'auto': the GPU where the probe found one, else the CPU ('gpu' without one was refused)
+    _init(ti, ti.cpu if arch == "cpu" or gpu_backend() is None else ti.gpu, kwargs)
     _current = (arch, precision)
     _actual_arch = str(ti.lang.impl.current_cfg().arch).split(".")[-1]
     return ti

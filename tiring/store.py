@@ -130,13 +130,48 @@ def choose_action(path, grid, *, overwrite: bool = False, arch: str | None = Non
         runtime.check(arch, precision)
         raise ConfigError(f"precision: the store was computed in {s_prec}; resuming in {precision} "
                           f"would mix precisions (use --precision {s_prec} or --overwrite)")
+    set_arch = None
     if arch is not None and arch != s_arch:
         runtime.check(arch, precision)
-        raise ConfigError(f"arch: the store was computed with --arch {s_arch}; resuming with "
-                          f"{arch} could change values (use --arch {s_arch} or --overwrite)")
-    a, p = runtime.check(s_arch, s_prec)
+        if _any_done(path):
+            raise ConfigError(f"arch: the store was computed with --arch {s_arch}; resuming with "
+                              f"{arch} could change values (use --arch {s_arch} or --overwrite)")
+        set_arch = arch  # nothing computed yet: the store takes the new arch
+    a, p = runtime.check(set_arch or s_arch, s_prec)
     _check_arrays(path, grid, metrics)
-    return {"action": "resume", "arch": a, "precision": p, "upgrade": upgrade}
+    return {"action": "resume", "arch": a, "precision": p, "upgrade": upgrade, "set_arch": set_arch}
+
+
+def _any_done(path: str) -> bool:
+    """Whether any cell of the store at ``path`` is done (an unreadable ``done`` counts as yes)."""
+    import zarr
+
+    try:
+        return bool(np.asarray(zarr.open_group(path, mode="r")["done"][...]).any())
+    except Exception:  # noqa: BLE001 - damaged or missing: do not allow a switch
+        return True
+
+
+def record_resume(path, grid, plan: dict) -> None:
+    """What resuming changes in the store's attributes (``plan`` from ``choose_action``): this
+    scheme's fingerprint (``upgrade_fingerprint``) and an arch taken by a store with no done
+    cell."""
+    upgrade_fingerprint(path, grid, plan.get("upgrade"))
+    if plan.get("set_arch"):
+        with _lock(path), signals.protected():
+            _group(path).attrs.update(arch=plan["set_arch"])
+
+
+def _lock(path):
+    from .claims import StoreLock
+
+    return StoreLock(os.fspath(path))
+
+
+def _group(path):
+    import zarr
+
+    return zarr.open_group(os.fspath(path), mode="r+")
 
 
 def same_grid(path, attrs: dict, grid, *, field: str, advice: str):

@@ -167,7 +167,8 @@ def run_grid(grid_or_path, out, *, workers: int | None = None, scheduler: str | 
     action = store_mod.choose_action(out, g, overwrite=overwrite, arch=arch, precision=precision)
     arch, precision = action["arch"], action["precision"]
     client, cluster = _connect(workers, scheduler)
-    store_mod.upgrade_fingerprint(out, g, action.get("upgrade"))
+    if action["action"] == "resume":
+        store_mod.record_resume(out, g, action)
     try:
         if action["action"] in ("create", "replace"):
             store_mod.create(out, g, arch=arch, precision=precision,

@@ -177,7 +177,7 @@ def _open(out, g, budget, Z, overwrite, arch, precision):
     C = g.n_caut
     settings = {a: method.setting_for(C, Z, budget).as_dict() for a in g.algorithms}
     if plan["action"] == "resume":
-        store.upgrade_fingerprint(out, g, plan.get("upgrade"))
+        store.record_resume(out, g, plan)
         attrs = store.read_attrs(os.fspath(out))
         if attrs.get("tuning_seeds", len(g.seeds)) != Z:
             raise ConfigError(f"tuning_seeds: the store was tuned on the first "
