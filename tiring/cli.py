@@ -14,7 +14,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from . import env, signals
+from . import checks, env, signals
 from .errors import ConfigError, Interrupted, SimulationError
 from .progress import Progress
 
@@ -213,9 +213,8 @@ def plot(store: str,
          n_agents: Annotated[Optional[int], typer.Option("--n-agents", help="N for the cloud/best/lines/tuning figures (default 20)")] = None):
     """Draw the paper's figures from a sweep (or tune) store. Never starts Taichi."""
     from . import plots
-    from .store import check_creatable
 
-    check_creatable(out)
+    checks.plot_options(figure, out, plots.FIGURES, radius=radius, sensing=sensing, n_agents=n_agents)
     written = plots.plot(store, figure, out, radius=radius, sensing=sensing, n_agents=n_agents)
     for path in (written or []):
         print(path)
@@ -240,9 +239,8 @@ def animate(
     if seed < 0:
         raise ConfigError(f"seed: must be >= 0, got {seed}")
     from . import animate as anim
-    from .store import check_creatable
 
-    check_creatable(out)
+    checks.animate_options(frames, fps, every, trail, out)
 
     for path in anim.animate(params, seed, out, frames=frames, fps=fps, every=every, trail=trail,
                              arch=arch):
@@ -255,11 +253,10 @@ def snapshots(out: Annotated[str, typer.Option(help="output directory")] = "resu
               methods: Methods = None):
     """Render the six situations of the paper's Figure 1 and a strip of rings with their lambda."""
     from . import animate as anim
-    from .store import check_creatable
 
     load_methods(methods)
     own = anim.read_situations(situations) if situations is not None else None
-    check_creatable(out)
+    checks.out_folder(out)
 
     for path in anim.snapshots(out, situations=own) or []:
         print(path)

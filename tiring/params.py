@@ -26,6 +26,11 @@ def safety_distance(radius):
     return SAFETY_FACTOR * radius
 
 
+# lengths beyond this (the ring's radius is 3.7) would overflow the squared distances of the
+# start lattice and the metrics (a radius of 1e300 reported ring_radius inf, 1e308 a non-finite state)
+MAX_LENGTH = 1e12
+
+
 def _finite(name: str, value, *, minimum=None, maximum=None, integer=False, strict_min=False):
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(f"{name}: expected a number, got {value!r}")
@@ -87,8 +92,8 @@ class Params:
             raise ConfigError(f"algorithm: expected a string, got {self.algorithm!r}")
         _finite("n_agents", self.n_agents, minimum=2, integer=True)
         object.__setattr__(self, "n_agents", int(self.n_agents))
-        _finite("radius", self.radius, minimum=0.0)
-        _finite("sensing", self.sensing, minimum=0.0)
+        _finite("radius", self.radius, minimum=0.0, maximum=MAX_LENGTH)
+        _finite("sensing", self.sensing, minimum=0.0, maximum=MAX_LENGTH)
         _finite("cautiousness", self.cautiousness)
         if not (method.caut_min <= self.cautiousness <= method.caut_max):
             raise ConfigError(

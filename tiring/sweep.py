@@ -106,8 +106,10 @@ def _check_options(workers, scheduler):
     if workers is not None:
         if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
             raise ConfigError(f"workers: expected an integer >= 1, got {workers!r}")
-    if scheduler is not None and (not isinstance(scheduler, str) or not scheduler.strip()):
-        raise ConfigError(f"scheduler: expected an address like tcp://host:8786, got {scheduler!r}")
+    if scheduler is not None:
+        from . import checks
+
+        checks.scheduler_address(scheduler)
     if workers is not None or scheduler is not None:
         try:
             import distributed  # noqa: F401
@@ -161,6 +163,9 @@ def run_grid(grid_or_path, out, *, workers: int | None = None, scheduler: str | 
     Raises ConfigError (nothing created or changed) for bad input, SimulationError when tasks
     failed (the store keeps every finished task; rerun to retry the rest).
     """
+    from . import env
+
+    env.check_all()
     g = grid_mod.load(grid_or_path)
     _check_options(workers, scheduler)
     out = os.fspath(out)

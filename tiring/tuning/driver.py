@@ -206,6 +206,7 @@ def tune(grid_or_path, out, *, budget: float = 0.1, tuning_seeds=None, overwrite
     from .. import grid as grid_mod
     from ..progress import Progress
 
+    env.check_all()
     g = grid_mod.load(grid_or_path)
     budget = check_budget(budget)
     if "none" in g.algorithms:
