@@ -160,3 +160,46 @@ def current() -> tuple[str, str] | None:
 def actual_arch() -> str | None:
     """The backend Taichi runs on ('x64', 'cuda', ...), or None before the first simulation."""
     return _actual_arch
+
+
+_machine: dict = {}
+
+
+def provenance(precision: str) -> dict:
+    """What computes here: host, CPU model, tiring version and git commit (None outside a
+    checkout), Taichi version, the backend Taichi runs on (after ``ensure``) and the precision.
+    The machine and version parts are read once per process."""
+    if not _machine:
+        import platform
+        import socket
+        from importlib import metadata
+
+        from . import __version__
+
+        cpu = platform.processor() or platform.machine()
+        try:
+            with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as f:
+                names = [l.split(":", 1)[1].strip() for l in f if l.startswith("model name")]
+            cpu = names[0] if names else cpu
+        except OSError:
+            pass
+        try:
+            taichi_version = metadata.version("taichi")
+        except metadata.PackageNotFoundError:
+            taichi_version = None
+        _machine.update(host=socket.gethostname(), cpu=cpu, tiring_version=__version__,
+                        tiring_commit=_commit(), taichi_version=taichi_version)
+    return {**_machine, "arch": actual_arch(), "precision": precision}
+
+
+def _commit() -> str | None:
+    """The git commit of the checkout tiring runs from (None when it is not one)."""
+    import subprocess
+
+    here = os.path.dirname(os.path.abspath(__file__))
+    try:
+        out = subprocess.run(["git", "-C", here, "rev-parse", "--short=12", "HEAD"],
+                             capture_output=True, text=True, timeout=10, stdin=subprocess.DEVNULL)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None if out.returncode == 0 else None

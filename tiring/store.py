@@ -460,8 +460,11 @@ class Store:
             for r, l0, l1, k0, k1 in runs:
                 arr[a, m, r, l0:l1] = v[k0:k1]
 
-    def mark_done(self, a: int, m: int, cells, seconds, finished_at: float) -> None:
-        """Mark cells done (after their results are written), with their share of wall time."""
+    def mark_done(self, a: int, m: int, cells, seconds, finished_at: float, *,
+                  provenance: dict | None = None, task: int | None = None) -> None:
+        """Mark cells done (after their results are written), with their share of wall time,
+        and add task ``task`` to the ``provenance`` record of what computed it (attribute
+        ``provenance``: one entry per distinct machine and versions, with its task indices)."""
         rs = np.array([c[0] for c in cells])
         ls = np.array([c[1] for c in cells])
         with self.lock, signals.protected():
@@ -472,6 +475,19 @@ class Store:
                 blk = np.asarray(arr[a, m])
                 blk[rs, ls] = value
                 arr[a, m] = blk
+            if provenance is not None:
+                self._add_provenance(provenance, task)
+
+    def _add_provenance(self, provenance: dict, task) -> None:
+        g = self._fresh()
+        records = [dict(r) for r in g.attrs.get("provenance", [])]
+        for r in records:
+            if {k: v for k, v in r.items() if k != "tasks"} == provenance:
+                r["tasks"] = list(r.get("tasks", [])) + [task]
+                break
+        else:
+            records.append({**provenance, "tasks": [task]})
+        g.attrs["provenance"] = records
 
     def update_attrs(self, **kw) -> None:
         with self.lock, signals.protected():

@@ -87,6 +87,7 @@ def run_task(payload: dict, progress=None) -> dict:
         "values": {m: np.asarray(out[m], dtype=np.float64).reshape(shape) for m in METRICS},
         "seconds": wall,
         "backend": runtime.actual_arch(),
+        "provenance": runtime.provenance(payload["precision"]),
         "host": socket.gethostname(),
         "pid": os.getpid(),
     }
@@ -241,7 +242,8 @@ class _Writer:
         st.write_results(t.a, t.m, t.cells, vals)
         self.written += 1
         self._maybe_crash("written")
-        st.mark_done(t.a, t.m, t.cells, res["seconds"] / len(t.cells), time.time())
+        st.mark_done(t.a, t.m, t.cells, res["seconds"] / len(t.cells), time.time(),
+                     provenance=res.get("provenance"), task=t.index)
         self._maybe_crash("done")
         self.claims.release(t.index)
         if not self.backend_known and res.get("backend"):
@@ -508,6 +510,7 @@ def status(store, *, verify: bool = True) -> dict:
     except Exception:  # noqa: BLE001 - damaged: the grid in the attributes names them
         algs = list(attrs["grid"]["algorithms"])
     out = _completion(zg, algs, sel, done, secs, fin, attrs)
+    out["provenance"] = list(attrs.get("provenance", []))
     out.update(store=os.fspath(store), verified=verify,
                damaged=integrity.describe_damage(zg, dmg) if dmg else [],
                damaged_cells=len(dmg.lost_cells()), checksums=integrity.has_checksums(zg),
@@ -604,6 +607,7 @@ def status_text(store, *, verify: bool = True) -> str:
                      f"(one executor)")
     for w in s["writers"]:
         lines.append(f"writing now: {w['host']} pid {w['pid']} ({w['tasks']} tasks claimed)")
+    lines.extend(provenance_lines(s["provenance"]))
     if s["damaged"]:
         lines.append(f"DAMAGED ({s['damaged_cells']} cells; rerun the sweep to recompute them):")
         lines.extend(f"  {line}" for line in s["damaged"])
@@ -616,3 +620,26 @@ def status_text(store, *, verify: bool = True) -> str:
         lines.append(f"remaining: {s['simulations'] - s['simulations_done']:,} simulations, "
                      f"ETA {hms(s['eta_seconds'])} at the measured rates")
     return "\n".join(lines)
+
+
+MACHINE_KEYS = ("host", "cpu")
+VERSION_KEYS = ("tiring_version", "tiring_commit", "taichi_version")
+
+
+def provenance_lines(records: list) -> list[str]:
+    """``tiring status``'s lines on what computed the store's tasks, and whether it mixes
+    machines (host, CPU) or versions (tiring, its commit, Taichi) or backends."""
+    if not records:
+        return []
+    lines = []
+    for p in records:
+        lines.append(f"computed by: {p.get('host')} ({p.get('cpu')}), tiring {p.get('tiring_version')}"
+                     f" ({p.get('tiring_commit') or 'no commit'}), taichi {p.get('taichi_version')}, "
+                     f"{p.get('arch')}, {p.get('precision')}: {len(p.get('tasks', []))} tasks")
+    for what, keys in (("machines", MACHINE_KEYS), ("versions", VERSION_KEYS),
+                       ("backends", ("arch", "precision"))):
+        kinds = {tuple(p.get(k) for k in keys) for p in records}
+        if len(kinds) > 1:
+            lines.append(f"MIXED {what}: {len(kinds)} different ({', '.join(keys)}); values may "
+                         f"differ in the last bits between them (README \"Reproducibility\")")
+    return lines
