@@ -2,7 +2,8 @@
 object or one ConfigError / exit 2 with one line, never a traceback.
 
 Cases a run tries: 300 grid dicts, 150 TOML texts, 100 byte files, 300 Params, 150 command lines
-(about 1000 in all, a few seconds). The command lines stop where the simulation would start: the
+of `run`, and 80 of `plot`, 80 of `animate`, 60 of `tune`, 60 `--scheduler` addresses and 80 sets
+of TIRING_* variables (about 1400 in all, under a minute). The command lines stop where the simulation would start: the
 engine is replaced by a function that records the Params it was given (the simulations
 themselves are tested elsewhere), so a "valid run" here means every check passed and the engine
 was reached with a valid ``Params``.
@@ -199,3 +200,129 @@ def monkeypatch_session():
     mp.setattr(engine, "simulate", reached)
     yield mp
     mp.undo()
+
+
+# ---------------------------------------------------------------- the rest of the command line:
+# plot, animate, tune, --scheduler and the environment variables. Each command line ends in
+# exit 2 with one line or reaches the library function it would call (replaced by one that
+# stops there), never in a traceback.
+
+import os as _os
+
+_ROOT = _os.path.dirname(_os.path.dirname(_os.path.abspath(__file__)))
+_QUICK = _os.path.join(_ROOT, "results", "quick.zarr")
+_TINY = _os.path.join(_ROOT, "tests", "data", "tiny.toml")
+
+
+def _reached(*args, **kw):
+    raise _Reached
+
+
+def _exit_2_or_reached(argv, env=None):
+    from tiring import cli
+
+    err = io.StringIO()
+    with pytest.MonkeyPatch.context() as mp:
+        for k, v in (env or {}).items():
+            mp.setenv(k, v)
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            try:
+                cli.main(argv)
+            except SystemExit as e:
+                assert e.code == 2, (argv, env, err.getvalue())
+                lines = [l for l in err.getvalue().splitlines() if l.strip()]
+                assert len(lines) == 1 and lines[0].startswith("tiring: error: "), (argv, env, lines)
+                return
+            except _Reached:
+                return
+    pytest.fail(f"{argv} {env}: neither exit 2 nor the library")
+
+
+def _stub(mp):
+    from tiring import animate, engine, plots, sweep, tuning
+
+    mp.setattr(plots, "plot", _reached)
+    mp.setattr(animate, "animate", _reached)
+    mp.setattr(tuning, "tune", _reached)
+    mp.setattr(tuning, "replay", _reached)
+    mp.setattr(sweep, "_connect", _reached)
+    mp.setattr(engine, "simulate", _reached)
+
+
+@pytest.fixture(scope="module")
+def stubs():
+    mp = pytest.MonkeyPatch()
+    _stub(mp)
+    yield mp
+    mp.undo()
+
+
+outs = st.one_of(st.sampled_from(["f.png", "f.pdf", "f.svg", "f.xyz", "f", "d/", "f.PNG", "a.gif",
+                                  "a.mp4", "a.avi", "", "results", "/proc/x.png"]),
+                 st.text(alphabet="abc./_", max_size=6))
+plot_options = st.lists(st.tuples(st.sampled_from(["--figure", "--radius", "--sensing", "--n-agents",
+                                                   "--bogus"]),
+                                  st.one_of(option_values, st.sampled_from(
+                                      ["cloud", "best", "lines", "tuning", "scaling", "all", "pie"]))),
+                        max_size=4)
+
+
+@cases(80)
+@given(plot_options, outs)
+def test_cli_plot_options(stubs, tmp_path_factory, opts, out):
+    where = str(tmp_path_factory.mktemp("p") / out) if out and not out.startswith("/") else out
+    argv = ["plot", _QUICK, "--out", where] + [x for pair in opts for x in pair]
+    _exit_2_or_reached(argv)
+
+
+animate_options = st.lists(st.tuples(st.sampled_from(["--frames", "--fps", "--every", "--trail", "--seed",
+                                                      "--radius", "--t-end", "--algorithm"]),
+                                     option_values), max_size=4)
+
+
+@cases(80)
+@given(animate_options, outs)
+def test_cli_animate_options(stubs, tmp_path_factory, opts, out):
+    where = str(tmp_path_factory.mktemp("a") / out) if out and not out.startswith("/") else out
+    argv = ["animate", "--out", where] + [x for pair in opts for x in pair]
+    _exit_2_or_reached(argv)
+
+
+tune_options = st.lists(st.tuples(st.sampled_from(["--budget", "--tuning-seeds", "--splits", "--arch",
+                                                   "--precision", "--grid"]),
+                                  st.one_of(option_values, st.sampled_from(["demo", "quick", "nope"]))),
+                        max_size=4)
+
+
+@cases(60)
+@given(tune_options, st.booleans())
+def test_cli_tune_options(stubs, tmp_path_factory, opts, replay):
+    base = ["tune", "--grid", _TINY] + (["--replay", _QUICK] if replay else
+                                        ["--out", str(tmp_path_factory.mktemp("t") / "t.zarr")])
+    _exit_2_or_reached(base + [x for pair in opts for x in pair])
+
+
+schedulers = st.one_of(st.sampled_from(["tcp://head:8786", "head:8786", "not a url", "localhost:abc",
+                                        "http://x", "tcp://[::1", "tcp://[::1]:8786", "tcp://", ":8786",
+                                        "tls://h:1", "tcp://h:99999", "inproc://x", ""]),
+                       st.text(max_size=12))
+
+
+@cases(60)
+@given(schedulers)
+def test_cli_scheduler_addresses(stubs, tmp_path_factory, address):
+    out = str(tmp_path_factory.mktemp("s") / "s.zarr")
+    _exit_2_or_reached(["run", "--grid", _TINY, "--out", out, "--scheduler", address])
+    assert not _os.path.exists(out)
+
+
+env_names = st.sampled_from(["TIRING_CPU_THREADS", "TIRING_MAX_MEMORY_MB", "TIRING_MAX_NEIGHBOUR_MB",
+                             "TIRING_PROGRESS_SECONDS", "TIRING_CLAIM_TTL", "TIRING_SWEEP_CRASH",
+                             "TIRING_TUNE_CRASH"])
+
+
+@cases(80)
+@given(st.dictionaries(env_names, st.one_of(option_values, st.sampled_from(["done:2", "written:x", "2"])),
+                       min_size=1, max_size=3))
+def test_cli_environment_variables(stubs, env):
+    _exit_2_or_reached(["run", "--n-agents", "5", "--t-end", "10", "--window", "1"], env=env)
