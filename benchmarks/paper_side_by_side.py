@@ -2,7 +2,7 @@
 
     python benchmarks/paper_side_by_side.py --base /work/wt/base-7d3c453 [--threads 1] [--repeats 2]
 
-Each workload runs in a fresh process per checkout (``tiring/bench.py --worker``: PYTHONPATH picks
+Each workload runs in a fresh process per checkout (``bench.run_worker(..., any_checkout=True)``: PYTHONPATH picks
 the checkout, each checkout has its own Taichi offline cache directory), base and this checkout
 alternating, ``--repeats`` times each; the best of the repeats counts. Per core: agent-steps per
 CPU second of the process (robust to the machine's load) and per wall second (pinned with
@@ -56,7 +56,7 @@ def main(argv=None):
             for _ in range(a.repeats):
                 for side in ("base", "mine"):
                     got[side].append(bench.run_worker(spec, env=env[side], threads=a.threads,
-                                                      prefix=prefix))
+                                                      prefix=prefix, any_checkout=True))
             best = {k: {m: max(r[m] for r in v) for m in ("agent_steps_per_cpu_s", "agent_steps_per_s")}
                     for k, v in got.items()}
             b, m = got["base"][0], got["mine"][0]

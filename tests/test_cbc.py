@@ -428,7 +428,7 @@ def test_check_shortcut_only_where_the_check_passes(runs, monkeypatch):
     for name, (P, V, U, c, tol) in cases.items():
         p = Params(algorithm="cbc", n_agents=N_REAL, radius=0.05, sensing=1.0, cautiousness=c,
                    a_max=A_MAX)
-        monkeypatch.setattr(cbc_stage, "check_tolerance", tol)
+        monkeypatch.setattr(cbc_stage, "CHECK_TOLERANCE", {"f64": tol, "f32": tol})
         _, _, sw = cbc_stage.kernel_solve(p, P, V, U)
         out = np.zeros(sw.cbc_flag.shape + (2,), dtype=np.int32)
         both(sw, out)
@@ -539,7 +539,7 @@ def test_whole_runs_agree(runs):
 
 def test_forced_fallback_is_the_osqp_stage(runs, monkeypatch):
     """With the check tolerance negative every QP goes to OSQP: the run is the OSQP stage."""
-    monkeypatch.setattr(cbc_stage, "check_tolerance", -1.0)
+    monkeypatch.setattr(cbc_stage, "CHECK_TOLERANCE", {"f64": -1.0, "f32": -1.0})
     steps = 300
     out = tiring.run_batch(run_params("kernel", steps), [0, 1], record_every=RECORD)
     T = steps // RECORD + 1

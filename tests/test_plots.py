@@ -46,8 +46,7 @@ def make_store(path, *, algorithms=("cbc", "orca", "potential", "gyro"), n_agent
     g = G.parse({"name": "plots-test", "algorithms": list(algorithms), "n_agents": list(n_agents),
                  "radius": [float(x) for x in radius], "sensing": [float(x) for x in sensing],
                  "seeds": {"range": [0, seeds]}, "cautiousness": {"count": C},
-                 "params": {"t_end": 100.0, "window": 50.0}, **({"select": select} if select else {})},
-                check_kernels=False)
+                 "params": {"t_end": 100.0, "window": 50.0}, **({"select": select} if select else {})})
     S.create(path, g, arch="cpu", precision="f64")
     st = S.Store(path)
     rng = np.random.default_rng(rng)
@@ -322,7 +321,7 @@ def test_frame_metrics_match_engine():
     res = tiring.simulate(p, [3], record_every=1)
     w = p.window_steps
     for s in range(1):
-        phi, tau = anim.frame_metrics(res.positions[s], res.velocities[s])
+        phi, tau = anim.ring_metrics(res.positions[s], res.velocities[s])
         np.testing.assert_allclose(phi[-w:].mean(), res.fatness[s], rtol=1e-9, atol=1e-12)
         np.testing.assert_allclose(tau[-w:].mean(), res.tangentness[s], rtol=1e-9, atol=1e-12)
         lam = anim.running_lambda(res.times, phi, tau, p.window)

@@ -79,14 +79,14 @@ def _grid_or_config_error(fn, *args):
     for alg in g.algorithms:  # what a valid grid asks of the engine fits it
         p = g.base_params(alg, int(g.n_agents[-1]), float(g.radius[0]), float(g.sensing[0]))
         assert p.n_steps <= MAX_STEPS and p.delay_steps <= MAX_STEPS
-    assert G.parse(g.spec(), check_kernels=False).fingerprint() == g.fingerprint()
+    assert G.parse(g.spec()).fingerprint() == g.fingerprint()
     return g
 
 
 @cases(300)
 @given(grid_dicts)
 def test_grid_dicts(spec):
-    _grid_or_config_error(lambda s: G.parse(s, check_kernels=False), spec)
+    _grid_or_config_error(lambda s: G.parse(s), spec)
 
 
 toml_values = st.one_of(
@@ -111,7 +111,7 @@ def _toml(lines) -> str:
 @cases(150)
 @given(toml_lines)
 def test_grid_toml_texts(lines):
-    _grid_or_config_error(lambda t: G.loads(t, check_kernels=False), _toml(lines))
+    _grid_or_config_error(lambda t: G.loads(t), _toml(lines))
 
 
 @cases(100)
@@ -119,7 +119,7 @@ def test_grid_toml_texts(lines):
 def test_grid_files_of_any_bytes(tmp_path_factory, data):
     p = tmp_path_factory.mktemp("g") / "g.toml"
     p.write_bytes(data)
-    _grid_or_config_error(lambda path: G.load(path, check_kernels=False), str(p))
+    _grid_or_config_error(lambda path: G.load(path), str(p))
 
 
 PARAM_VALUES = {

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from tiring import ConfigError, claims as K, store as S, sweep
+from tiring import status as status_mod
 from tiring.errors import DamagedStoreError
 from tiring.result import METRICS
 
@@ -26,6 +27,7 @@ GRID = os.path.join(HERE, "data", "tiny.toml")
 OLD_STORE = os.path.join(HERE, "data", "tiny-20f709a.zarr")
 QUICK = os.path.join(HERE, "..", "results", "quick.zarr")  # made before stores had checksums
 ENV = {**os.environ, "ENABLE_TAICHI_HEADER_PRINT": "0"}
+CRASHING = os.path.join(os.path.dirname(os.path.abspath(__file__)), "crashing.py")
 
 
 def _values(path):
@@ -66,13 +68,13 @@ def test_damaged_chunk_named_by_status_open_results_and_repaired(reference, tmp_
     out = _copy(reference, tmp_path)
     _damage(out, "lam", (1, 0, 1, 0, 0, 0))  # potential, r = 0.05, l_r = 0.5
     _damage(out, "speed", (0, 0, 0, 1, 0, 0))  # none, r = 0, l_r = 1
-    s = sweep.status(out)
+    s = status_mod.status(out)
     assert not s["complete"] and s["cells_done"] == 6 and s["damaged_cells"] == 2
-    text = sweep.status_text(out)
+    text = status_mod.status_text(out)
     assert "DAMAGED" in text
     assert "cell (algorithm='potential', n_agents=5, radius=0.05, sensing=0.5): damaged 'lam'" in text
     assert "cell (algorithm='none', n_agents=5, radius=0, sensing=1): damaged 'speed'" in text
-    assert sweep.status(out, verify=False)["complete"]  # without reading the chunks it cannot tell
+    assert status_mod.status(out, verify=False)["complete"]  # without reading the chunks it cannot tell
     ds = S.open_results(out)
     ds["fatness"].load()  # undamaged arrays read fine
     with pytest.raises(DamagedStoreError, match=r"array 'lam' is damaged at cell \(algorithm='potential', "
@@ -87,20 +89,20 @@ def test_damaged_chunk_named_by_status_open_results_and_repaired(reference, tmp_
     _assert_same(_values(reference), _values(out))
     after = S.open_results(out)["finished_at"].values
     assert (after != fin).sum() == 2  # the other cells were not touched
-    assert sweep.status(out)["damaged"] == [] and sweep.status(out)["complete"]
+    assert status_mod.status(out)["damaged"] == [] and status_mod.status(out)["complete"]
 
 
 def test_damaged_done_and_timing_chunks(reference, tmp_path):
     out = _copy(reference, tmp_path)
     _damage(out, "done", (1, 0, 0, 0))  # potential's completion flags
     _damage(out, "task_seconds", (0, 0, 0, 0))  # none's timings
-    s = sweep.status(out)
+    s = status_mod.status(out)
     assert any("'done' is damaged for algorithm 'potential'" in line for line in s["damaged"])
     assert s["algorithms"]["potential"]["cells_done"] == 0
     summary = sweep.run_grid(GRID, out, progress=False)
     assert summary["tasks_run"] == 0  # done rebuilt from finished_at: nothing was lost
     _assert_same(_values(reference), _values(out))
-    s = sweep.status(out)
+    s = status_mod.status(out)
     assert s["complete"] and not s["damaged"]
     assert np.isnan(S.open_results(out)["task_seconds"].sel(algorithm="none").values).all()
 
@@ -110,7 +112,7 @@ def test_damaged_coordinate_is_named_and_rewritten(reference, tmp_path):
     _damage(out, "radius", (0,))
     with pytest.raises(DamagedStoreError, match="array 'radius' is damaged"):
         S.open_results(out)
-    assert any("'radius' is damaged" in line for line in sweep.status(out)["damaged"])
+    assert any("'radius' is damaged" in line for line in status_mod.status(out)["damaged"])
     assert sweep.run_grid(GRID, out, progress=False)["tasks_run"] == 0
     _assert_same(_values(reference), _values(out))
 
@@ -131,8 +133,10 @@ def test_cli_status_and_plot_on_damaged_store_one_line(reference, tmp_path):
 
 # ---------------------------------------------------------------- several writers
 
-def _writer(out, env=None):
-    return subprocess.Popen([sys.executable, "-m", "tiring.cli", "run", "--grid", GRID, "--out", out],
+def _writer(out, env=None, crash=None):
+    """A ``tiring run --grid`` process; ``crash``: a tests/crashing.py spec it dies at."""
+    head = [sys.executable, CRASHING, crash] if crash else [sys.executable, "-m", "tiring.cli"]
+    return subprocess.Popen(head + ["run", "--grid", GRID, "--out", out],
                             env=env or ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
 
@@ -177,7 +181,7 @@ def test_two_writers_one_store(existing, reference, tmp_path):
 
 def test_killed_writer_claim_is_taken_over(reference, tmp_path):
     out = str(tmp_path / "k.zarr")
-    proc = _writer(out, env={**ENV, "TIRING_SWEEP_CRASH": "written:2"})
+    proc = _writer(out, crash="written:2")
     _wait([proc])
     assert proc.returncode == -signal.SIGKILL
     claim = os.path.join(out, K.CLAIMS_DIR, "task-1.json")
@@ -196,7 +200,7 @@ def test_claim_of_another_host_waits_for_its_ttl(reference, tmp_path, monkeypatc
     with open(os.path.join(folder, "task-3.json"), "w") as f:  # a live-looking writer elsewhere
         json.dump({"pid": 1, "host": "elsewhere", "time": claimed, "token": "x"}, f)
     monkeypatch.setenv("TIRING_CLAIM_TTL", "1.5")
-    assert "writing now: elsewhere pid 1 (1 tasks claimed)" in sweep.status_text(out)
+    assert "writing now: elsewhere pid 1 (1 tasks claimed)" in status_mod.status_text(out)
     summary = sweep.run_grid(GRID, out, progress=False)
     assert time.time() - claimed >= 1.4  # waited until the claim went stale, then took it over
     assert summary["complete"] and summary["tasks_run"] == 3
@@ -238,7 +242,7 @@ def test_claims_and_lock_unit(tmp_path):
 
 def test_store_of_20f709a_status_open_plot_resume(reference, tmp_path):
     out = _copy(OLD_STORE, tmp_path)
-    s = sweep.status(out)
+    s = status_mod.status(out)
     assert s["cells_done"] == 5 and not s["damaged"] and not s["complete"]
     ds = S.open_results(out).load()
     assert int(ds["done"].sum()) == 5 and np.isfinite(ds["lam"].values[ds["done"].values]).all()
@@ -254,16 +258,16 @@ def test_store_of_20f709a_status_open_plot_resume(reference, tmp_path):
 
 @pytest.mark.skipif(not os.path.isdir(QUICK), reason="results/quick.zarr not in this checkout")
 def test_store_without_checksums_readable_and_damage_found(tmp_path):
-    s = sweep.status(QUICK)
+    s = status_mod.status(QUICK)
     assert s["complete"] and not s["damaged"] and not s["checksums"]
-    assert "no checksums" in sweep.status_text(QUICK)
+    assert "no checksums" in status_mod.status_text(QUICK)
     ds = S.open_results(QUICK)
     assert np.isfinite(ds["lam"].load().values).any()
     out = _copy(QUICK, tmp_path)
     first = sorted(os.path.relpath(os.path.join(d, f), os.path.join(out, "lam", "c"))
                    for d, _, fs in os.walk(os.path.join(out, "lam", "c")) for f in fs)[0]
     _damage(out, "lam", first.split(os.sep))  # zstd cannot decode 7 bytes
-    s = sweep.status(out)
+    s = status_mod.status(out)
     assert s["damaged_cells"] == 1 and "damaged 'lam'" in s["damaged"][0]
     with pytest.raises(DamagedStoreError, match="'lam' is damaged at cell"):
         S.open_results(out)["lam"].values

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 import tiring
-from tiring import engine, neighbour_check as nc
+import neighbour_check as nc
+from tiring import engine
 from tiring.memory import neighbour_list_start
 
 # (sensing l_r, radius r): no sensing, l_r < 2r, l_r > 2r

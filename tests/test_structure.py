@@ -133,3 +133,162 @@ def test_the_checks_catch_what_they_should():
         {"tiring.kernels.b", "tiring"}
     assert cycles({"x": {"y"}, "y": {"z"}, "z": {"x"}, "w": {"x"}}) == [["x", "y", "z", "x"]]
     assert cycles({"x": {"y"}, "y": set()}) == []
+    formulas = {what: pattern for what, (pattern, _) in FORMULAS.items()}
+    assert formulas["the delay buffer's rounding to 64 slots"].search("H = ((D + 1 + 63) // 64) * 64")
+    assert formulas["numpy fatness 1 - r_min^2 / r_max^2"].search("phi = 1.0 - rmin ** 2 / rmax ** 2")
+    assert formulas["opening a zarr store with xarray"].search("xr.open_zarr(path, chunks=None)")
+    assert formulas["the spatial hash's first list capacity"].search("return n if a else min(n, 32)")
+    assert not formulas["the delay buffer's rounding to 64 slots"].search("-(-(d + 1) // ROUND) * ROUND")
+
+
+# ---------------------------------------------------------------- one rule, one place
+
+ONE_DEFINITION = {  # a rule's function -> the one module of tiring/ that defines it
+    "history_slots": "tiring.memory", "neighbour_mode": "tiring.memory",
+    "neighbour_list_start": "tiring.memory", "neighbour_list_bytes": "tiring.memory",
+    "state_bytes": "tiring.memory", "swarm_bytes": "tiring.memory", "memory_limit": "tiring.memory",
+    "check_batch": "tiring.memory", "fits": "tiring.memory",
+    "ring_metrics": "tiring.reference",  # SPEC 3's fatness and tangentness in numpy
+    "open_results": "tiring.store",  # the one store opener (it names damaged chunks)
+    "open_store": "tiring.storeview",  # figures' and analysis's way in (through open_results)
+    "cell_state": "tiring.storeview", "lam_sweep": "tiring.storeview",
+    "best_over_cautiousness": "tiring.storeview", "method_info": "tiring.storeview",
+    "status_text": "tiring.status",
+    "params_options": "tiring.cli",
+}
+# a rule's formula written out again (source text), outside the module that owns it
+FORMULAS = {
+    "the delay buffer's rounding to 64 slots": (re.compile(r"\+\s*63\)\s*//\s*64|//\s*64\)\s*\*\s*64"),
+                                                {"tiring.memory"}),
+    "numpy fatness 1 - r_min^2 / r_max^2": (re.compile(r"r_?min\s*\*\*\s*2\s*/"), {"tiring.reference"}),
+    "opening a zarr store with xarray": (re.compile(r"open_zarr\("), {"tiring.store"}),
+    "the spatial hash's first list capacity": (re.compile(r"min\(\s*n\s*,\s*32\s*\)"), set()),
+}
+
+
+def definitions() -> dict[str, set[str]]:
+    """Function name -> the modules of tiring/ that define a function of that name (any depth)."""
+    out = {}
+    for name, path in modules().items():
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                out.setdefault(node.name, set()).add(name)
+    return out
+
+
+def test_each_rule_is_defined_once():
+    defs = definitions()
+    wrong = {rule: sorted(defs.get(rule, set())) for rule, home in ONE_DEFINITION.items()
+             if defs.get(rule, set()) != {home}}
+    assert not wrong, f"rules defined elsewhere or more than once (want {ONE_DEFINITION}): {wrong}"
+
+
+def test_no_rule_formula_written_twice():
+    found = []
+    for what, (pattern, homes) in FORMULAS.items():
+        for name, path in modules().items():
+            if name not in homes and pattern.search(path.read_text()):
+                found.append(f"{what}: {name}")
+    assert not found, "a rule's formula outside its module: " + "; ".join(found)
+
+
+def test_cli_options_come_from_params():
+    """``tiring run`` and ``tiring animate`` declare no Params field as an option of their own
+    (with its own default): they take every one from ``with_params_options``."""
+    from tiring.params import Params
+
+    fields = set(Params.field_names())
+    tree = ast.parse((ROOT / "cli.py").read_text())
+    own = [f"{node.name}({a.arg})" for node in ast.walk(tree)
+           if isinstance(node, ast.FunctionDef) and node.name in ("run", "animate")
+           for a in node.args.args + node.args.kwonlyargs if a.arg in fields]
+    assert {"run", "animate"} <= {node.name for node in ast.walk(tree) if isinstance(node, ast.FunctionDef)}
+    assert not own, f"Params fields declared again in cli.py: {own}"
+
+
+# ---------------------------------------------------------------- the package holds the product
+
+def _imported_by_scripts(known) -> set[str]:
+    """Modules of tiring/ imported by the project's scripts outside the package and its tests
+    (results/*.py, benchmarks/*.py)."""
+    out = set()
+    for folder in ("results", "benchmarks"):
+        for path in sorted((ROOT.parent / folder).glob("*.py")):
+            out |= imports(f"{folder}.{path.stem}", path.read_text(), False, known)
+    return out
+
+
+def product_modules() -> set[str]:
+    """Modules reached from the product's front doors: the package (the Python API), the command
+    line, the stages and kernels the registry names, and the project's scripts."""
+    from tiring import registry
+
+    graph = import_graph()
+    start = {"tiring", "tiring.cli"} | _imported_by_scripts(set(graph))
+    for m in registry.METHODS.values():
+        start |= {f"tiring.kernels.avoid.{m.name}", m.stage.split(":")[0]}
+    seen, stack = set(), sorted(start & set(graph))
+    while stack:
+        name = stack.pop()
+        if name not in seen:
+            seen.add(name)
+            stack.extend(graph[name])
+            parent = name.rpartition(".")[0]  # importing a submodule imports its package
+            if parent in graph:
+                stack.append(parent)
+    return seen
+
+
+def test_no_module_only_for_tests():
+    unused = sorted(set(modules()) - product_modules())
+    assert not unused, f"modules of tiring/ that nothing but the tests imports: {unused}"
+
+
+MAX_POSITIONAL = 6
+# functions over the limit, each named with the helper who owns it; the list only shrinks (a name
+# that is no longer over the limit must leave it)
+POSITIONAL_ALLOWED = {
+    "tiring.engine.swarm_state": "plugin-core", "tiring.engine._prepare": "plugin-core",
+    "tiring.engine._after_launch": "plugin-core", "tiring.engine._run": "plugin-core",
+    "tiring.kernels.state.SwarmState.__init__": "plugin-core",
+    "tiring.cbc_qp.OSQPStage.finish": "plugin-core",
+    "tiring.kernels.cbc_hold.make_run_kernel.advance": "plugin-core / perf",
+    "tiring.kernels.avoid.cbc.add_line": "perf", "tiring.kernels.avoid.cbc.finish": "perf",
+    "tiring.kernels.avoid.orca.insert_neighbour": "perf", "tiring.kernels.avoid.orca.orca_line": "perf",
+    "tiring.kernels.collisions.scan_entry": "perf", "tiring.kernels.halfplane.bound_by_lines": "perf",
+    "tiring.kernels.halfplane.linear_program1": "perf",
+    "tiring.kernels.halfplane.linear_program1_box": "perf",
+    "tiring.kernels.halfplane.linear_program3": "perf",
+    "tiring.tuning.driver._open": "tuner",
+}
+
+
+def positional_counts() -> dict[str, int]:
+    """Qualified function name -> its positional parameters (self and cls not counted), for every
+    function of tiring/ over MAX_POSITIONAL."""
+    out = {}
+    for name, path in modules().items():
+        tree = ast.parse(path.read_text(), str(path))
+
+        def visit(node, prefix):
+            for child in ast.iter_child_nodes(node):
+                if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                    args = [a.arg for a in child.args.posonlyargs + child.args.args]
+                    if args and args[0] in ("self", "cls"):
+                        args = args[1:]
+                    if len(args) > MAX_POSITIONAL:
+                        out[f"{prefix}.{child.name}"] = len(args)
+                    visit(child, f"{prefix}.{child.name}")
+                elif isinstance(child, ast.ClassDef):
+                    visit(child, f"{prefix}.{child.name}")
+
+        visit(tree, name)
+    return out
+
+
+def test_no_long_positional_parameter_list():
+    counts = positional_counts()
+    over = {k: v for k, v in counts.items() if k not in POSITIONAL_ALLOWED}
+    assert not over, f"functions with more than {MAX_POSITIONAL} positional parameters: {over}"
+    fixed = sorted(set(POSITIONAL_ALLOWED) - set(counts))
+    assert not fixed, f"no longer over the limit: take them off POSITIONAL_ALLOWED: {fixed}"

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from tiring import ConfigError, grid as G, store as S, sweep
+from tiring import status as status_mod
 from tiring.result import METRICS
 
 TINY = textwrap.dedent("""\
@@ -36,6 +37,7 @@ TINY = textwrap.dedent("""\
     """)
 
 ENV = {**os.environ, "ENABLE_TAICHI_HEADER_PRINT": "0"}
+TESTS = os.path.dirname(os.path.abspath(__file__))  # tests/crashing.py: kill -9 at a chosen point
 
 
 def _tree(path):
@@ -141,7 +143,7 @@ def test_grid_logspace_select_and_overrides():
         algorithms = ["cbc", "orca"]
         radius = [0.15]
         sensing = [1.0]
-        """), check_kernels=False)
+        """))
     assert np.allclose(g.cautiousness[1], [1e-2, 1.0, 1e2])
     assert np.allclose(g.cautiousness[2], [0.1, 1.0, 10.0])  # orca's range, log-spaced
     assert g.params["potential"]["t_end"] == 200 and g.params["cbc"]["t_end"] == 100
@@ -154,12 +156,12 @@ def test_presets_parse():
     names = G.presets()
     assert {"demo", "quick", "fig3", "fig7"} <= set(names)
     for name in names:
-        g = G.load(name, check_kernels=False)
+        g = G.load(name)
         assert g.total_simulations > 0
-    fig3 = G.load("fig3", check_kernels=False)
+    fig3 = G.load("fig3")
     assert fig3.shape == (4, 1, 25, 25, 100, 50)
     assert fig3.params["potential"] == {}  # paper defaults: 32000 s for potential, 12000 s for cbc
-    assert G.load("fig7", check_kernels=False).n_agents.tolist() == [5, 10, 15, 20, 25, 30, 40, 50, 60, 80, 100]
+    assert G.load("fig7").n_agents.tolist() == [5, 10, 15, 20, 25, 30, 40, 50, 60, 80, 100]
 
 
 BAD = {
@@ -232,7 +234,7 @@ def test_bad_options_and_paths(grid_file, tmp_path):
     with pytest.raises(ConfigError, match="not a tiring store"):
         S.open_results(str(tmp_path / "other.zarr"))
     with pytest.raises(ConfigError, match="not a tiring store"):
-        sweep.status(str(foreign))
+        status_mod.status(str(foreign))
     with pytest.raises(ConfigError, match="neither a preset"):
         sweep.run_grid("no-such-grid", str(tmp_path / "x.zarr"), progress=False)
     with pytest.raises(ConfigError, match="workers"):
@@ -291,12 +293,12 @@ def test_rerun_complete_store_computes_nothing(reference, grid_file):
 
 
 def test_status(reference):
-    s = sweep.status(reference)
+    s = status_mod.status(reference)
     assert s["complete"] and s["simulations"] == s["simulations_done"] == 36
     assert s["algorithms"]["potential"] == {**s["algorithms"]["potential"], "cells": 4, "cells_done": 4,
                                             "simulations": 24}
     assert s["rate_wall"] > 0 and s["compute_seconds"] > 0
-    text = sweep.status_text(reference)
+    text = status_mod.status_text(reference)
     assert "potential" in text and "100.0%" in text and "simulations/s" in text
 
 
@@ -319,7 +321,8 @@ def test_fingerprint_mismatch_refused_then_overwrite(grid_file, tmp_path):
 @pytest.mark.parametrize("where", ["written:2", "done:3"])
 def test_kill9_then_resume_equals_uninterrupted(where, grid_file, reference, tmp_path):
     out = str(tmp_path / "k.zarr")
-    rc, _, err = _run_sub(_sweep_script(grid_file, out), env={**ENV, "TIRING_SWEEP_CRASH": where})
+    crash = f"import crashing; crashing.install({where!r}); "
+    rc, _, err = _run_sub(f"import sys; sys.path.insert(0, {TESTS!r}); " + crash + _sweep_script(grid_file, out))
     assert rc == -signal.SIGKILL, err
     ds = S.open_results(out)
     n_done = int(ds["done"].sum())

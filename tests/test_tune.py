@@ -181,11 +181,14 @@ GRID = textwrap.dedent("""
 """)
 
 
-def _cli(tmp_path, *args, seeds=2, env_extra=None):
+def _cli(tmp_path, *args, seeds=2, env_extra=None, crash=None):
+    """``tiring ARGS[0] --grid G ARGS[1:]`` in a child; ``crash``: a tests/crashing.py spec it dies at."""
     grid = tmp_path / f"g{seeds}.toml"
     grid.write_text(GRID.format(seeds=seeds))
     env = dict(os.environ, **(env_extra or {}))
-    return subprocess.run([sys.executable, "-m", "tiring.cli", *args[:1], "--grid", str(grid), *args[1:]],
+    head = ([sys.executable, os.path.join(os.path.dirname(os.path.abspath(__file__)), "crashing.py"), crash]
+            if crash else [sys.executable, "-m", "tiring.cli"])
+    return subprocess.run([*head, *args[:1], "--grid", str(grid), *args[1:]],
                           capture_output=True, text=True, env=env, timeout=600)
 
 
@@ -197,7 +200,7 @@ def test_tune_store_resumes_after_kill(tmp_path):
     assert proc.returncode == 0, proc.stderr
     broken = tmp_path / "broken.zarr"
     proc = _cli(tmp_path, "tune", "--out", str(broken), "--budget", "0.5",
-                env_extra={"TIRING_TUNE_CRASH": "2"})
+                crash="round:2")
     assert proc.returncode == -9
     proc = _cli(tmp_path, "tune", "--out", str(broken), "--budget", "0.5")
     assert proc.returncode == 0, proc.stderr

@@ -5,6 +5,7 @@ Importing tiring never starts Taichi; the first simulation does (``tiring.runtim
 from .errors import ConfigError, SimulationError
 from .params import Params, cbc_safety_bound
 from .result import Result
+from .store import open_results
 
 __version__ = "0.1.0"
 
@@ -37,14 +38,8 @@ def run_batch(*args, **kwargs):
 
 
 def tune(*args, **kwargs):
-    """Best cautiousness per grid cell with a fraction of the simulations; see ``tiring.tune``."""
+    """Best cautiousness per grid cell with a fraction of the simulations; see
+    ``tiring.tuning.driver.tune``."""
     from .tuning import tune as _tune
 
     return _tune(*args, **kwargs)
-
-
-def open_results(path):
-    """Open a sweep store as an ``xarray.Dataset`` (see ``tiring.store``)."""
-    from .store import open_results as _open
-
-    return _open(path)

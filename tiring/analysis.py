@@ -460,12 +460,10 @@ def compare_tune(store, tune_store) -> dict:
     held-out seeds (the sweep's values there): regret = exhaustive minus tuner (tiring.tuning's
     yardstick, for a real tune store). Also, for contrast, the old same-seed gap: the exhaustive
     maximum over the tuning seeds' means minus the tuning-seed mean at the tuner's c_r."""
-    import xarray as xr
-
     from .errors import ConfigError
 
     ds = storeview.open_store(store)
-    tu = xr.open_zarr(tune_store, consolidated=False)
+    tu = storeview.open_store(tune_store)
     Z = ds.sizes["seed"]
     k = int(tu.attrs.get("tuning_seeds", Z))
     if k >= Z:

@@ -5,14 +5,12 @@ writes a GIF (Pillow) and, when matplotlib finds an ffmpeg writer, an MP4 beside
 of their true radius (small markers for r = 0) with velocity arrows and short trails; collisions are
 marked where they happened and respawned agents are drawn orange for a while; the time, the
 instantaneous fatness Phi and tangentness tau, and the running lambda are shown, all computed here in
-numpy from the recorded states (``frame_metrics``, ``running_lambda``). Respawns are detected from the
+numpy from the recorded states (``tiring.reference.ring_metrics``, ``running_lambda``). Respawns are detected from the
 recording alone (``detect_respawns``): a displacement no agent can make under the acceleration bound,
 landing at rest (velocity exactly 0 when every step is recorded).
 
 ``snapshots(out_dir)`` renders the six situations of the paper's Figure 1 from the parameter sets in
 ``SITUATIONS`` (documented in docs/SNAPSHOTS.md) and a Figure 2-like strip of rings with their lambda.
-Situations whose method is not available yet (``tiring.registry.available()``) are skipped with a
-message.
 """
 from __future__ import annotations
 
@@ -25,6 +23,7 @@ import numpy as np
 
 from .errors import ConfigError
 from .params import Params
+from .reference import ring_metrics
 from . import registry
 
 AGENT = "#1f77b4"
@@ -34,26 +33,6 @@ COLLISION = "#d62728"
 
 # ----------------------------------------------------------------------------------------------
 # per-frame metrics from recorded states (SPEC section 3)
-
-def frame_metrics(positions, velocities) -> tuple[np.ndarray, np.ndarray]:
-    """Fatness Phi and tangentness tau of every recorded state.
-
-    positions, velocities: [..., N, 2]; returns two arrays of shape [...]. Phi = 1 - r_min^2/r_max^2
-    (1 if r_max = 0); tau = mean |unit(p - mu) . unit(v)|, a term with d = 0 or |v| = 0 counting 1.
-    """
-    p = np.asarray(positions, dtype=float)
-    v = np.asarray(velocities, dtype=float)
-    rel = p - p.mean(axis=-2, keepdims=True)
-    d = np.linalg.norm(rel, axis=-1)
-    rmin, rmax = d.min(axis=-1), d.max(axis=-1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        phi = np.where(rmax > 0, 1.0 - rmin ** 2 / np.where(rmax > 0, rmax, 1.0) ** 2, 1.0)
-        speed = np.linalg.norm(v, axis=-1)
-        ok = (d > 0) & (speed > 0)
-        dot = np.abs(np.sum(rel * v, axis=-1)) / np.where(ok, d * speed, 1.0)
-        tau = np.where(ok, dot, 1.0).mean(axis=-1)
-    return phi, tau
-
 
 def running_lambda(times, phi, tau, window: float) -> np.ndarray:
     """lambda = 1 - max(mean Phi, mean tau) over the records in (t - window, t] (from t = 0 early on)."""
@@ -176,7 +155,7 @@ class Recording:
     respawn: np.ndarray = field(init=False)
 
     def __post_init__(self):
-        self.phi, self.tau = frame_metrics(self.positions, self.velocities)
+        self.phi, self.tau = ring_metrics(self.positions, self.velocities)
         self.lam = running_lambda(self.times, self.phi, self.tau, self.params.window)
         if self.params.collisions and self.params.radius > 0:
             self.respawn = detect_respawns(self.times, self.positions, self.velocities,
@@ -510,12 +489,6 @@ def read_situations(path) -> tuple[Situation, ...]:
     return tuple(out)
 
 
-def _available() -> set[str]:
-    from .registry import available
-
-    return set(available())
-
-
 def snapshot_figure(rec: Recording, ax, *, trail=15.0, marks=60.0, caption=None):
     """Draw the last record of ``rec`` into ``ax`` (trails, respawn marks, lambda)."""
     k = len(rec.times) - 1
@@ -559,14 +532,12 @@ def snapshots(out_dir, *, only=None, arch=None, strip=True, situations=None) -> 
     """Render the Figure 1 situations (one PNG each plus ``figure1.png``) and ``figure2.png``.
 
     only: iterable of situation keys (default all). ``situations``: your own (``read_situations``)
-    instead of the paper's; then no ``figure2.png``. Returns the paths written. Situations whose
-    method is not available print a message to stderr and are left out.
+    instead of the paper's; then no ``figure2.png``. Returns the paths written.
     """
     from matplotlib.figure import Figure
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    have = _available()
     written, panels = [], []
     if situations is not None:
         strip = False
@@ -574,10 +545,6 @@ def snapshots(out_dir, *, only=None, arch=None, strip=True, situations=None) -> 
         if only is not None and sit.key not in only:
             continue
         p = Params(**sit.params)
-        if p.algorithm not in have:
-            print(f"tiring: snapshot {sit.key} skipped: method {p.algorithm!r} is not available yet",
-                  file=sys.stderr)
-            continue
         rec = _snapshot_record(p, sit.seed, sit.trail, arch=arch)
         fig = Figure(figsize=(4.2, 4.4), dpi=110, layout="constrained")
         snapshot_figure(rec, fig.add_subplot(), trail=sit.trail, marks=sit.marks,
@@ -597,25 +564,19 @@ def snapshots(out_dir, *, only=None, arch=None, strip=True, situations=None) -> 
         fig.savefig(path)
         written.append(str(path))
     if strip and (only is None or "strip" in only):
-        path = lambda_strip(out / "figure2.png", arch=arch)
-        if path is not None:
-            written.append(path)
+        written.append(lambda_strip(out / "figure2.png", arch=arch))
     return written
 
 
-def lambda_strip(path, *, arch=None) -> str | None:
+def lambda_strip(path, *, arch=None) -> str:
     """A Figure 2-like strip: final states of one batch (``STRIP`` with ``STRIP_CASES``), by lambda.
 
-    Returns the path written, or None (with a message) when the strip's method is not available.
+    Returns the path written.
     """
     from matplotlib.figure import Figure
     from .engine import run_batch
     from .result import Result, METRICS
 
-    if STRIP["algorithm"] not in _available():
-        print(f"tiring: figure2 strip skipped: method {STRIP['algorithm']!r} is not available yet",
-              file=sys.stderr)
-        return None
     base = Params(**STRIP)
     plist = [base.replace(radius=r, sensing=l, cautiousness=c) for r, l, c, _ in STRIP_CASES]
     seeds = [s for *_, s in STRIP_CASES]

@@ -12,8 +12,9 @@ Ratios, not only absolute numbers: the machine is shared and noisy.
 ``--workload paper`` (``run_paper``): the paper's own workloads, N = 20, r = 0.15, l_r = 1, 1024
 swarms, 300 simulated seconds, f64, every method at one c_r (potential 0.286, gyro 0.143, cbc 5.18,
 orca 2.68 s), from two starts: SPEC section 5's and a settled ring (``ring_start``). Each workload
-runs in a fresh process (``python tiring/bench.py --worker SPEC``, public API only, so the same
-worker also measures another checkout of tiring: benchmarks/paper_side_by_side.py), once with
+runs in a fresh process (``tiring bench --worker SPEC``, ``run_worker``; ``measure`` uses the
+public API only, so with ``any_checkout`` the same code also measures another checkout of tiring:
+benchmarks/paper_side_by_side.py), once with
 every thread and once with one; and with 64 swarms, where a batch is too small for Taichi's
 default splitting of the swarm loop. Per run: agent-steps per wall second and per CPU second,
 CPU seconds per wall second, and the thread balance (the CPU time of all threads over that of
@@ -39,11 +40,6 @@ from typing import Sequence
 
 import numpy as np
 
-if __package__:  # imported as tiring.bench (run as a script, it is only the worker: see the end)
-    from . import registry
-    from .memory import swarm_bytes
-    from .params import Params
-
 WORKLOADS = {
     # name: (Params kwargs, B, N, steps, quick steps)
     "none": (dict(algorithm="none", radius=0.0), 1000, 20, 4000, 800),
@@ -62,6 +58,8 @@ def plugin_workload(name: str):
     as its anchor, measured in the same run."""
     import math
 
+    from . import registry
+
     m = registry.get(name)
     lo, hi = m.caut_min, m.caut_max
     if not (math.isfinite(lo) and math.isfinite(hi)):
@@ -75,6 +73,7 @@ def plugin_workload(name: str):
 
 
 def _engine_rate(kw, B, N, steps, arch, precision):
+    from .params import Params
     from .engine import simulate
 
     p = Params(n_agents=N, **{k: v for k, v in kw.items() if k != "n_agents"})
@@ -88,6 +87,7 @@ def _engine_rate(kw, B, N, steps, arch, precision):
 
 
 def _numpy_rate(kw, B, N, steps):
+    from .params import Params
     from . import reference
 
     p = Params(n_agents=N, **{k: v for k, v in kw.items() if k != "n_agents"})
@@ -99,6 +99,7 @@ def _numpy_rate(kw, B, N, steps):
 
 def _pyrvo_rate(kw, B, N, steps):
     """RVO2 (pyrvo) stepping B*N agents: B swarms of N, far apart, same radius/horizon/range."""
+    from .params import Params
     import pyrvo
     from .initial import initial_state
 
@@ -121,6 +122,7 @@ def _pyrvo_rate(kw, B, N, steps):
 
 
 def _osqp_rate(kw, B, N, steps, precision):
+    from .params import Params
     from .engine import simulate
 
     p = Params(n_agents=N, cbc_solver="osqp", **kw)
@@ -147,10 +149,12 @@ def _commit():
 
 
 def run(arch=None, precision="f32", algorithm=None, quick=False) -> dict:
-    """Measure every available method (or one); return a JSON-ready report."""
+    """Measure every method (or one); return a JSON-ready report."""
+    from . import registry
+    from .memory import swarm_bytes
     from . import runtime
 
-    available = registry.available()
+    available = list(registry.METHODS)  # every registered method, plug-ins included
     names = [n for n in WORKLOADS if n.split("-")[0] in available]
     plugins = [a for a in available if a not in {n.split("-")[0] for n in WORKLOADS}]
     if algorithm is not None:
@@ -278,7 +282,7 @@ def measure(spec: dict) -> dict:
     """Run one workload in this process with whichever ``tiring`` is importable; compile and
     allocation are done by a 2-step warm-up of the same batch shape and excluded. With
     ``spec["repeats"]`` (default 1) the workload runs that many times and the fastest run is
-    reported (``wall_s_all``: every run's wall time)."""
+    reported (``wall_s_all``: every run's wall time). Public API only (any checkout's tiring)."""
     import tiring
 
     p = tiring.Params(**spec["params"])
@@ -328,18 +332,28 @@ def _timed_run(p, S: int, init: dict) -> dict:
     return out
 
 
+ANY_CHECKOUT_WORKER = (  # python -c: load a bench.py by path (no package) and run its measure
+    "import importlib.util as u, json, sys; s = u.spec_from_file_location('tiring_bench', sys.argv[1]); "
+    "m = u.module_from_spec(s); s.loader.exec_module(m); print(json.dumps(m.measure(json.loads(sys.argv[2]))))")
+
+
 def run_worker(spec: dict, env: dict | None = None, python: str | None = None,
-               threads: int | None = None, prefix: Sequence[str] = ()) -> dict:
-    """``measure(spec)`` in a fresh process: ``env`` replaces variables (PYTHONPATH picks the
-    checkout), ``threads`` sets TIRING_CPU_THREADS, ``prefix`` wraps the command (taskset...)."""
+               threads: int | None = None, *, prefix: Sequence[str] = (), any_checkout: bool = False) -> dict:
+    """``measure(spec)`` in a fresh process (``tiring bench --worker SPEC``): ``env`` replaces
+    variables, ``threads`` sets TIRING_CPU_THREADS, ``prefix`` wraps the command (taskset...).
+    ``any_checkout``: run this file's ``measure`` with the tiring that ``env``'s PYTHONPATH picks
+    (another checkout, even one without this option: benchmarks/paper_side_by_side.py)."""
     e = dict(os.environ)
     e.update(env or {})
     if threads is not None:
         e["TIRING_CPU_THREADS"] = str(threads)
     else:
         e.pop("TIRING_CPU_THREADS", None)
-    cmd = list(prefix) + [python or sys.executable, os.path.abspath(__file__), "--worker",
-                          json.dumps(spec)]
+    if any_checkout:  # this file's ``measure`` run with whichever tiring PYTHONPATH names
+        worker = ["-c", ANY_CHECKOUT_WORKER, os.path.abspath(__file__)]
+    else:
+        worker = ["-m", "tiring.cli", "bench", "--worker"]
+    cmd = list(prefix) + [python or sys.executable, *worker, json.dumps(spec)]
     proc = subprocess.run(cmd, env=e, capture_output=True, text=True)
     lines = [x for x in proc.stdout.splitlines() if x.startswith("{")]
     if proc.returncode != 0 or not lines:
@@ -350,7 +364,8 @@ def run_worker(spec: dict, env: dict | None = None, python: str | None = None,
 def run_paper(quick: bool = False, algorithm: str | None = None, threads: int | None = None) -> dict:
     """Every method x start at 1024 swarms (all threads, then 1 thread) and at 64 swarms (all
     threads). ``quick``: 30 simulated seconds instead of 300."""
-    methods = [m for m in PAPER_C_R if m in registry.available()]
+    from . import registry
+    methods = list(PAPER_C_R)
     if algorithm is not None:
         registry.get(algorithm)
         methods = [m for m in methods if m == algorithm]
@@ -412,6 +427,7 @@ def large_spec(method: str, steps: int = LARGE_STEPS, n_agents: int = LARGE_BASE
     """One swarm (or ``swarms``) of ``n_agents`` from the SPEC start for ``steps`` steps, the
     paper's c_r, r = 0.15, l_r = 1, the spatial hash, the fastest of ``repeats`` runs (what the
     worker reads)."""
+    from .params import Params
     params = dict(LARGE_BASE, n_agents=n_agents, algorithm=method,
                   cautiousness=PAPER_C_R[method])
     dt = Params(**params).time_step
@@ -423,6 +439,7 @@ def large_spec(method: str, steps: int = LARGE_STEPS, n_agents: int = LARGE_BASE
 def run_large(quick: bool = False, algorithm: str | None = None) -> dict:
     """Per method, one N = 10 000 swarm with every thread and with one (a fresh process each).
     ``quick``: 60 steps instead of 300."""
+    from . import registry
     methods = list(LARGE_METHODS)
     if algorithm is not None:
         registry.get(algorithm)
@@ -477,10 +494,3 @@ def run_workload(workload: str, arch=None, precision="f32", algorithm=None, quic
         rep = run_large(quick=quick, algorithm=algorithm)
         return rep, format_large(rep)
     raise ConfigError(f"workload: {workload!r} is not one of anchors, paper, large")
-
-
-if __name__ == "__main__" and len(sys.argv) == 3 and sys.argv[1] == "--worker":
-    # run as a file by run_worker: the tiring on PYTHONPATH (any checkout) does the work
-    if sys.path and os.path.abspath(sys.path[0]) == os.path.dirname(os.path.abspath(__file__)):
-        sys.path.pop(0)  # this file's folder is tiring/ itself: never import its modules bare
-    print(json.dumps(measure(json.loads(sys.argv[2]))))

@@ -14,7 +14,7 @@ brakes (F = -v_i).
 
 cbc_solver = "kernel" (the default): the QP is solved exactly in the kernel
 (``tiring.kernels.avoid.cbc``), many steps per launch, and every answer checks itself: a
-solution must be feasible and satisfy KKT within ``check_tolerance`` x a_max (1e-9 in f64,
+solution must be feasible and satisfy KKT within ``CHECK_TOLERANCE`` x a_max (1e-9 in f64,
 1e-4 in f32), a brake must come with a certificate of infeasibility (exact up to round-off).
 
 The fallback design. An agent whose in-kernel answer fails its check is flagged, and its swarm
@@ -41,10 +41,8 @@ from .kernels.avoid.cbc import FLAG_OSQP
 from .params import Params, cbc_safety_bound, safety_distance
 
 # the in-kernel check's tolerance relative to a_max, by precision; a negative value sends every
-# QP to OSQP (tests use that to exercise the fallback path)
+# QP to OSQP
 CHECK_TOLERANCE = {"f64": 1e-9, "f32": 1e-4}
-check_tolerance = None  # overrides CHECK_TOLERANCE when set (a float)
-FAST_PATH = True  # the in-kernel fast path for far, slowly approaching neighbours (avoid/cbc.py)
 OSQP_STEPS_PER_CHUNK = 64  # steps per launch (and between progress calls) of the "osqp" solver
 
 
@@ -67,7 +65,7 @@ def skip_thresholds(plist):
 
 
 def _tolerance(precision: str) -> float:
-    return float(check_tolerance) if check_tolerance is not None else CHECK_TOLERANCE[precision]
+    return float(CHECK_TOLERANCE[precision])
 
 
 def _kernel(kind: str, mode: str, force: bool = False):
@@ -112,8 +110,6 @@ class CBCStage:
         S = len(plist)
         sw.cbc_tol.from_numpy(np.full(S, _tolerance(precision), dtype=fdt))
         d2, q2 = skip_thresholds(plist)
-        if not FAST_PATH:
-            d2 = np.zeros(S)
         sw.cbc_skip_d2.from_numpy(d2.astype(fdt))
         sw.cbc_skip_q2.from_numpy(q2.astype(fdt))
         sw.cbc_hold.from_numpy(np.zeros(S, dtype=np.int32))

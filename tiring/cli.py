@@ -148,7 +148,7 @@ def _refuse_mixed(grid, given: dict, single: dict, sweep: dict) -> None:
 @app.command()
 @with_params_options
 def run(
-    given: dict,
+    given: dict, *,
     seeds: Annotated[Optional[str], typer.Option(help=f"seeds: 0:8 (half-open) or 0,3,5 (default {DEFAULT_SEEDS})")] = None,
     arch: Arch = None, precision: Precision = None,
     as_json: Annotated[bool, typer.Option("--json", help="print the Result summary as JSON")] = False,
@@ -174,6 +174,7 @@ def run(
     from . import runtime
     from .memory import check_batch
 
+    # checked before the progress bar starts (what reaches the engine fits it)
     _, resolved_precision = runtime.check(arch, precision)
     params = _params(given)
     seed_list = seeds_from_text(DEFAULT_SEEDS if seeds is None else seeds)
@@ -199,9 +200,9 @@ def run(
 def status(store: str,
            verify: Annotated[bool, typer.Option("--verify/--no-verify", help="read every chunk back and name the damaged cells (about 1 s per 4 000 chunks, 11 per cell)")] = True):
     """Completion per algorithm of a sweep store, its measured rate and any damaged cells."""
-    from . import sweep
+    from .status import status_text
 
-    print(sweep.status_text(store, verify=verify))
+    print(status_text(store, verify=verify))
 
 
 @app.command()
@@ -223,7 +224,7 @@ def plot(store: str,
 @app.command()
 @with_params_options
 def animate(
-    given: dict,
+    given: dict, *,
     seed: Annotated[int, typer.Option(help="the seed to animate")] = 0,
     out: Annotated[str, typer.Option(help="output .gif (or .mp4 when ffmpeg is available)")] = "ring.gif",
     frames: Annotated[int, typer.Option(help="frames in the animation")] = 200,
@@ -264,6 +265,7 @@ def snapshots(out: Annotated[str, typer.Option(help="output directory")] = "resu
 
 @app.command()
 def tune(
+    *,
     grid: Annotated[str, typer.Option(help="a preset name or a TOML grid file")],
     out: Annotated[Optional[str], typer.Option(help="tune store (zarr directory)")] = None,
     budget: Annotated[float, typer.Option(help="fraction of the exhaustive simulations")] = 0.1,
@@ -293,7 +295,7 @@ def tune(
 
 @app.command()
 def bench(
-    arch: Arch = None, precision: Annotated[str, typer.Option(help="f32 or f64")] = "f32",
+    *, arch: Arch = None, precision: Annotated[str, typer.Option(help="f32 or f64")] = "f32",
     algorithm: Annotated[Optional[str], typer.Option(help="one method (default: all available)")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print JSON")] = False,
     quick: Annotated[bool, typer.Option(help="shorter workloads (less stable figures)")] = False,
@@ -301,11 +303,16 @@ def bench(
                                               "(the paper's workloads, f64, threads) or 'large' "
                                               "(one N = 10 000 swarm, every thread vs one)")] = "anchors",
     methods: Methods = None,
+    worker: Annotated[Optional[str], typer.Option(hidden=True, help="run one workload (JSON) in this process and print its JSON report (the bench's own child processes)")] = None,
 ):
     """Agent-steps per second per method, beside anchors measured in the same run."""
     from . import bench as b
 
     load_methods(methods)
+
+    if worker is not None:
+        print(json.dumps(b.measure(json.loads(worker))))
+        return
     report, text = b.run_workload(workload, arch=arch, precision=precision, algorithm=algorithm,
                                   quick=quick)
     print(json.dumps(report, indent=1) if as_json else text)

@@ -42,13 +42,6 @@ def _choice(*choices: str) -> Callable[[str], str]:
     return parse
 
 
-def _crash_spec(text: str) -> tuple:
-    where, _, k = text.partition(":")
-    if where not in ("written", "done"):
-        raise ValueError
-    return where, _positive_int(k or "1")
-
-
 @dataclass(frozen=True)
 class Variable:
     """One environment variable: its parser (text -> value, ValueError when it cannot accept
@@ -72,10 +65,6 @@ VARIABLES = {v.name: v for v in (
              "seconds between plain progress lines when stderr is not a terminal"),
     Variable("TIRING_CLAIM_TTL", _positive_float, 600.0, "a number > 0 (seconds)",
              "age after which another writer's task claim counts as abandoned"),
-    Variable("TIRING_SWEEP_CRASH", _crash_spec, None, "written:K or done:K (K >= 1)",
-             "test hook: the sweep kills itself (SIGKILL) after its K-th task's write or mark"),
-    Variable("TIRING_TUNE_CRASH", _positive_int, None, "an integer >= 1",
-             "test hook: the tuner kills itself (SIGKILL) after K rounds"),
 )}
 
 

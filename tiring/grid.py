@@ -381,13 +381,10 @@ def compare(stored: "Grid", grid: "Grid") -> tuple:
     return None, worst
 
 
-def parse(spec: dict, *, source: str = "", default_name: str = "grid", check_kernels: bool = True) -> Grid:
-    """Validate a grid given as a dict (a parsed TOML file) and build the ``Grid``.
-
-    ``check_kernels=False`` skips the check that every algorithm has a kernel in this build.
-    """
+def parse(spec: dict, *, source: str = "", default_name: str = "grid") -> Grid:
+    """Validate a grid given as a dict (a parsed TOML file) and build the ``Grid``."""
     name, description = _parse_header(spec, default_name)
-    algs = _parse_algorithms(spec["algorithms"], check_kernels)
+    algs = _parse_algorithms(spec["algorithms"])
     n_agents, radius, sensing, seeds = _parse_axes(spec)
     count, caut = _parse_cautiousness(spec.get("cautiousness", {}), algs)
     base, overrides = _parse_params(spec.get("params", {}), algs)
@@ -438,7 +435,7 @@ def _parse_header(spec, default_name: str) -> tuple[str, str]:
     return name, description
 
 
-def _parse_algorithms(algs, check_kernels: bool) -> list[str]:
+def _parse_algorithms(algs) -> list[str]:
     if not isinstance(algs, list) or not algs:
         raise ConfigError(f"algorithms: expected a non-empty list of names, got {algs!r}")
     for a in algs:
@@ -447,11 +444,6 @@ def _parse_algorithms(algs, check_kernels: bool) -> list[str]:
         registry.get(a)  # raises ConfigError for unknown names
     if len(set(algs)) != len(algs):
         raise ConfigError(f"algorithms: listed twice in {algs!r}")
-    available = registry.available() if check_kernels else list(registry.METHODS)
-    for a in algs:
-        if a not in available:
-            raise ConfigError(f"algorithms: {a!r} has no kernel in this build of tiring "
-                              f"(available: {', '.join(available)})")
     return list(algs)
 
 
@@ -625,20 +617,20 @@ def _check_params(grid: Grid) -> None:
             raise ConfigError(f"params ({alg}): {e}") from None
 
 
-def loads(text: str, *, default_name: str = "grid", check_kernels: bool = True) -> Grid:
+def loads(text: str, *, default_name: str = "grid") -> Grid:
     try:
         spec = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"grid: malformed TOML: {e}") from None
-    return parse(spec, source=text, default_name=default_name, check_kernels=check_kernels)
+    return parse(spec, source=text, default_name=default_name)
 
 
-def load(grid, *, check_kernels: bool = True) -> Grid:
+def load(grid) -> Grid:
     """A ``Grid``, a dict, a preset name (``demo``, ``quick``, ``fig3``, ``fig7``) or a TOML path."""
     if isinstance(grid, Grid):
         return grid
     if isinstance(grid, dict):
-        return parse(grid, check_kernels=check_kernels)
+        return parse(grid)
     if not isinstance(grid, (str, os.PathLike)):
         raise ConfigError(f"grid: expected a preset name or a TOML file, got {grid!r}")
     text_path = os.fspath(grid)
@@ -653,9 +645,9 @@ def load(grid, *, check_kernels: bool = True) -> Grid:
         except UnicodeDecodeError:
             raise ConfigError(f"grid: {text_path!r} is not UTF-8 text") from None
         stem = os.path.splitext(os.path.basename(text_path))[0]
-        return loads(text, default_name=stem, check_kernels=check_kernels)
+        return loads(text, default_name=stem)
     if os.path.exists(text_path):
         raise ConfigError(f"grid: {text_path!r} is not a file")
     if text_path in presets():
-        return loads(preset_text(text_path), default_name=text_path, check_kernels=check_kernels)
+        return loads(preset_text(text_path), default_name=text_path)
     raise ConfigError(f"grid: {text_path!r} is neither a preset ({', '.join(presets())}) nor a TOML file")

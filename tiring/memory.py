@@ -138,10 +138,15 @@ def approx(n) -> str:
     return f"{'-' if n < 0 else ''}{text[0]}.{text[1:3]}e+{len(text) - 1}"
 
 
+def fits(params, swarms: int, precision: str = "f32") -> bool:
+    """Whether ``swarms`` swarms of ``params`` fit in ``memory_limit()``."""
+    return swarms * swarm_bytes(params, precision) <= memory_limit()
+
+
 def check_batch(params, swarms: int, precision: str = "f32", field: str = "n_agents") -> None:
     """ConfigError (naming ``field``) when ``swarms`` swarms of ``params`` cannot fit in memory."""
-    need, limit = swarms * swarm_bytes(params, precision), memory_limit()
-    if need > limit:
+    if not fits(params, swarms, precision):
+        need, limit = swarms * swarm_bytes(params, precision), memory_limit()
         many = f"{swarms} swarms" if swarms > 1 else "one swarm"
         raise ConfigError(f"{field}: {many} of {params.n_agents} agents with a {params.delay_steps}-step "
                           f"delay need at least {bytes_text(need)}, over the limit of {bytes_text(limit)} "

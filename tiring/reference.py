@@ -138,16 +138,22 @@ def simulate(params, seeds, n_steps=None, initial_positions=None, initial_veloci
 
 
 def ring_metrics(pos, vel):
-    """Fatness and tangentness of states [..., N, 2] (SPEC section 3), shape [...]."""
+    """Fatness Phi and tangentness tau (SPEC section 3) of states: positions and velocities
+    [..., N, 2] (length units, length/s) -> two arrays [...]. Phi = 1 - r_min^2 / r_max^2 about the
+    swarm's centre (1 if r_max = 0); tau = mean |unit(p - mu) . unit(v)|, a term with d = 0 or
+    |v| = 0 counting 1. The one numpy form of these metrics (the engine's is in its kernels)."""
+    pos = np.asarray(pos, dtype=float)
+    vel = np.asarray(vel, dtype=float)
     mu = pos.mean(axis=-2, keepdims=True)
     x = pos - mu
     d = np.linalg.norm(x, axis=-1)
     speed = np.linalg.norm(vel, axis=-1)
     r_min, r_max = d.min(axis=-1), d.max(axis=-1)
-    phi = np.where(r_max > 0, 1 - r_min**2 / np.where(r_max > 0, r_max, 1) ** 2, 1.0)
-    ok = (d > 0) & (speed > 0)
-    cosang = np.abs(np.sum(x * vel, axis=-1)) / np.where(ok, d * speed, 1.0)
-    tau = np.where(ok, cosang, 1.0).mean(axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        phi = np.where(r_max > 0, 1 - r_min**2 / np.where(r_max > 0, r_max, 1) ** 2, 1.0)
+        ok = (d > 0) & (speed > 0)
+        cosang = np.abs(np.sum(x * vel, axis=-1)) / np.where(ok, d * speed, 1.0)
+        tau = np.where(ok, cosang, 1.0).mean(axis=-1)
     return phi, tau
 
 

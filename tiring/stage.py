@@ -20,7 +20,8 @@ import numpy as np
 
 
 def kernel(kind: str, algorithm: str, mode: str):
-    """The compiled ``run`` or ``control`` kernel of ``tiring.kernels.step`` (cached)."""
+    """The compiled ``run`` or ``control`` kernel of ``tiring.kernels.step``, or the ``wide``
+    step kernel of ``tiring.kernels.wide`` (cached)."""
     from .kernels import cache, step
 
     build = {"run": step.make_run_kernel, "control": step.make_control_kernel}[kind]

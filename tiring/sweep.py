@@ -2,8 +2,9 @@
 
 ``run_grid`` validates everything (the grid, the options, the target path) before it creates or
 touches anything, then runs every task whose cells are not yet ``done``. A task is whole cells of
-one algorithm and N (``tiring.grid.Grid.tasks``: a pure function of the grid), simulated in one
-engine batch. Executors:
+one algorithm and N (``tiring.grid.Grid.tasks``: a pure function of the grid), the unit of
+claims, writes and resume; in-process, consecutive tasks of one algorithm and N are merged into
+one engine batch (a launch group, ``launch_swarms``), on Dask each task is one batch. Executors:
 
 - in-process (default): Taichi in this process uses every core; consecutive tasks of one
   algorithm and N share a launch until it holds LAUNCH_SWARMS_PER_THREAD swarms per thread
@@ -20,14 +21,10 @@ before running it (``tiring.claims``), so none runs twice, and waits for the tas
 Rerunning the same command resumes; a cell that is done is never recomputed, a cell whose chunks
 are damaged is (``tiring.integrity``), and since a task's values do not depend on which other
 tasks ran before it, a resumed store equals an uninterrupted one exactly.
-
-Test hook (not for users): ``TIRING_SWEEP_CRASH=written:K`` or ``done:K`` makes the driver kill
-itself with SIGKILL right after writing the results of (or marking done) its K-th task.
 """
 from __future__ import annotations
 
 import os
-import signal
 import socket
 import sys
 import time
@@ -38,7 +35,7 @@ import numpy as np
 from . import grid as grid_mod
 from . import store as store_mod
 from .errors import ConfigError, SimulationError, interruption_name
-from .progress import Progress, hms
+from .progress import Progress
 from .result import METRICS
 
 
@@ -94,12 +91,6 @@ def run_task(payload: dict, progress=None) -> dict:
 
 
 # ---------------------------------------------------------------- driver
-
-def _crash_hook():
-    from . import env
-
-    return env.value("TIRING_SWEEP_CRASH")
-
 
 def _check_options(workers, scheduler):
     if workers is not None and scheduler is not None:
@@ -180,7 +171,7 @@ def run_grid(grid_or_path, out, *, workers: int | None = None, scheduler: str | 
             store_mod.create(out, g, arch=arch, precision=precision,
                              replace=action["action"] == "replace")
         st = store_mod.Store(out)
-        return _drive(g, st, client, arch, precision, progress,
+        return _drive(g, st, client, arch=arch, precision=precision, progress=progress,
                       executor=("in-process" if client is None else
                                 f"dask LocalCluster x{workers}" if cluster is not None else
                                 f"dask {scheduler}"))
@@ -214,8 +205,6 @@ class _Writer:
 
     def __init__(self, g, st, claims, bar):
         self.g, self.st, self.claims, self.bar = g, st, claims, bar
-        self.crash = _crash_hook()
-        self.written = 0
         self.tasks_run = self.simulations_run = 0
         self.failures = []
         self.backend_known = st.attrs.get("backend") is not None
@@ -240,11 +229,8 @@ class _Writer:
         if t.algorithm == "none":  # 'none' ignores c_r: the same values at every index
             vals = {k: np.broadcast_to(v, (v.shape[0], g.n_caut, v.shape[2])) for k, v in vals.items()}
         st.write_results(t.a, t.m, t.cells, vals)
-        self.written += 1
-        self._maybe_crash("written")
         st.mark_done(t.a, t.m, t.cells, res["seconds"] / len(t.cells), time.time(),
                      provenance=res.get("provenance"), task=t.index)
-        self._maybe_crash("done")
         self.claims.release(t.index)
         if not self.backend_known and res.get("backend"):
             st.update_attrs(backend=res["backend"])
@@ -256,10 +242,6 @@ class _Writer:
     def fail(self, t, error) -> None:
         self.failures.append((t, error))
         self.claims.release(t.index)
-
-    def _maybe_crash(self, where: str) -> None:
-        if self.crash and self.crash[0] == where and self.written >= self.crash[1]:
-            os.kill(os.getpid(), signal.SIGKILL)
 
 
 LAUNCH_SWARMS_PER_THREAD = 8  # in-process launches gather tasks until every thread has this many
@@ -275,15 +257,12 @@ def launch_swarms() -> int:
 
 
 def _fits(g, t, swarms: int) -> bool:
-    """Whether a batch of ``swarms`` swarms of task ``t``'s algorithm and N passes the memory check."""
-    from .memory import check_batch
+    """Whether a launch of ``swarms`` swarms of task ``t``'s algorithm and N fits in memory (a
+    choice of launch size, not a check: the grid's own tasks were checked when it loaded)."""
+    from .memory import fits
 
     p = g.base_params(t.algorithm, int(g.n_agents[t.m]), float(g.radius[0]), float(g.sensing[0]))
-    try:
-        check_batch(p, swarms, field="task_swarms")
-    except ConfigError:
-        return False
-    return True
+    return fits(p, swarms)
 
 
 def _launch_groups(w, tasks, target: int):
@@ -408,7 +387,7 @@ def _repair(g, st, progress: bool) -> int:
     return lost
 
 
-def _drive(g, st, client, arch, precision, progress, executor):
+def _drive(g, st, client, *, arch, precision, progress, executor):
     from .claims import Claims
 
     started = time.time()
@@ -460,186 +439,3 @@ def _summary(g, st, w, tasks, elapsed, progress) -> dict:
             f"N={int(g.n_agents[t.m])} r={g.radius[t.cells[0][0]]:g}: {type(e).__name__}: {e}); "
             f"the store keeps every finished task: rerun to retry the rest")
     return summary
-
-
-# ---------------------------------------------------------------- status
-
-def _read_cell_array(zg, name: str, dtype, fill):
-    """A per-cell array read algorithm by algorithm: (values, algorithms whose chunk is damaged,
-    read as ``fill``)."""
-    arr = zg[name]
-    out = np.full(arr.shape, fill, dtype=dtype)
-    bad = []
-    for a in range(arr.shape[0]):
-        try:
-            out[a] = np.asarray(arr[a], dtype=dtype)
-        except Exception:  # noqa: BLE001 - a damaged chunk (checksum or decoding)
-            bad.append(a)
-    return out, bad
-
-
-def status(store, *, verify: bool = True) -> dict:
-    """Completion per algorithm, the measured rates and (``verify``: every chunk read) the damaged
-    cells of a sweep store. Never starts Taichi; damaged cells count as not done."""
-    import zarr
-
-    from . import integrity
-    from .claims import active_writers
-
-    attrs = store_mod.check_store(store)
-    if attrs.get("tiring_kind", store_mod.KIND) != store_mod.KIND:
-        raise ConfigError(f"store: {os.fspath(store)!r} is a tiring {attrs.get('tiring_kind')} store, "
-                          f"not a sweep")
-    zg = zarr.open_group(os.fspath(store), mode="r")
-    dmg = integrity.scan(zg) if verify else integrity.Damage()
-    sel, bad_sel = _read_cell_array(zg, "selected", bool, True)
-    done, bad_done = _read_cell_array(zg, "done", bool, False)
-    secs, bad_secs = _read_cell_array(zg, "task_seconds", np.float64, np.nan)
-    fin, bad_fin = _read_cell_array(zg, "finished_at", np.float64, np.nan)
-    for name, bad in (("selected", bad_sel), ("done", bad_done), ("task_seconds", bad_secs),
-                      ("finished_at", bad_fin)):
-        if bad:
-            dmg.cell_blocks[name] = sorted(set(dmg.cell_blocks.get(name, [])) | set(bad))
-    done &= sel
-    if not verify:  # cheap without reading the metrics: a done mark without its finished_at
-        dmg.unfinished = [tuple(int(i) for i in c) for c in np.argwhere(done & ~np.isfinite(fin))]
-    for cell in dmg.lost_cells():
-        done[cell] = False
-    try:
-        algs = [str(a) for a in np.asarray(zg["algorithm"][...])]
-    except Exception:  # noqa: BLE001 - damaged: the grid in the attributes names them
-        algs = list(attrs["grid"]["algorithms"])
-    out = _completion(zg, algs, sel, done, secs, fin, attrs)
-    out["provenance"] = list(attrs.get("provenance", []))
-    out.update(store=os.fspath(store), verified=verify,
-               damaged=integrity.describe_damage(zg, dmg) if dmg else [],
-               damaged_cells=len(dmg.lost_cells()), checksums=integrity.has_checksums(zg),
-               writers=active_writers(os.fspath(store)))
-    return out
-
-
-def _completion(zg, algs, sel, done, secs, fin, attrs) -> dict:
-    C = int(zg["caut_index"].shape[0])
-    Z = int(zg["seed"].shape[0])
-    per_alg = {}
-    sims_cell = np.zeros(sel.shape)
-    for a, alg in enumerate(algs):
-        per = Z if alg == "none" else C * Z
-        sims_cell[a] = per
-        n_sel, n_done = int(sel[a].sum()), int(done[a].sum())
-        per_alg[alg] = {"cells": n_sel, "cells_done": n_done, "simulations": n_sel * per,
-                        "simulations_done": n_done * per,
-                        "seconds": float(np.nansum(np.where(done[a], secs[a], np.nan))) if n_done else 0.0}
-    total = sum(v["simulations"] for v in per_alg.values())
-    sims_done = sum(v["simulations_done"] for v in per_alg.values())
-    compute = float(np.nansum(np.where(done, secs, 0.0)))
-    rate_compute = sims_done / compute if compute > 0 else None
-    # wall-clock rate of the most recent session that finished cells
-    rate_wall, session = None, None
-    for s in reversed(attrs.get("sessions", [])):
-        in_s = done & (fin >= float(s.get("started", 0)))
-        if in_s.any():
-            span = float(np.nanmax(np.where(in_s, fin, np.nan))) - float(s["started"])
-            n = float((sims_cell * in_s).sum())
-            rate_wall = n / span if span > 0 else None
-            session = s
-            break
-    return {
-        "grid": attrs.get("grid_name"),
-        "fingerprint": attrs.get("fingerprint"),
-        "tiring_version": attrs.get("tiring_version"),
-        "precision": attrs.get("precision"),
-        "arch": attrs.get("arch"),
-        "backend": attrs.get("backend"),
-        "algorithms": per_alg,
-        "cells": int(sel.sum()),
-        "cells_done": int(done.sum()),
-        "simulations": total,
-        "simulations_done": sims_done,
-        "complete": total == sims_done,
-        "compute_seconds": compute,
-        "rate_per_compute_second": rate_compute,
-        "rate_wall": rate_wall,
-        "last_session": session,
-        "eta_seconds": _eta(per_alg, total - sims_done, rate_compute, rate_wall),
-    }
-
-
-def _eta(per_alg, remaining, rate_compute, rate_wall):
-    """Each algorithm's remaining simulations at its own measured engine seconds per simulation
-    (methods differ a lot in cost), sped up by the parallelism of the last run."""
-    if remaining == 0:
-        return 0.0
-    if not rate_compute:
-        return None
-    parallel = (rate_wall / rate_compute) if rate_wall else 1.0
-    need = 0.0
-    for v in per_alg.values():
-        left = v["simulations"] - v["simulations_done"]
-        per_sim = (v["seconds"] / v["simulations_done"]) if v["simulations_done"] and v["seconds"] > 0 \
-            else 1.0 / rate_compute
-        need += left * per_sim
-    return need / max(parallel, 1e-9)
-
-
-def status_text(store, *, verify: bool = True) -> str:
-    """``tiring status STORE``: completion per algorithm, the measured rate and any damaged
-    cells, as text."""
-    s = status(store, verify=verify)
-    lines = [f"{s['store']}: grid {s['grid']!r} (fingerprint {str(s['fingerprint'])[:12]}), "
-             f"{s['precision']}, arch {s['arch']}"
-             + (f" ({s['backend']})" if s.get("backend") else "") + f", tiring {s['tiring_version']}",
-             f"{'algorithm':<12}{'cells':>14}{'simulations':>24}{'done':>9}{'compute':>12}"]
-    for alg, v in s["algorithms"].items():
-        pct = 100.0 * v["simulations_done"] / v["simulations"] if v["simulations"] else 100.0
-        lines.append(f"{alg:<12}{v['cells_done']:>6,}/{v['cells']:<7,}"
-                     f"{v['simulations_done']:>12,}/{v['simulations']:<11,}{pct:>8.1f}%"
-                     f"{hms(v['seconds']):>12}")
-    pct = 100.0 * s["simulations_done"] / s["simulations"] if s["simulations"] else 100.0
-    lines.append(f"{'total':<12}{s['cells_done']:>6,}/{s['cells']:<7,}"
-                 f"{s['simulations_done']:>12,}/{s['simulations']:<11,}{pct:>8.1f}%"
-                 f"{hms(s['compute_seconds']):>12}")
-    if s["rate_wall"]:
-        ex = (s["last_session"] or {}).get("executor", "")
-        lines.append(f"rate: {s['rate_wall']:,.1f} simulations/s wall clock (last run, {ex})")
-    if s["rate_per_compute_second"]:
-        lines.append(f"      {s['rate_per_compute_second']:,.1f} simulations per engine second "
-                     f"(one executor)")
-    for w in s["writers"]:
-        lines.append(f"writing now: {w['host']} pid {w['pid']} ({w['tasks']} tasks claimed)")
-    lines.extend(provenance_lines(s["provenance"]))
-    if s["damaged"]:
-        lines.append(f"DAMAGED ({s['damaged_cells']} cells; rerun the sweep to recompute them):")
-        lines.extend(f"  {line}" for line in s["damaged"])
-    elif s["verified"]:
-        lines.append("every chunk read back intact" + ("" if s["checksums"] else
-                     " (this store has no checksums: only chunks zstd cannot decode show as damaged)"))
-    if s["complete"]:
-        lines.append("complete")
-    else:
-        lines.append(f"remaining: {s['simulations'] - s['simulations_done']:,} simulations, "
-                     f"ETA {hms(s['eta_seconds'])} at the measured rates")
-    return "\n".join(lines)
-
-
-MACHINE_KEYS = ("host", "cpu")
-VERSION_KEYS = ("tiring_version", "tiring_commit", "taichi_version")
-
-
-def provenance_lines(records: list) -> list[str]:
-    """``tiring status``'s lines on what computed the store's tasks, and whether it mixes
-    machines (host, CPU) or versions (tiring, its commit, Taichi) or backends."""
-    if not records:
-        return []
-    lines = []
-    for p in records:
-        lines.append(f"computed by: {p.get('host')} ({p.get('cpu')}), tiring {p.get('tiring_version')}"
-                     f" ({p.get('tiring_commit') or 'no commit'}), taichi {p.get('taichi_version')}, "
-                     f"{p.get('arch')}, {p.get('precision')}: {len(p.get('tasks', []))} tasks")
-    for what, keys in (("machines", MACHINE_KEYS), ("versions", VERSION_KEYS),
-                       ("backends", ("arch", "precision"))):
-        kinds = {tuple(p.get(k) for k in keys) for p in records}
-        if len(kinds) > 1:
-            lines.append(f"MIXED {what}: {len(kinds)} different ({', '.join(keys)}); values may "
-                         f"differ in the last bits between them (README \"Reproducibility\")")
-    return lines

@@ -14,7 +14,6 @@ function of them, so a tune killed at any moment resumes exactly.
 from __future__ import annotations
 
 import os
-import signal
 import time
 from dataclasses import dataclass
 
@@ -99,9 +98,7 @@ class _Run:
 
     def __init__(self, g, grp, arch, precision, bar):
         self.g, self.grp, self.arch, self.precision, self.bar = g, grp, arch, precision, bar
-        self.rounds = 0
         self.ran = 0
-        self.crash_after = env.value("TIRING_TUNE_CRASH") or 0  # test hook
 
     def evaluate(self, problem: Problem, ev: np.ndarray, want: list) -> list:
         from ..engine import run_batch
@@ -127,11 +124,8 @@ class _Run:
         for k in sorted({q[0] for q in want}):  # one chunk per cell; this process is the only writer
             self.grp["lam_eval"][problem.cells[k] + (slice(None), slice(0, ev.shape[2]))] = ev[k]
         self.ran += len(want)
-        self.rounds += 1
         if self.bar is not None:
             self.bar.update(self.bar.completed + len(want))
-        if self.crash_after and self.rounds >= self.crash_after:  # die like kill -9
-            os.kill(os.getpid(), signal.SIGKILL)
         return values
 
     def finish(self, problem: Problem, ev: np.ndarray, best: np.ndarray, est: np.ndarray) -> None:

@@ -1,4 +1,4 @@
-"""Test helpers: run one neighbour search and one collision pass of the engine on given positions.
+"""Test helper (tests/test_spatial_hash.py): run one neighbour search and one collision pass of the engine on given positions.
 
 ``check`` (and its parts ``neighbour_lists``, ``collision_pass``) runs the very Taichi functions a
 simulation uses (``tiring.kernels.neighbours.for_mode`` and ``tiring.kernels.collisions.for_mode``:
@@ -11,8 +11,8 @@ No ``from __future__ import annotations`` here: it breaks Taichi kernel annotati
 
 import numpy as np
 
-from . import engine, runtime
-from .params import Params
+from tiring import engine, runtime
+from tiring.params import Params
 
 
 def _prepare(params: Params, positions, K, precision, velocities=None):
@@ -34,7 +34,7 @@ def _prepare(params: Params, positions, K, precision, velocities=None):
 
 def _kernel(kind: str, mode: str):
     import taichi as ti
-    from .kernels import cache, collisions, neighbours
+    from tiring.kernels import cache, collisions, neighbours
 
     def build():
         build_neighbours = neighbours.for_mode(mode)
