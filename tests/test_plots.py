@@ -411,15 +411,14 @@ def test_recording_plan():
     assert n_frames == 11 and steps == 10  # fewer frames than asked when the run is short
 
 
-def test_snapshots_skip_unavailable(tmp_path, monkeypatch, capsys):
+def test_snapshots_render_situations_and_strip(tmp_path, monkeypatch):
+    """Each situation's PNG, figure1.png beside them and the lambda strip (every method has its
+    kernel: there is no partial install to skip situations for)."""
     monkeypatch.setattr(anim, "SITUATIONS", (
         anim.Situation("a_test", "(a) test ring", dict(algorithm="none", n_agents=6, radius=0.1,
                                                        collisions=False, t_end=3.0, window=1.0),
                        trail=0.1),
-        anim.Situation("d_test", "(d) needs cbc", dict(algorithm="cbc", radius=0.25, t_end=15.0,
-                                                       window=5.0)),
     ))
-    monkeypatch.setattr(anim, "_available", lambda: {"none", "potential", "gyro"})
     monkeypatch.setattr(anim, "STRIP", dict(algorithm="none", n_agents=6, t_end=3.0, window=1.0))
     monkeypatch.setattr(anim, "STRIP_CASES", ((0.1, 1.0, 0.0, 0),))
     monkeypatch.setattr(anim, "STRIP_TRAIL", 0.1)
@@ -427,4 +426,3 @@ def test_snapshots_skip_unavailable(tmp_path, monkeypatch, capsys):
     assert [Path(p).name for p in written] == ["a_test.png", "figure1.png", "figure2.png"]
     for p in written:
         _png_ok(p)
-    assert "d_test skipped" in capsys.readouterr().err
