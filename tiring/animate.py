@@ -578,13 +578,13 @@ def lambda_strip(path, *, arch=None) -> str:
     from .result import Result, METRICS
 
     base = Params(**STRIP)
-    plist = [base.replace(radius=r, sensing=l, cautiousness=c) for r, l, c, _ in STRIP_CASES]
+    strip_params = [base.replace(radius=r, sensing=l, cautiousness=c) for r, l, c, _ in STRIP_CASES]
     seeds = [s for *_, s in STRIP_CASES]
     trail = STRIP_TRAIL
-    rec_every = max(1, int(round(trail / 12.0 / min(p.time_step for p in plist))))
-    out = run_batch(plist, seeds, record_every=rec_every, arch=arch)
+    rec_every = max(1, int(round(trail / 12.0 / min(p.time_step for p in strip_params))))
+    out = run_batch(strip_params, seeds, record_every=rec_every, arch=arch)
     recs = []
-    for s, p in enumerate(plist):
+    for s, p in enumerate(strip_params):
         res = Result(params=p, seeds=np.array([seeds[s]]), **{m: out[m][s:s + 1] for m in METRICS})
         res.times, res.positions, res.velocities = out["times"], out["positions"][s:s + 1], out["velocities"][s:s + 1]
         recs.append(Recording.from_result(res))

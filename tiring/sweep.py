@@ -66,17 +66,17 @@ def run_task(payload: dict, progress=None) -> dict:
     alg = payload["algorithm"]
     seeds = payload["seeds"]
     cauts = payload["cautiousness"] or [None]
-    plist, slist = [], []
+    swarm_params, swarm_seeds = [], []
     for radius, sensing in payload["cells"]:
         for c in cauts:
             kw = dict(payload["params"])
             if c is not None:
                 kw["cautiousness"] = c
             p = Params(algorithm=alg, n_agents=payload["n_agents"], radius=radius, sensing=sensing, **kw)
-            plist.extend([p] * len(seeds))
-            slist.extend(seeds)
+            swarm_params.extend([p] * len(seeds))
+            swarm_seeds.extend(seeds)
     t0 = time.perf_counter()
-    out = run_batch(plist, slist, arch=payload["arch"], precision=payload["precision"], progress=progress)
+    out = run_batch(swarm_params, swarm_seeds, arch=payload["arch"], precision=payload["precision"], progress=progress)
     wall = time.perf_counter() - t0
     shape = (len(payload["cells"]), len(cauts), len(seeds))
     return {
