@@ -248,14 +248,14 @@ MAX_POSITIONAL = 6
 # functions over the limit, each named with the helper who owns it; the list only shrinks (a name
 # that is no longer over the limit must leave it)
 POSITIONAL_ALLOWED = {
-    "tiring.engine.swarm_state": "plugin-core", "tiring.engine._prepare": "plugin-core",
+    "tiring.engine.swarm_state": "plugin-core",
     "tiring.engine._after_launch": "plugin-core", "tiring.engine._run": "plugin-core",
     "tiring.kernels.state.SwarmState.__init__": "plugin-core",
     "tiring.cbc_qp.OSQPStage.finish": "plugin-core",
     "tiring.kernels.cbc_hold.make_run_kernel.advance": "plugin-core / perf",
     "tiring.kernels.avoid.cbc.add_line": "perf", "tiring.kernels.avoid.cbc.finish": "perf",
-    "tiring.kernels.avoid.orca.insert_neighbour": "perf", "tiring.kernels.avoid.orca.orca_line": "perf",
-    "tiring.kernels.collisions.scan_entry": "perf", "tiring.kernels.halfplane.bound_by_lines": "perf",
+    "tiring.kernels.avoid.orca.orca_line": "perf",
+    "tiring.kernels.halfplane.bound_by_lines": "perf",
     "tiring.kernels.halfplane.linear_program1": "perf",
     "tiring.kernels.halfplane.linear_program1_box": "perf",
     "tiring.kernels.halfplane.linear_program3": "perf",
