@@ -240,7 +240,7 @@ def test_replay_agrees_with_a_real_tuning_run(tmp_path):
     real = tmp_path / "tune.zarr"
     proc = _cli(tmp_path, "tune", "--out", str(real), "--budget", "0.5", "--tuning-seeds", "2", seeds=4)
     assert proc.returncode == 0, proc.stderr
-    r = tuning.yardstick.replay_cells(str(tmp_path / "g4.toml"), sweep, budget=0.5, tuning_seeds=2)
+    r = tuning.heldout.replay_cells(str(tmp_path / "g4.toml"), sweep, budget=0.5, tuning_seeds=2)
     t = xr.open_zarr(real)
     assert t.attrs["tuning_seeds"] == 2 and np.all(np.isnan(t.lam_eval.values[..., 2:]))
     for cell, ev in r["evaluations"].items():
@@ -285,7 +285,7 @@ def test_tune_bad_input(tmp_path):
         tuning.tune(small, foreign)
     assert (foreign / "data.txt").read_text() == "mine"
     with pytest.raises(ConfigError, match="tuning_seeds"):
-        tuning.yardstick.split_seeds(2, 2)
+        tuning.heldout.split_seeds(2, 2)
     with pytest.raises(ConfigError, match="does not exist"):
         tuning.replay(small, tmp_path / "nothing.zarr")
     assert driver.cap(driver.problems(_grid(small))[0], 4, 2, 0.5) == 4  # 1 cell x 4 c_r x 2 seeds x 0.5
@@ -377,7 +377,7 @@ def test_yardstick_against_a_direct_computation(tmp_path):
     all_regret, fig5, within, first_regret = [], [], [], []
     for j in range(4):
         order = list(range(Z)) if j == 0 else [int(i) for i in np.random.default_rng(j).permutation(Z)]
-        r = tuning.yardstick.replay_cells(str(gpath), path, budget=0.25, split=j)
+        r = tuning.heldout.replay_cells(str(gpath), path, budget=0.25, split=j)
         assert r["seeds"] == order
         regret, f5 = _held_out_by_hand(lam, cells, r["tuner"], order, k)
         for c in cells:
@@ -416,10 +416,10 @@ def test_figure5_error_by_hand():
     cells = [(0, 1, 0, 0), (0, 1, 0, 1), (0, 1, 1, 0), (0, 0, 0, 0)]
     held = np.array([[0.5, 0.9], [0.7, 0.1], [0.2, 0.3], [0.0, 1.0]])
     tuned, exhaustive = np.array([0, 0, 0, 0]), np.array([1, 0, 1, 1])
-    f = tuning.yardstick.figure5_error(cells, held, tuned, exhaustive, n_index=1)
+    f = tuning.heldout.figure5_error(cells, held, tuned, exhaustive, n_index=1)
     assert f["error"] == pytest.approx(0.15)
     assert f["points"] == {(0, 0): pytest.approx((0.6, 0.8)), (0, 1): pytest.approx((0.2, 0.3))}
-    np.testing.assert_allclose(tuning.yardstick.regrets(held, tuned, exhaustive), [0.4, 0.0, 0.1, 1.0])
+    np.testing.assert_allclose(tuning.heldout.regrets(held, tuned, exhaustive), [0.4, 0.0, 0.1, 1.0])
 
 
 def test_replay_of_a_partial_store(tmp_path):
@@ -429,5 +429,5 @@ def test_replay_of_a_partial_store(tmp_path):
         tuning.replay(str(gpath), path, splits=1)
     s = tuning.replay(str(gpath), path, budget=0.25, splits=2, partial=True)
     assert s["partial"] and s["cells"] == 10 and s["grid_cells"] == 12
-    r = tuning.yardstick.replay_cells(str(gpath), path, budget=0.25, partial=True)
+    r = tuning.heldout.replay_cells(str(gpath), path, budget=0.25, partial=True)
     assert (0, 0, 1, 0) not in r["regret"] and len(r["regret"]) == 10

@@ -457,8 +457,8 @@ def compare_tune(store, tune_store) -> dict:
     The tune store ran the grid's first K seeds only (its attribute ``tuning_seeds``; K must leave
     seeds over). For every cell both selected and tuned, the exhaustive choice is the c_r with the
     best mean lambda over the same K seeds; both choices are scored by their mean lambda over the
-    held-out seeds (the sweep's values there): regret = exhaustive minus tuner (tiring.tuning's
-    yardstick, for a real tune store). Also, for contrast, the old same-seed gap: the exhaustive
+    held-out seeds (the sweep's values there): regret = exhaustive minus tuner (tiring.tuning.heldout's
+    score, for a real tune store). Also, for contrast, the old same-seed gap: the exhaustive
     maximum over the tuning seeds' means minus the tuning-seed mean at the tuner's c_r."""
     from .errors import ConfigError
 

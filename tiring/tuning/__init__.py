@@ -3,10 +3,10 @@
 - ``method``: the search (one surrogate of lambda over every cell and c_r of an algorithm, seeds
   spent where a cell's choice is still in doubt), a pure function of the evaluations made so far;
 - ``driver``: the real run (the engine simulates what the method asks for) and the tune store;
-- ``yardstick``: the same method replayed against a complete exhaustive sweep store (lookups, no
+- ``heldout``: the held-out replay scorer, the same method replayed against a complete exhaustive sweep store (lookups, no
   simulation), scored on seeds it never saw.
 """
 from .driver import open_tune, tune
-from .yardstick import format_replay, replay
+from .heldout import format_replay, replay
 
 __all__ = ["tune", "open_tune", "replay", "format_replay"]
