@@ -40,6 +40,7 @@ def status(store, *, verify: bool = True) -> dict:
     if attrs.get("tiring_kind", store_mod.KIND) != store_mod.KIND:
         raise ConfigError(f"store: {os.fspath(store)!r} is a tiring {attrs.get('tiring_kind')} store, "
                           f"not a sweep")
+    writers = active_writers(os.fspath(store))  # as of now, before the (slow) chunk scan
     zg = zarr.open_group(os.fspath(store), mode="r")
     dmg = integrity.scan(zg) if verify else integrity.Damage()
     sel, bad_sel = _read_cell_array(zg, "selected", bool, True)
@@ -63,7 +64,7 @@ def status(store, *, verify: bool = True) -> dict:
     out.update(store=os.fspath(store), verified=verify,
                damaged=integrity.describe_damage(zg, dmg) if dmg else [],
                damaged_cells=len(dmg.lost_cells()), checksums=integrity.has_checksums(zg),
-               writers=active_writers(os.fspath(store)))
+               writers=writers)
     out["provenance"] = list(attrs.get("provenance", []))
     return out
 
