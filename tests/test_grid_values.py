@@ -47,7 +47,7 @@ def test_golden_file_names_every_preset():
 @pytest.mark.parametrize("name", G.presets())
 def test_preset_values_bit_for_bit(name):
     want = _golden()[name]
-    g = G.load(name, check_kernels=False)
+    g = G.load(name)
     assert list(g.algorithms) == want["algorithms"]
     assert g.n_agents.tolist() == want["n_agents"] and g.seeds.tolist() == want["seeds"]
     assert _bits(g.radius) == _bits(map(float, want["radius"]))
@@ -110,7 +110,7 @@ def _earlier_copy(tmp_path, ulps: int):
     for _ in range(ulps):
         r = float(np.nextafter(r, np.inf))
     spec["radius"][1] = r
-    doc["attributes"]["fingerprint"] = G.parse(spec, check_kernels=False).fingerprint()
+    doc["attributes"]["fingerprint"] = G.parse(spec).fingerprint()
     with open(meta, "w", encoding="utf-8") as f:
         json.dump(doc, f)
     return out, r
