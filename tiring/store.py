@@ -188,7 +188,7 @@ def same_grid(path, attrs: dict, grid, *, field: str, advice: str):
     where = (f"{os.fspath(path)!r} holds another grid ({str(attrs.get('grid_name', '?'))!r}, "
              f"fingerprint {str(attrs.get('fingerprint'))[:12]}), not this grid ({fp[:12]})")
     try:
-        stored = grid_mod.parse(attrs.get("grid"), check_kernels=False)
+        stored = grid_mod.parse(attrs.get("grid"))
     except (ConfigError, TypeError, KeyError, AttributeError):
         raise ConfigError(f"{field}: {where}; {advice}") from None
     diff, ulps = grid_mod.compare(stored, grid)
