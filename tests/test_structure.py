@@ -252,7 +252,6 @@ POSITIONAL_ALLOWED = {
     "tiring.engine._after_launch": "plugin-core", "tiring.engine._run": "plugin-core",
     "tiring.kernels.state.SwarmState.__init__": "plugin-core",
     "tiring.cbc_qp.OSQPStage.finish": "plugin-core",
-    "tiring.kernels.cbc_hold.make_run_kernel.advance": "plugin-core / perf",
     "tiring.kernels.avoid.cbc.add_line": "perf", "tiring.kernels.avoid.cbc.finish": "perf",
     "tiring.kernels.avoid.orca.orca_line": "perf",
     "tiring.kernels.halfplane.bound_by_lines": "perf",
