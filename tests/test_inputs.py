@@ -92,8 +92,7 @@ def test_lengths_beyond_simulation(value):
 
 @pytest.mark.parametrize("name,value", [("TIRING_CPU_THREADS", "abc"), ("TIRING_MAX_MEMORY_MB", "abc"),
                                         ("TIRING_MAX_MEMORY_MB", "0"), ("TIRING_PROGRESS_SECONDS", "abc"),
-                                        ("TIRING_CLAIM_TTL", "-1"), ("TIRING_MAX_NEIGHBOUR_MB", "nan"),
-                                        ("TIRING_SWEEP_CRASH", "sometime")])
+                                        ("TIRING_CLAIM_TTL", "-1"), ("TIRING_MAX_NEIGHBOUR_MB", "nan")])
 def test_bad_environment_variable_before_the_store(tmp_path, name, value):
     out = tmp_path / "s.zarr"
     _refused(*_cli("run", "--grid", TINY, "--out", str(out), env={name: value}), name, repr(value))

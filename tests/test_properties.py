@@ -317,8 +317,7 @@ def test_cli_scheduler_addresses(stubs, tmp_path_factory, address):
 
 
 env_names = st.sampled_from(["TIRING_CPU_THREADS", "TIRING_MAX_MEMORY_MB", "TIRING_MAX_NEIGHBOUR_MB",
-                             "TIRING_PROGRESS_SECONDS", "TIRING_CLAIM_TTL", "TIRING_SWEEP_CRASH",
-                             "TIRING_TUNE_CRASH"])
+                             "TIRING_PROGRESS_SECONDS", "TIRING_CLAIM_TTL"])
 
 
 @cases(80)

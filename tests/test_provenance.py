@@ -11,6 +11,7 @@ from importlib import metadata
 import zarr
 
 from tiring import grid as G, sweep
+from tiring import status as status_mod
 
 HERE = os.path.dirname(__file__)
 GRID = os.path.join(HERE, "data", "tiny.toml")
@@ -26,12 +27,12 @@ def test_tasks_record_provenance_and_status_names_mixtures(tmp_path):
     assert record["taichi_version"] == metadata.version("taichi")
     assert record["arch"] == "x64" and record["precision"] == "f64"
     assert sorted(record["tasks"]) == [t.index for t in G.load(GRID).tasks()]
-    text = sweep.status_text(out)
+    text = status_mod.status_text(out)
     assert "computed by: " in text and "MIXED" not in text
     # a task computed elsewhere, with another commit
     other = {**record, "host": "node7", "cpu": "Intel(R) Xeon(R) Platinum 8480+",
              "tiring_commit": "0123456789ab", "tasks": [0]}
     g.attrs["provenance"] = [{**record, "tasks": record["tasks"][1:]}, other]
-    text = sweep.status_text(out)
+    text = status_mod.status_text(out)
     assert "MIXED machines" in text and "MIXED versions" in text and "node7" in text
     assert "MIXED backends" not in text
