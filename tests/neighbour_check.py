@@ -24,7 +24,9 @@ def _prepare(params: Params, positions, K, precision, velocities=None):
     is64 = precision == "f64"
     fdt = np.float64 if is64 else np.float32
     K = N - 1 if K is None else K
-    sw = engine.swarm_state(B, N, 1, K, 1, is64)
+    from .kernels.state import BatchShape
+
+    sw = engine.swarm_state(BatchShape(B, N, 1, K, 1, is64), params)
     engine.load_swarm_data(sw, [params] * B, fdt)
     sw.pos.from_numpy(pos.astype(fdt))
     vel = np.ones_like(pos) if velocities is None else np.asarray(velocities, dtype=np.float64)

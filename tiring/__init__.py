@@ -6,11 +6,51 @@ from .errors import ConfigError, SimulationError
 from .params import Params, cbc_safety_bound
 from .result import Result
 from .store import open_results
+from .registry import Method, Rule, Scratch, Counter, WindowMetric
 
 __version__ = "0.1.0"
 
 __all__ = ["Params", "ConfigError", "SimulationError", "Result", "simulate", "control",
-           "open_results", "cbc_safety_bound", "run_batch", "tune", "__version__"]
+           "open_results", "cbc_safety_bound", "run_batch", "tune", "__version__", "Method",
+           "Rule", "Scratch", "Counter", "WindowMetric", "register_method", "register_rule",
+           "load_plugin"]
+
+
+def register_method(method, *, replace: bool = False):
+    """Register an avoidance method from Python (docs/METHODS.md); its origin is "python
+    MODULE" (in-process runs only). See ``tiring.registry.register_method``."""
+    import dataclasses
+
+    from . import registry
+
+    registry.check_method(method)
+    return registry.register_method(
+        dataclasses.replace(method, origin=f"python {_module_name(method.avoid)}"), replace=replace)
+
+
+def register_rule(rule, *, replace: bool = False):
+    """Register a swarming rule from Python (docs/METHODS.md); see ``register_method``."""
+    import dataclasses
+
+    from . import registry
+
+    registry.check_rule(rule)
+    return registry.register_rule(
+        dataclasses.replace(rule, origin=f"python {_module_name(rule.desired)}"), replace=replace)
+
+
+def _module_name(ref) -> str:
+    if isinstance(ref, str):
+        return ref.partition(":")[0]
+    return getattr(ref, "__module__", None) or "unknown"
+
+
+def load_plugin(path):
+    """Register the ``PLUGINS`` of a plug-in file (docs/METHODS.md); returns them. See
+    ``tiring.plugins.load_file``."""
+    from .plugins import load_file
+
+    return load_file(path)
 
 
 def simulate(*args, **kwargs):

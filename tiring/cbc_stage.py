@@ -36,7 +36,7 @@ Brakes (``brakes``) count braking agent-steps from both sides (kernel and OSQP).
 """
 import numpy as np
 
-from . import cbc_qp
+from . import cbc_qp, registry
 from .kernels.avoid.cbc import FLAG_OSQP
 from .params import Params, cbc_safety_bound, safety_distance
 
@@ -68,11 +68,12 @@ def _tolerance(precision: str) -> float:
     return float(CHECK_TOLERANCE[precision])
 
 
-def _kernel(kind: str, mode: str, force: bool = False):
+def _kernel(kind: str, mode: str, force: bool = False, rule=None):
     from .kernels import cache, cbc_hold
 
     if kind == "run":
-        return cache.kernel(("cbc run", mode, force), lambda: cbc_hold.make_run_kernel(mode, force))
+        return cache.kernel(("cbc run", mode, force, rule.name, rule.origin),
+                            lambda: cbc_hold.make_run_kernel(mode, force, rule))
     return cache.kernel(("cbc solve", mode), lambda: cbc_hold.make_solve_kernel(mode))
 
 
@@ -106,6 +107,7 @@ class CBCStage:
     def __init__(self, sw, plist, mode: str, precision: str, fdt):
         self.sw, self.plist, self.mode = sw, plist, mode
         self.is_osqp = plist[0].cbc_solver == "osqp"
+        self.rule = registry.get_rule(plist[0].rule)
         self.chunk = OSQP_STEPS_PER_CHUNK if self.is_osqp else None
         S = len(plist)
         sw.cbc_tol.from_numpy(np.full(S, _tolerance(precision), dtype=fdt))
@@ -126,7 +128,7 @@ class CBCStage:
         sw = self.sw
         if self.exchange is None:
             self.exchange = _Exchange(sw.S, sw.N, sw.K)
-        kernel = _kernel("run", self.mode, self.is_osqp)
+        kernel = _kernel("run", self.mode, self.is_osqp, self.rule)
         while True:
             self.exchange.launch(kernel, sw, (n, target, record_every, record_base))
             if not self._answer_held():

@@ -12,6 +12,7 @@ agents its kernel holds with OSQP (``tiring.cbc_stage``).
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from typing import Callable, Iterable, Sequence
 
 import numpy as np
@@ -22,7 +23,7 @@ from .initial import initial_state
 from .memory import (HASH_CROSSOVER, check_batch, history_slots, neighbour_list_bytes,  # noqa: F401
                      neighbour_list_start, neighbour_mode, swarm_bytes)
 from .params import Params
-from .result import Result, METRICS
+from .result import Result
 
 CHUNK_MAX = 8192  # steps per launch at most; Python returns between launches (progress, Ctrl-C)
 CHUNK_SECONDS = 0.4  # aim for launches of about this long
@@ -71,13 +72,37 @@ def _check_initial(name: str, arr, S: int, N: int) -> np.ndarray:
     return a
 
 
-def swarm_state(S, N, H, K, R, is64, L=None):
-    """The state of S swarms (``tiring.kernels.state.SwarmState``), reused for the same shape."""
+@dataclass
+class Batch:
+    """One engine batch: swarm s runs ``params[s]`` from ``pos0[s]``, ``vel0[s]`` ([S, N, 2]
+    float64, length and length/s) with seed ``seeds[s]``; ``mode``: its neighbour mode."""
+
+    params: list
+    seeds: list
+    pos0: np.ndarray
+    vel0: np.ndarray
+    mode: str
+
+
+@dataclass
+class RunSettings:
+    """How a batch runs: "f64" or "f32", states recorded every ``record_every`` steps (None:
+    none), ``progress(done, total)`` between launches."""
+
+    precision: str
+    record_every: int | None = None
+    progress: Callable[[int, int], None] | None = None
+
+
+def swarm_state(shape, params: Params):
+    """The state (``tiring.kernels.state.SwarmState``) of ``shape`` (``BatchShape``) for the
+    method and rule of ``params``, reused for the same shape, method and rule."""
     from .kernels import cache
     from .kernels.state import SwarmState
 
-    key = ("state", S, N, H, K, R, is64, L)
-    return cache.state(key, lambda: SwarmState(S, N, H, K, R, is64, L))
+    method, rule = registry.get(params.algorithm), registry.get_rule(params.rule)
+    key = ("state", shape, method.name, method.origin, rule.name, rule.origin)
+    return cache.state(key, lambda: SwarmState(shape, method, rule))
 
 
 def _stage(params: Params):
@@ -85,10 +110,13 @@ def _stage(params: Params):
     return registry.get(params.algorithm).stage_class()
 
 
-def load_swarm_data(sw, plist: Sequence[Params], fdt, active: int | None = None):
-    """Per-swarm data and zeroed counters; swarms from index ``active`` on are padding (no steps)."""
+def load_swarm_data(sw, params_list: Sequence[Params], float_type, active: int | None = None):
+    """Per-swarm data and zeroed counters and accumulators (the method's and rule's too);
+    swarms from index ``active`` on are padding (no steps). ``float_type``: numpy's type of the
+    run's precision."""
     from .kernels import pairs
 
+    plist, fdt = params_list, float_type
     S = len(plist)
     floats = {
         "radius": [p.radius for p in plist],
@@ -118,7 +146,7 @@ def load_swarm_data(sw, plist: Sequence[Params], fdt, active: int | None = None)
         getattr(sw, name).from_numpy(zeros_i)
     sw.nbr_need.from_numpy(zeros_i)
     sw.failed_step.from_numpy(np.full(S, -1, dtype=np.int32))
-    for name in ("sum_phi", "sum_tau", "sum_radius", "sum_speed"):
+    for name in ("sum_phi", "sum_tau", "sum_radius", "sum_speed") + sw.WINDOW_METRICS:
         getattr(sw, name).from_numpy(np.zeros(S))
     big = np.finfo(fdt).max
     sw.min_d2.from_numpy(np.full(S, big, dtype=fdt))
@@ -135,7 +163,7 @@ def validate_batch(plist: Sequence[Params]):
     for p in plist:
         if not isinstance(p, Params):
             raise ConfigError(f"params: expected tiring.Params, got {type(p).__name__}")
-        for name in ("algorithm", "n_agents", "neighbours", "cbc_solver"):
+        for name in ("algorithm", "n_agents", "neighbours", "cbc_solver", "rule"):
             if getattr(p, name) != getattr(p0, name):
                 raise ConfigError(f"{name}: every swarm of one batch must share it "
                                   f"({getattr(p0, name)!r} and {getattr(p, name)!r})")
@@ -181,8 +209,10 @@ def run_batch(plist: Sequence[Params], seeds: Sequence[int], *, arch=None, preci
     runtime.ensure(arch, precision)
     mode = neighbour_mode(plist[0])
     K = neighbour_list_start(plist[0])
+    batch = Batch(list(plist), seeds, pos0, vel0, mode)
+    settings = RunSettings(precision, record_every, progress)
     while True:
-        out = _run(plist, seeds, pos0, vel0, mode, K, precision, record_every, progress)
+        out = _run(batch, K, settings)
         if out is not None:
             return out
         K = grow_neighbour_capacity(K, N, S)  # a neighbour list overflowed: grow, redo the batch
@@ -211,17 +241,21 @@ def _pad(plist, arrays, S):
             [np.concatenate([a, np.repeat(a[:1], extra, axis=0)]) for a in arrays])
 
 
-def _prepare(plist, pos0, vel0, K, precision, record_every):
-    """Pad the batch, allocate (or reuse) its state and load it. Returns (sw, plist, fdt, S_real)."""
+def _prepare(batch: Batch, K: int, settings: RunSettings):
+    """Pad the batch, allocate (or reuse) its state and load it. Returns (sw, padded params,
+    numpy float type, S_real)."""
+    from .kernels.state import BatchShape
+
+    pos0, vel0, record_every = batch.pos0, batch.vel0, settings.record_every
     S_real, N = pos0.shape[0], pos0.shape[1]
     S = padded_size(S_real, N)
-    plist, (pos0, vel0) = _pad(plist, [pos0, vel0], S)
-    is64 = precision == "f64"
+    plist, (pos0, vel0) = _pad(batch.params, [pos0, vel0], S)
+    is64 = settings.precision == "f64"
     fdt = np.float64 if is64 else np.float32
     D = max(p.delay_steps for p in plist)
     H = history_slots(D)
     R = (CHUNK_MAX // record_every + 2) if record_every else 1
-    sw = swarm_state(S, N, H, K, R, is64)
+    sw = swarm_state(BatchShape(S, N, H, K, R, is64), plist[0])
     load_swarm_data(sw, plist, fdt, active=S_real)
     sw.pos.from_numpy(pos0.astype(fdt))
     sw.vel.from_numpy(vel0.astype(fdt))
@@ -274,7 +308,9 @@ def next_chunk(chunk: int, elapsed: float) -> int:
 
 
 def _results(sw, plist, fdt, S_real, record_every, records, **extra) -> dict:
-    """The run_batch dict from a finished state, padding slots dropped."""
+    """The run_batch dict from a finished state, padding slots dropped: the SPEC 3 metrics,
+    every counter of ``registry.counters_of`` for the method (0 where the method does not
+    declare it) and the rule's window metrics."""
     n_samples = np.maximum(sw.n_samples.to_numpy(), 1)
     fat = sw.sum_phi.to_numpy() / n_samples
     tan = sw.sum_tau.to_numpy() / n_samples
@@ -289,15 +325,18 @@ def _results(sw, plist, fdt, S_real, record_every, records, **extra) -> dict:
         "tangentness": tan,
         "collisions": sw.collisions.to_numpy().astype(np.int64),
         "collisions_window": sw.collisions_window.to_numpy().astype(np.int64),
-        "brakes": sw.brakes.to_numpy().astype(np.int64),
         "min_distance": min_d,
         "ring_radius": sw.sum_radius.to_numpy() / n_samples,
         "speed": sw.sum_speed.to_numpy() / n_samples,
-        "lp3": sw.lp3.to_numpy().astype(np.int64),
-        "fallbacks": sw.fallbacks.to_numpy().astype(np.int64),
         "dt": np.array([p.time_step for p in plist]),
         "delay_steps": np.array([p.delay_steps for p in plist]),
     }
+    declared = set(sw.COUNTERS)
+    for name in registry.counters_of([sw.method]):
+        out[name] = (getattr(sw, name).to_numpy().astype(np.int64) if name in declared
+                     else np.zeros(len(plist), dtype=np.int64))
+    for name in sw.WINDOW_METRICS:
+        out[name] = getattr(sw, name).to_numpy() / n_samples
     for key, value in out.items():  # drop the padding slots
         out[key] = value[:S_real]
     out.update(extra)
@@ -308,10 +347,12 @@ def _results(sw, plist, fdt, S_real, record_every, records, **extra) -> dict:
     return out
 
 
-def _run(plist, seeds, pos0, vel0, mode, K, precision, record_every, progress):
+def _run(batch: Batch, K: int, settings: RunSettings):
     """One attempt at the batch with neighbour capacity K: the results, or None when a list
     overflowed K."""
-    sw, plist, fdt, S_real = _prepare(plist, pos0, vel0, K, precision, record_every)
+    seeds, pos0, vel0, mode = batch.seeds, batch.pos0, batch.vel0, batch.mode
+    precision, record_every, progress = settings.precision, settings.record_every, settings.progress
+    sw, plist, fdt, S_real = _prepare(batch, K, settings)
     stage = _stage(plist[0])(sw, plist, mode, precision, fdt)
     total = max(p.n_steps for p in plist)
     records = ([pos0.copy()[:, None]], [vel0.copy()[:, None]])
@@ -351,7 +392,7 @@ def simulate(params: Params, seeds: Iterable[int], *, arch=None, precision=None,
     out = run_batch([params] * len(seeds), seeds, arch=arch, precision=precision,
                     record_every=record_every, initial_positions=initial_positions,
                     initial_velocities=initial_velocities, progress=progress)
-    res = Result(params=params, seeds=np.asarray(seeds), **{m: out[m] for m in METRICS},
+    res = Result.from_metrics(params=params, seeds=np.asarray(seeds), values=out,
                  dt=params.time_step, delay_steps=params.delay_steps,
                  effective_delay=params.effective_delay, precision=precision,
                  arch=runtime.actual_arch() or arch, wall_seconds=float(out["wall_seconds"]))
@@ -385,7 +426,9 @@ def control_stage(params: Params, positions, velocities, u_desired, *, dt=None, 
     fdt = np.float64 if precision == "f64" else np.float32
     S = padded_size(B, N)
     plist, padded = _pad([params] * B, [pos, vel, ustar], S)
-    sw = swarm_state(S, N, 1, N - 1, 1, precision == "f64")
+    from .kernels.state import BatchShape
+
+    sw = swarm_state(BatchShape(S, N, 1, N - 1, 1, precision == "f64"), params)
     load_swarm_data(sw, plist, fdt)
     for field, value in zip((sw.pos, sw.vel, sw.ustar), padded):
         field.from_numpy(value.astype(fdt))

@@ -61,6 +61,8 @@ class Params:
       collisions:   False lets agents pass through each other (no respawns), as in Figure 1a.
       neighbours:   "auto", "all_pairs" or "hash": how neighbour sets and collision pairs are found.
       cbc_solver:   "kernel" (exact in-kernel QP) or "osqp" (the paper's per-agent OSQP solve).
+      rule:         the swarming rule giving u* (SPEC 2.2): "ring" (the paper's) or a plug-in's
+                    (docs/METHODS.md).
 
     ``window`` is the metric window T: metrics average the states of the last round(T / dt) steps,
     at least one; ``window = 0`` therefore means the final state alone.
@@ -85,6 +87,7 @@ class Params:
     collisions: bool = field(default=True, metadata={"doc": "respawn colliding agents"})
     neighbours: str = field(default="auto", metadata={"doc": "auto, all_pairs or hash"})
     cbc_solver: str = field(default="kernel", metadata={"doc": "kernel or osqp"})
+    rule: str = field(default="ring", metadata={"doc": "the swarming rule giving u*: ring or a plug-in's (docs/METHODS.md)"})
 
     def __post_init__(self):
         method = registry.get(self.algorithm) if isinstance(self.algorithm, str) else None
@@ -123,6 +126,9 @@ class Params:
             raise ConfigError(f"neighbours: {self.neighbours!r} is not one of {', '.join(NEIGHBOUR_MODES)}")
         if self.cbc_solver not in CBC_SOLVERS:
             raise ConfigError(f"cbc_solver: {self.cbc_solver!r} is not one of {', '.join(CBC_SOLVERS)}")
+        if not isinstance(self.rule, str):
+            raise ConfigError(f"rule: expected a name, got {self.rule!r}")
+        registry.get_rule(self.rule)
         _check_sizes(self)
 
     # ---- derived quantities (SPEC section 1) ----

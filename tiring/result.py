@@ -1,25 +1,48 @@
-"""``Result``: per-seed metrics of one parameter set (SPEC section 7)."""
+"""``Result``: per-seed metrics of one parameter set (SPEC section 7).
+
+The metrics of every result: SPEC 3's (``SPEC_METRICS``, ``brakes`` among them) and the counters
+the built-in methods declare (``tiring.registry``: CBC's ``brakes`` and ``fallbacks``, ORCA's
+``lp3``), together ``METRICS``. A plug-in method's counters and a rule's window metrics come in
+addition, per run (``metric_info``, ``Result.more``).
+"""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 import numpy as np
 
-METRICS = ("lam", "fatness", "tangentness", "collisions", "collisions_window", "brakes",
-           "min_distance", "ring_radius", "speed", "lp3", "fallbacks")
+from . import registry
 
-METRIC_INFO = {
+SPEC_METRICS = ("lam", "fatness", "tangentness", "collisions", "collisions_window", "brakes",
+                "min_distance", "ring_radius", "speed")
+
+SPEC_INFO = {
     "lam": ("1", "ring quality lambda = 1 - max(mean fatness, mean tangentness)"),
     "fatness": ("1", "mean fatness Phi over the window"),
     "tangentness": ("1", "mean tangentness tau over the window"),
     "collisions": ("1", "collisions (respawned pairs) over the whole run"),
     "collisions_window": ("1", "collisions inside the metric window"),
-    "brakes": ("1", "CBC brakes (infeasible QPs), agent-steps"),
     "min_distance": ("length", "smallest distance between two agent centres seen (NaN for r = 0)"),
     "ring_radius": ("length", "mean distance of agents from the swarm centre over the window"),
     "speed": ("length/s", "mean agent speed over the window"),
-    "lp3": ("1", "ORCA agent-steps that needed linear program 3"),
-    "fallbacks": ("1", "CBC agent-steps finished by the OSQP fallback"),
 }
+
+
+def metric_info(algorithms=(), rules=()) -> dict:
+    """{metric: (units, long_name)} in store order: SPEC 3's, the built-in methods' counters,
+    the counters of the plug-in ``algorithms`` and the window metrics of ``rules``."""
+    counters = registry.counters_of(algorithms)
+    out = {}
+    for name in SPEC_METRICS:
+        out[name] = ("1", counters[name]) if name in counters else SPEC_INFO[name]
+    for name, meaning in counters.items():
+        out.setdefault(name, ("1", meaning))
+    for name, info in registry.window_metrics_of(rules).items():
+        out.setdefault(name, info)
+    return out
+
+
+METRIC_INFO = metric_info()
+METRICS = tuple(METRIC_INFO)
 
 
 @dataclass
@@ -53,12 +76,30 @@ class Result:
     positions: np.ndarray | None = None
     velocities: np.ndarray | None = None
     extra: dict = field(default_factory=dict)
+    more: dict = field(default_factory=dict)  # plug-in counters and window metrics, [S] each
+
+    @classmethod
+    def from_metrics(cls, *, params, seeds, values: dict, **kw) -> "Result":
+        """A Result from a run's dict ``values``: METRICS as fields, every other metric the
+        run's method or rule declares (``metric_info``) in ``more``."""
+        names = metric_info([params.algorithm], [params.rule])
+        more = {m: values[m] for m in names if m not in METRICS and m in values}
+        return cls(params=params, seeds=seeds, **{m: values[m] for m in METRICS}, more=more, **kw)
+
+    def __getattr__(self, name):
+        more = self.__dict__.get("more") or {}
+        if name in more:
+            return more[name]
+        raise AttributeError(name)
 
     def __len__(self):
         return len(self.seeds)
 
+    def metric_names(self) -> list:
+        return list(METRICS) + [m for m in self.more if m not in METRICS]
+
     def means(self) -> dict:
-        return {m: float(np.mean(getattr(self, m))) for m in METRICS}
+        return {m: float(np.mean(getattr(self, m))) for m in self.metric_names()}
 
     def to_dict(self, include_records: bool = False) -> dict:
         """Plain lists and numbers, JSON-ready."""
@@ -75,8 +116,8 @@ class Result:
             "arch": self.arch,
             "wall_seconds": self.wall_seconds,
         }
-        for m in METRICS:
-            out[m] = clean(getattr(self, m))
+        for m in self.metric_names():
+            out[m] = clean(np.asarray(getattr(self, m)))
         out["mean"] = {k: (v if np.isfinite(v) else None) for k, v in self.means().items()}
         if include_records and self.times is not None:
             out["times"] = self.times.tolist()

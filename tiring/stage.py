@@ -11,21 +11,22 @@ state and has:
     control(pos, vel, ustar) -> u [B, N, 2] float64   one application of F and the clip to the
                              B swarms loaded first (pos, vel, ustar: those, float64)
 
-``KernelStage`` (every method but CBC) runs ``tiring.kernels.step.make_run_kernel``: many steps
-per launch, nothing on the host in between. CBC's stage is ``tiring.cbc_stage.CBCStage``.
+``KernelStage`` (the default: every built-in but CBC) runs ``tiring.kernels.step.make_run_kernel``:
+many steps per launch, nothing on the host in between. CBC's stage is ``tiring.cbc_stage.CBCStage``.
 """
 from __future__ import annotations
 
 import numpy as np
 
 
-def kernel(kind: str, algorithm: str, mode: str):
-    """The compiled ``run`` or ``control`` kernel of ``tiring.kernels.step``, or the ``wide``
-    step kernel of ``tiring.kernels.wide`` (cached)."""
+def kernel(kind: str, method, mode: str, rule):
+    """The compiled ``run`` or ``control`` kernel of ``tiring.kernels.step`` for ``method`` and
+    ``rule`` (``tiring.registry``), cached by their names and origins."""
     from .kernels import cache, step
 
     build = {"run": step.make_run_kernel, "control": step.make_control_kernel}[kind]
-    return cache.kernel((kind, algorithm, mode), lambda: build(algorithm, mode))
+    key = (kind, method.name, method.origin, mode, rule.name, rule.origin)
+    return cache.kernel(key, lambda: build(method, mode, rule))
 
 
 class KernelStage:
@@ -34,16 +35,19 @@ class KernelStage:
     chunk = None
 
     def __init__(self, sw, plist, mode: str, precision: str, fdt):
+        from . import registry
+
         self.sw = sw
-        self.algorithm = plist[0].algorithm
+        self.method = registry.get(plist[0].algorithm)
+        self.rule = registry.get_rule(plist[0].rule)
         self.mode = mode
 
     def advance(self, n: int, target: int, record_every: int, record_base: int):
-        kernel("run", self.algorithm, self.mode)(self.sw, n, record_every, record_base)
+        kernel("run", self.method, self.mode, self.rule)(self.sw, n, record_every, record_base)
 
     def extra(self, S_real: int) -> dict:
         return {}
 
     def control(self, pos, vel, ustar) -> np.ndarray:
-        kernel("control", self.algorithm, self.mode)(self.sw)
+        kernel("control", self.method, self.mode, self.rule)(self.sw)
         return self.sw.u.to_numpy().astype(np.float64)[:pos.shape[0]]

@@ -11,7 +11,7 @@ calls.
 
 import taichi as ti
 
-from .common import clip, desired_inputs, vec2
+from .common import clip, vec2
 from .avoid import cbc
 from . import neighbours, step
 
@@ -74,9 +74,9 @@ def export_held(sw: ti.template(), s, agent_f: ti.template(), agent_i: ti.templa
             agent_i[s, i, COUNT + 1 + k] = sw.nbr[s, i, k]
 
 
-def make_run_kernel(mode: str, force: bool):
-    """Kernel ``advance(sw, steps, swarm_io, agent_f, agent_i)`` for neighbour mode ``mode``;
-    ``force`` sends every QP to the host. ``steps`` = (n_iter, target, record_every,
+def make_run_kernel(mode: str, force: bool, rule):
+    """Kernel ``advance(sw, steps, swarm_io, agent_f, agent_i)`` for neighbour mode ``mode`` and
+    the swarming rule ``rule`` (``tiring.registry.Rule``); ``force`` sends every QP to the host. ``steps`` = (n_iter, target, record_every,
     record_base) (ivec4); the host buffers are described above ``resume_held``.
 
     Advances every swarm towards step ``target`` (at most n_iter steps). A swarm held by the
@@ -85,7 +85,8 @@ def make_run_kernel(mode: str, force: bool):
     = 1 and its state is exported (``export_held``); hold = 0 for the others. Records as in
     ``step.make_run_kernel``."""
     build_neighbours = neighbours.for_mode(mode)
-    move = step.make_advance(mode)  # integrate, collisions, history, metrics, records
+    move = step.make_advance(mode, True, rule)  # integrate, collisions, history, metrics, records
+    desired_inputs = rule.desired_func()
     i32_2, i32_3 = (ti.types.ndarray(dtype=ti.i32, ndim=d) for d in (2, 3))
     f64_3 = ti.types.ndarray(dtype=ti.f64, ndim=3)
 

@@ -80,3 +80,4 @@ def desired_inputs(sw: ti.template(), s, k):
     total = delayed_sum(sw, s, slot)
     for i in range(ti.static(sw.N)):
         desired_input(sw, s, i, slot, total)
+

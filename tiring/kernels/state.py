@@ -9,35 +9,79 @@ Every array has the swarm dimension first. Shapes and units:
   nbr:             [S, N, K] i32, neighbour indices of each agent in ascending order
   nbr_count:       [S, N] i32, how many of nbr are valid
   nbr_need:        [S] i32, the largest neighbour count seen (> K means the list overflowed)
-  lines:           [S, L] vec4, scratch half-planes (point, direction) for ORCA and CBC
   per-swarm data:  radius, sensing, caut, dt, alpha, beta, v0, a_max  ([S] float)
                    delay_steps, n_steps, win_first, sample_every, collide  ([S] i32)
-  counters:        step, collisions, collisions_window, brakes, lp3, fallbacks, failed_step ([S] i32)
-  accumulators:    sum_phi, sum_tau, sum_radius, sum_speed ([S] f64), n_samples ([S] i32),
-                   min_d2 ([S] float, squared length units)
+  counters:        step, collisions, collisions_window, failed_step, n_samples ([S] i32), then
+                   the method's declared counters ([S] i32 each)
+  accumulators:    sum_phi, sum_tau, sum_radius, sum_speed ([S] f64), the rule's window
+                   metrics ([S] f64 each), min_d2 ([S] float, squared length units)
   collision scan:  scan_d (closest pair at the last scan), travel (farthest move since) ([S] float)
   rec_pos, rec_vel: [S, R, N] vec2, recorded states of the current chunk (R = 1 when unused)
   respawned:       [S, N] i32, 1 for the agents that respawned in the current collision pass
-Then the fields only one part of the engine uses, each group commented where it is made: ORCA's
-neighbour order and scratch lines, CBC's flags and thresholds,
-the spatial hash's grid and its collision pass's buffers, the all-pairs mode's Verlet pair lists.
+Then the fields only one part of the engine uses, each group commented where it is made: the
+spatial hash's grid and its collision pass's buffers, the all-pairs mode's Verlet pair lists, and
+the scratch fields that the batch's method and rule declare (``tiring.registry.Scratch``, docs/METHODS.md): only
+those of the method and rule the batch runs.
 """
+
+from dataclasses import dataclass
 
 import taichi as ti
 
 
+@dataclass(frozen=True)
+class BatchShape:
+    """The sizes a state is allocated for: S swarm slots of N agents, H delay-buffer slots, K
+    neighbour-list entries, R record slots, f64 or f32, T hash buckets (None: the default for
+    N)."""
+
+    S: int
+    N: int
+    H: int
+    K: int
+    R: int = 1
+    is64: bool = True
+    hash_table_size: int | None = None
+
+
+DTYPES = {"i32": ti.i32, "f32": ti.f32, "f64": ti.f64}
+
+
 @ti.data_oriented
 class SwarmState:
-    def __init__(self, S: int, N: int, H: int, K: int, R: int = 1, is64: bool = True,
-                 L: int | None = None, hash_table_size: int | None = None):
+    """The fields of one batch (module docstring) for ``shape`` (``BatchShape``), the ``method``
+    and the ``rule`` (``tiring.registry``) it runs."""
+
+    def __init__(self, shape: BatchShape, method, rule):
+        S, N, H, K, R = shape.S, shape.N, shape.H, shape.K, shape.R
         self.S, self.N, self.H, self.K, self.R = S, N, H, K, R
-        self.L = L if L is not None else K + 4
-        self.is64 = is64
+        self.L = K + 4
+        self.is64 = shape.is64
+        self.method, self.rule = method.name, rule.name
         self._common_fields(S, N, H, K, R)
-        self._orca_fields(S, N, K)
-        self._cbc_fields(S, N)
-        self._hash_fields(S, N, hash_table_size)
+        self._hash_fields(S, N, shape.hash_table_size)
         self._pair_fields(S, N)
+        self.COUNTERS = ("step", "collisions", "collisions_window", "n_samples") + tuple(
+            c.name for c in method.counters)
+        self.WINDOW_METRICS = tuple(w.name for w in rule.metrics)
+        for c in method.counters:
+            setattr(self, c.name, ti.field(ti.i32, shape=S))
+        for w in rule.metrics:
+            setattr(self, w.name, ti.field(ti.f64, shape=S))
+        for f in tuple(method.scratch) + tuple(rule.scratch):
+            self._scratch(f)
+
+    def _scratch(self, f):
+        """A declared scratch field ``sw.<name>`` (``tiring.registry.Scratch``)."""
+        sizes = {"S": self.S, "N": self.N, "K": max(self.K, 1), "L": self.L}
+        shape = tuple(sizes[d] if isinstance(d, str) else int(d) for d in f.shape)
+        if f.dtype == "vec2":
+            value = ti.math.vec2.field(shape=shape)
+        elif f.dtype == "vec4":
+            value = ti.Vector.field(4, float, shape=shape)
+        else:
+            value = ti.field(DTYPES.get(f.dtype, float), shape=shape)
+        setattr(self, f.name, value)
 
     def _common_fields(self, S, N, H, K, R):
         """The fields every method and mode uses (the module docstring lists them)."""
@@ -50,7 +94,6 @@ class SwarmState:
         self.nbr = ti.field(ti.i32, shape=(S, N, max(K, 1)))
         self.nbr_count = ti.field(ti.i32, shape=(S, N))
         self.nbr_need = ti.field(ti.i32, shape=S)
-        self.lines = ti.Vector.field(4, float, shape=(S, self.L))
         self.respawned = ti.field(ti.i32, shape=(S, N))
         self.rec_pos = v2.field(shape=(S, R, N))
         self.rec_vel = v2.field(shape=(S, R, N))
@@ -58,40 +101,10 @@ class SwarmState:
                      "scan_d", "travel"):
             setattr(self, name, ti.field(float, shape=S))
         for name in ("delay_steps", "n_steps", "win_first", "sample_every", "collide", "step",
-                     "collisions", "collisions_window", "brakes", "lp3", "fallbacks", "failed_step",
-                     "n_samples"):
+                     "collisions", "collisions_window", "failed_step", "n_samples"):
             setattr(self, name, ti.field(ti.i32, shape=S))
         for name in ("sum_phi", "sum_tau", "sum_radius", "sum_speed"):
             setattr(self, name, ti.field(ti.f64, shape=S))
-
-    def _orca_fields(self, S, N, K):
-        # ORCA's scratch and order (tiring/kernels/avoid/orca.py): LP3's projected lines [S, L]
-        # vec4; each agent's neighbours in RVO2's order, ascending (squared distance, index):
-        # orca_order [S, N, K] i32 and orca_count [S, N] i32 persist between steps (the last order
-        # seeds the next sort; any start gives the same order); orca_dist2 [S, K] float and
-        # orca_mark [S, N] i32 (all 0 between agents) are scratch
-        self.proj_lines = ti.Vector.field(4, float, shape=(S, self.L))
-        self.orca_order = ti.field(ti.i32, shape=(S, N, max(K, 1)))
-        self.orca_count = ti.field(ti.i32, shape=(S, N))
-        self.orca_dist2 = ti.field(float, shape=(S, max(K, 1)))
-        self.orca_mark = ti.field(ti.i32, shape=(S, N))
-
-    def _cbc_fields(self, S, N):
-        # CBC's in-kernel solver and its OSQP stage (tiring/kernels/avoid/cbc.py): cbc_flag [S, N]
-        # i32 each agent's outcome in the last step (0 QP solved in kernel, 1 left to the OSQP
-        # stage, 2 brake), cbc_hold [S] i32 (1: the swarm stopped before moving, waiting for the
-        # OSQP stage), cbc_tol [S] float the check tolerance relative to a_max (< 0 sends every QP
-        # to OSQP); the fast path: a neighbour with d^2 >= cbc_skip_d2[s] whose dp.dv >= 0 or
-        # (dp.dv)^2 <= cbc_skip_q2[s] d^2 provably cannot bind
-        self.cbc_flag = ti.field(ti.i32, shape=(S, N))
-        self.cbc_hold = ti.field(ti.i32, shape=S)
-        self.cbc_tol = ti.field(float, shape=S)
-        self.cbc_skip_d2 = ti.field(float, shape=S)
-        self.cbc_skip_q2 = ti.field(float, shape=S)
-        # each neighbour pair's constraint computed once (pair_constraints, avoid_paired): cbc_pair [S, N, K] vec2
-        # (bn, 1/d) left for agent i by its neighbours below i, cbc_pair_next [S, N] i32 how many
-        self.cbc_pair = ti.math.vec2.field(shape=(S, N, max(self.K, 1)))
-        self.cbc_pair_next = ti.field(ti.i32, shape=(S, N))
 
     def _hash_fields(self, S, N, hash_table_size):
         # the spatial hash's grid (tiring/kernels/spatial_hash.py): T buckets per swarm (a power
@@ -138,6 +151,3 @@ class SwarmState:
         self.pair_ref = ti.math.vec2.field(shape=(S, N if self.pair_lists else 1))
         self.pair_skin = ti.field(float, shape=S)
         self.nbr_tag = ti.field(ti.i32, shape=S)
-
-    COUNTERS = ("step", "collisions", "collisions_window", "brakes", "lp3", "fallbacks",
-                "n_samples")

@@ -1,14 +1,16 @@
 """One Euler step of every swarm (SPEC section 2), composed, and the kernels built from it.
 
 The step is split as in RVO2: first every agent's new input from the same state (neighbour sets
-from ``neighbours``, desired input, avoidance from the method's ``avoid`` module, clip), then every
+from ``neighbours``, desired input from the swarming rule, avoidance from the method's ``avoid`` module, clip), then every
 agent moves (``integrate``); then the collision pass (``collisions``), the delay buffer and the
-metrics. One thread advances one swarm through many steps inside a single kernel launch.
+metrics. The method's ``avoid`` and the rule's ``desired`` (``tiring.registry``, plug-ins
+included) are compiled into the same kernel. One thread advances one swarm through many steps
+inside a single kernel launch.
 """
 
 import taichi as ti
 
-from .common import vec2, clip, nonfinite, delay_slot, desired_inputs
+from .common import vec2, clip, nonfinite, delay_slot
 from . import collisions, neighbours
 
 
@@ -102,32 +104,50 @@ def finish_step(sw: ti.template(), s, k, record_every, record_base):
     sw.step[s] = k + 1
 
 
-def make_advance(mode: str, lists: bool = True):
+@ti.func
+def in_window(sw: ti.template(), s, k):
+    """Whether the state at time k+1 is a sampled state of the metric window (SPEC 3)."""
+    t = k + 1
+    first = sw.win_first[s]
+    return t >= first and (t - first) % sw.sample_every[s] == 0
+
+
+def make_advance(mode: str, lists: bool = True, rule=None):
     """The second pass of a step, ``advance(sw, s, k, record_every, record_base)``: integrate the
-    inputs in ``sw.u``, collisions, the delay buffer, metrics, records, and the step counter.
+    inputs in ``sw.u``, collisions, the rule's window metrics (``rule.sample``, when it declares
+    any: ``tiring.registry.Rule``), the delay buffer, metrics, records, and the step counter.
     ``lists``: the method uses neighbour lists (the collision pass may build the next step's)."""
     collide = collisions.for_mode(mode, lists)
+    sample_rule = rule.sample_func() if rule is not None else None
 
-    @ti.func
-    def advance(sw: ti.template(), s, k, record_every, record_base):
-        integrate(sw, s, k)
-        collide(sw, s, k)
-        finish_step(sw, s, k, record_every, record_base)
+    if sample_rule is None:
+        @ti.func
+        def advance(sw: ti.template(), s, k, record_every, record_base):
+            integrate(sw, s, k)
+            collide(sw, s, k)
+            finish_step(sw, s, k, record_every, record_base)
+    else:
+        @ti.func
+        def advance(sw: ti.template(), s, k, record_every, record_base):
+            integrate(sw, s, k)
+            collide(sw, s, k)
+            if in_window(sw, s, k):
+                sample_rule(sw, s)
+            finish_step(sw, s, k, record_every, record_base)
 
     return advance
 
 
-def make_run_kernel(algorithm: str, mode: str):
-    """Kernel ``run(sw, n_steps, record_every, record_base)``: advance every unfinished swarm by up
-    to ``n_steps`` steps; with ``record_every > 0`` store the state after every step whose number
-    is a multiple of it in ``rec_*[s, (k+1)//record_every - record_base]``."""
-    from tiring import registry
-
-    module = registry.get(algorithm).module()
-    avoid = module.avoid
-    needs_neighbours = module.NEEDS_NEIGHBOURS
+def make_run_kernel(method, mode: str, rule):
+    """Kernel ``run(sw, n_steps, record_every, record_base)`` of ``method`` and ``rule``
+    (``tiring.registry``): advance every unfinished swarm by up to ``n_steps`` steps; with
+    ``record_every > 0`` store the state after every step whose number is a multiple of it in
+    ``rec_*[s, (k+1)//record_every - record_base]``."""
+    avoid = method.avoid_func()
+    desired = rule.desired_func()
+    needs_neighbours = method.needs_neighbours
     build_neighbours = neighbours.for_mode(mode)
-    advance = make_advance(mode, needs_neighbours)
+    advance = make_advance(mode, needs_neighbours, rule)
 
     @ti.kernel
     def run(sw: ti.template(), n_steps: ti.i32, record_every: ti.i32, record_base: ti.i32):
@@ -138,7 +158,7 @@ def make_run_kernel(algorithm: str, mode: str):
                     # pass 1: every agent's input from the same, current state
                     if ti.static(needs_neighbours):
                         build_neighbours(sw, s)
-                    desired_inputs(sw, s, k)
+                    desired(sw, s, k)
                     for i in range(sw.N):
                         sw.u[s, i] = clip(avoid(sw, s, i, sw.ustar[s, i]), sw.a_max[s])
                     # pass 2: move, then collisions, delay buffer, metrics
@@ -147,12 +167,10 @@ def make_run_kernel(algorithm: str, mode: str):
     return run
 
 
-def make_control_kernel(algorithm: str, mode: str):
-    """Kernel ``control(sw)``: u = clip(F(u*, state)) for every agent, from ``sw.ustar``."""
-    from tiring import registry
-
-    module = registry.get(algorithm).module()
-    avoid = module.avoid
+def make_control_kernel(method, mode: str, rule=None):
+    """Kernel ``control(sw)``: u = clip(F(u*, state)) for every agent of ``method``, from
+    ``sw.ustar``."""
+    avoid = method.avoid_func()
     build_neighbours = neighbours.for_mode(mode)
 
     @ti.kernel
