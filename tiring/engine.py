@@ -207,6 +207,10 @@ def run_batch(plist: Sequence[Params], seeds: Sequence[int], *, arch=None, preci
         vel0 = initial_velocities
 
     runtime.ensure(arch, precision)
+    if plist[0].algorithm not in registry.BUILTIN or plist[0].rule not in registry.BUILTIN:
+        from . import plugins
+
+        plugins.check_compiles([plist[0].algorithm], [plist[0].rule], arch=arch, precision=precision)
     mode = neighbour_mode(plist[0])
     K = neighbour_list_start(plist[0])
     batch = Batch(list(plist), seeds, pos0, vel0, mode)

@@ -34,11 +34,11 @@ MAX_CELL_SIMULATIONS = 1_000_000  # cautiousness values x seeds: one chunk of ea
 MAX_INT = 2**63 - 1  # integer axes are stored as int64
 AXES = ("algorithms", "n_agents", "radius", "sensing", "seeds")
 TOP_KEYS = ("name", "description", "algorithms", "n_agents", "radius", "sensing", "seeds",
-            "cautiousness", "params", "select", "task_swarms")
+            "cautiousness", "params", "select", "task_swarms", "methods")
 SELECT_KEYS = ("algorithms", "n_agents", "radius", "sensing")
 # Params fields a grid may fix ([params] and [params.<algorithm>]); the others are axes
 FIXED_PARAMS = ("alpha", "delay", "beta", "v0", "a_max", "t_end", "window", "dt", "sample_every",
-                "collisions", "neighbours", "cbc_solver")
+                "collisions", "neighbours", "cbc_solver", "rule")
 AXIS_PARAMS = ("algorithm", "n_agents", "radius", "sensing", "cautiousness")
 
 
@@ -175,6 +175,9 @@ def _check_increasing(name: str, values: np.ndarray) -> None:
 
 def _default_cautiousness(alg: str, count: int) -> np.ndarray:
     m = registry.get(alg)
+    if not (math.isfinite(m.caut_min) and math.isfinite(m.caut_max)):
+        raise ConfigError(f"cautiousness.{alg}: {alg}'s c_r range [{m.caut_min:g}, "
+                          f"{m.caut_max:g}] is unbounded; list its values")
     if m.caut_scale == "log":
         v = geomspace(m.caut_min, m.caut_max, count)
     else:
@@ -304,6 +307,23 @@ class Grid:
             }
         return out
 
+    @property
+    def metric_names(self) -> tuple:
+        """The per-simulation arrays of the grid's sweep store (``tiring.store.grid_metrics``)."""
+        from .result import metric_info
+
+        return tuple(metric_info(self.algorithms, self.rules))
+
+    @property
+    def rules(self) -> tuple:
+        """The swarming rules the grid's simulations use (``Params.rule``), each once."""
+        out = []
+        for alg in self.algorithms:
+            rule = self.params[alg].get("rule", registry.DEFAULT_RULE)
+            if rule not in out:
+                out.append(rule)
+        return tuple(out)
+
     # ---- identity
     def spec(self) -> dict:
         """The grid as a JSON-able dict in the TOML schema, every axis an explicit list."""
@@ -321,7 +341,8 @@ class Grid:
             "sensing": self.sensing.tolist(),
             "seeds": self.seeds.tolist(),
             "cautiousness": caut,
-            "params": {alg: self.resolved_params(alg) for alg in self.algorithms},
+            "params": {alg: _without_default_rule(self.resolved_params(alg))
+                       for alg in self.algorithms},
             "selected": np.flatnonzero(self.selected.ravel()).tolist(),
         }
         text = json.dumps(material, sort_keys=True, separators=(",", ":"), allow_nan=False)
@@ -381,9 +402,46 @@ def compare(stored: "Grid", grid: "Grid") -> tuple:
     return None, worst
 
 
-def parse(spec: dict, *, source: str = "", default_name: str = "grid") -> Grid:
-    """Validate a grid given as a dict (a parsed TOML file) and build the ``Grid``."""
+def _without_default_rule(params: dict) -> dict:
+    """The fingerprint leaves out ``rule`` when it is the default (grids made before rules were
+    a parameter keep their fingerprint)."""
+    if params.get("rule") == registry.DEFAULT_RULE:
+        params = {k: v for k, v in params.items() if k != "rule"}
+    return params
+
+
+def _load_methods(table, base_dir: str | None) -> dict:
+    """The ``[methods]`` table {name: plug-in file}: loads each file (``tiring.plugins``; paths
+    relative to ``base_dir``, the grid file's folder) and checks it declares ``name``. Returns
+    {name: absolute path}."""
+    from . import plugins
+
+    if table is None:
+        return {}
+    if not isinstance(table, dict):
+        raise ConfigError(f"methods: expected a table of name = \"file.py\", got {table!r}")
+    out = {}
+    for name, path in table.items():
+        if not isinstance(path, str) or not path:
+            raise ConfigError(f"methods.{name}: expected the path of a plug-in file, got {path!r}")
+        full = path if os.path.isabs(path) or base_dir is None else os.path.join(base_dir, path)
+        full = os.path.abspath(full)
+        declared = [d.name for d in plugins.load_file(full)]
+        if name not in declared:
+            raise ConfigError(f"methods.{name}: {path!r} declares {', '.join(declared)}, not {name!r}")
+        out[name] = full
+    return out
+
+
+def parse(spec: dict, *, source: str = "", default_name: str = "grid",
+          base_dir: str | None = None) -> Grid:
+    """Validate a grid given as a dict (a parsed TOML file) and build the ``Grid``.
+
+    ``base_dir``: the folder that the ``[methods]`` table's relative paths start from (the grid
+    file's; default the current folder).
+    """
     name, description = _parse_header(spec, default_name)
+    methods = _load_methods(spec.get("methods"), base_dir)
     algs = _parse_algorithms(spec["algorithms"])
     n_agents, radius, sensing, seeds = _parse_axes(spec)
     count, caut = _parse_cautiousness(spec.get("cautiousness", {}), algs)
@@ -408,6 +466,8 @@ def parse(spec: dict, *, source: str = "", default_name: str = "grid") -> Grid:
         "params": {**base, **{alg: o for alg, o in overrides.items()}},
         "task_swarms": task_swarms,
     }
+    if methods:
+        resolved["methods"] = methods
     if blocks is not None:
         resolved["select"] = [
             {k: (list(v) if isinstance(v, list) else v) for k, v in b.items()} for b in blocks]
@@ -617,12 +677,12 @@ def _check_params(grid: Grid) -> None:
             raise ConfigError(f"params ({alg}): {e}") from None
 
 
-def loads(text: str, *, default_name: str = "grid") -> Grid:
+def loads(text: str, *, default_name: str = "grid", base_dir: str | None = None) -> Grid:
     try:
         spec = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"grid: malformed TOML: {e}") from None
-    return parse(spec, source=text, default_name=default_name)
+    return parse(spec, source=text, default_name=default_name, base_dir=base_dir)
 
 
 def load(grid) -> Grid:
@@ -645,7 +705,7 @@ def load(grid) -> Grid:
         except UnicodeDecodeError:
             raise ConfigError(f"grid: {text_path!r} is not UTF-8 text") from None
         stem = os.path.splitext(os.path.basename(text_path))[0]
-        return loads(text, default_name=stem)
+        return loads(text, default_name=stem, base_dir=os.path.dirname(os.path.abspath(text_path)))
     if os.path.exists(text_path):
         raise ConfigError(f"grid: {text_path!r} is not a file")
     if text_path in presets():

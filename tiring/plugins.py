@@ -192,10 +192,18 @@ def payload(algorithms, rules) -> list:
                         "file_name": origin.split(" ")[1], "source": data.decode("utf-8"),
                         "sha256": hashlib.sha256(data).hexdigest()})
         else:
-            raise ConfigError(f"{obj.name}: registered from Python ({origin}); Dask workers "
+            out.append({"name": obj.name, "kind": "python", "origin": origin})
+    return out
+
+
+def check_shippable(algorithms, rules) -> None:
+    """ConfigError when a plug-in among those named cannot be loaded by a Dask worker (one
+    registered from Python): checked before a sweep on Dask creates its store."""
+    for obj in used_plugins(algorithms, rules):
+        if not obj.origin.startswith(("package ", "file ")):
+            raise ConfigError(f"{obj.name}: registered from Python ({obj.origin}); Dask workers "
                               f"cannot load it: put it in a plug-in file (a grid's [methods]) "
                               f"or an installed package")
-    return out
 
 
 def _module_of(obj):
@@ -217,6 +225,9 @@ def ensure(specs) -> None:
         name, origin = spec["name"], spec["origin"]
         if origin_of(name) == origin:
             continue
+        if spec["kind"] == "python":
+            raise ConfigError(f"plug-in {name!r}: registered from Python in the driver "
+                              f"({origin}); this process cannot load it")
         if spec["kind"] == "package":
             load_entry_point(name)
         else:
@@ -235,3 +246,165 @@ def ensure(specs) -> None:
         if origin_of(name) != origin:
             raise ConfigError(f"plug-in {name!r}: this worker has {origin_of(name)}, the driver "
                               f"{origin}")
+
+
+# ---------------------------------------------------------------- checks before a run
+
+# the agents' state and the engine's per-step inputs: an avoid (or a rule's sample) must not
+# write them; a rule's desired writes ustar and nothing else of these
+STATE_FIELDS = ("pos", "vel", "u", "ustar", "hist", "nbr", "nbr_count", "nbr_need", "respawned",
+                "step", "collisions", "collisions_window", "n_samples", "failed_step", "sum_phi",
+                "sum_tau", "sum_radius", "sum_speed", "min_d2", "rec_pos", "rec_vel")
+_checked: set = set()
+
+
+def _source_of(func):
+    """(file, first line, ast of the function) of a (ti.)func, or None without source."""
+    import ast
+    import inspect
+    import textwrap
+
+    raw = inspect.unwrap(func)
+    try:
+        lines, first = inspect.getsourcelines(raw)
+        path = inspect.getsourcefile(raw)
+    except (OSError, TypeError):
+        return None
+    tree = ast.parse(textwrap.dedent("".join(lines)))
+    return path, first, tree
+
+
+def _writes(tree, allowed=()) -> list:
+    """(field, line) of every write to ``<first argument>.<field>[...]`` in the function's source
+    (assignments, augmented assignments, ti.atomic_* calls) whose field is in STATE_FIELDS and
+    not in ``allowed``."""
+    import ast
+
+    fn = next((n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)), None)
+    if fn is None or not fn.args.args:
+        return []
+    sw = fn.args.args[0].arg
+
+    def field_of(node):
+        while isinstance(node, ast.Subscript):
+            node = node.value
+        if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+                and node.value.id == sw and node.attr in STATE_FIELDS and node.attr not in allowed):
+            return node.attr
+        return None
+
+    found = []
+    for node in ast.walk(fn):
+        targets = []
+        if isinstance(node, ast.Assign):
+            targets = node.targets
+        elif isinstance(node, (ast.AugAssign, ast.AnnAssign)):
+            targets = [node.target]
+        elif (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)
+              and node.func.attr.startswith("atomic_") and node.args):
+            targets = [node.args[0]]
+        for t in targets:
+            for sub in ast.walk(t) if isinstance(t, ast.Tuple) else [t]:
+                name = field_of(sub)
+                if name:
+                    found.append((name, node.lineno))
+    return found
+
+
+def check_source(obj) -> None:
+    """ConfigError when a plug-in's ``avoid`` (or a rule's ``desired`` or ``sample``) writes the
+    agents' state in its own source: file and line named."""
+    if isinstance(obj, registry.Method):
+        funcs = [("avoid", obj.avoid_func(), ()), ("avoid_lane", obj.avoid_lane_func(), ())]
+    else:
+        funcs = [("desired", obj.desired_func(), ("ustar",)), ("sample", obj.sample_func(), ())]
+    for role, func, allowed in funcs:
+        if func is None:
+            continue
+        found = _source_of(func)
+        if found is None:
+            continue
+        path, first, tree = found
+        bad = _writes(tree, allowed)
+        if bad:
+            name, line = bad[0]
+            kind = "method" if isinstance(obj, registry.Method) else "rule"
+            raise ConfigError(f"{kind} {obj.name!r}: {role} writes agent state sw.{name} "
+                              f"({path}, line {first + line - 1}); it may write only its own "
+                              f"scratch fields and counters (docs/METHODS.md)")
+
+
+def _taichi_message(e: BaseException, path: str | None) -> str:
+    """Taichi's compile error cut down to the plug-in file's frame and the error itself."""
+    import re
+
+    text = str(e)
+    where = ""
+    if path:
+        for m in re.finditer(r'File "([^"]+)", line (\d+), in (\w+)', text):
+            if os.path.abspath(m.group(1)) == os.path.abspath(path):
+                where = f"{os.path.basename(path)}, line {m.group(2)}, in {m.group(3)}: "
+    last = [ln.strip() for ln in text.strip().splitlines() if ln.strip()]
+    return where + (last[-1] if last else type(e).__name__)
+
+
+def check_compiles(algorithms, rules, *, arch=None, precision=None) -> None:
+    """Compile and run every plug-in among ``algorithms`` and ``rules`` once on a small state
+    before a run: ConfigError with Taichi's message cut to the plug-in's file and line when it
+    does not compile, or when its ``avoid`` changed the agents' state (compared before and
+    after). Each (name, origin) is checked once per process; built-ins are not."""
+    from . import engine
+    from .params import Params
+
+    for obj in used_plugins(algorithms, rules):
+        key = (obj.name, obj.origin)
+        if key in _checked:
+            continue
+        check_source(obj)
+        _checked.add(key)  # now: the probe's own run must not probe again
+        kind = "method" if isinstance(obj, registry.Method) else "rule"
+        func = obj.avoid_func() if kind == "method" else obj.desired_func()
+        found = _source_of(func)
+        path = found[0] if found else None
+        try:
+            if kind == "method":
+                _probe_method(obj, engine, Params, arch, precision)
+            else:
+                p = Params(rule=obj.name, n_agents=4, t_end=0.1, window=0.05, dt=0.01)
+                engine.simulate(p, [0], arch=arch, precision=precision)
+        except ConfigError:
+            _checked.discard(key)
+            raise
+        except Exception as e:  # noqa: BLE001 - Taichi's compile errors, cut to one line
+            _checked.discard(key)
+            if type(e).__module__.startswith("taichi"):
+                raise ConfigError(f"{kind} {obj.name!r}: Taichi cannot compile it: "
+                                  f"{_taichi_message(e, path)}") from None
+            raise
+
+
+def _probe_method(method, engine, Params, arch, precision):
+    """One control step of ``method`` on 4 agents within each other's sensing radius; the
+    state must be the same after it."""
+    import numpy as np
+
+    caut = method.caut_min if np.isfinite(method.caut_min) else 0.0
+    if method.caut_scale == "log" or not np.isfinite(method.caut_max):
+        caut = method.caut_min if np.isfinite(method.caut_min) else 1.0
+    p = Params(algorithm=method.name, n_agents=4, radius=0.05, sensing=1.0, cautiousness=caut)
+    pos = np.array([[[0.0, 0.0], [0.3, 0.0], [0.0, 0.3], [0.25, 0.25]]])
+    vel = np.array([[[0.1, 0.0], [-0.1, 0.0], [0.0, -0.1], [0.05, 0.05]]])
+    ustar = np.full((1, 4, 2), 0.01)
+    stage, inputs = engine.control_stage(p, pos, vel, ustar, arch=arch,
+                                         precision=precision or "f64")
+    stage.control(*inputs)
+    sw = stage.sw
+    after_pos = sw.pos.to_numpy()[:1].astype(np.float64)
+    after_vel = sw.vel.to_numpy()[:1].astype(np.float64)
+    after_ustar = sw.ustar.to_numpy()[:1].astype(np.float64)
+    for name, before, after in (("pos", pos, after_pos), ("vel", vel, after_vel),
+                                ("ustar", ustar, after_ustar)):
+        if not np.allclose(before, after, rtol=1e-6, atol=1e-7):
+            raise ConfigError(f"method {method.name!r}: avoid changed the agents' state sw.{name} "
+                              f"in a control step (it may write only its own scratch fields and "
+                              f"counters, docs/METHODS.md)")

@@ -21,7 +21,7 @@ import numpy as np
 
 from . import signals
 from .errors import ConfigError
-from .result import METRICS, METRIC_INFO
+from .result import METRICS
 
 STORE_FORMAT = 1
 KIND = "sweep"
@@ -90,16 +90,29 @@ def check_creatable(path: str) -> None:
         raise ConfigError(f"out: cannot create {path!r} in {probe!r}: {e.strerror or e}") from None
 
 
+def grid_metrics(grid) -> dict:
+    """{name: (units, long_name)} of a sweep store's per-simulation arrays for ``grid``: the
+    metrics of every store (``tiring.result.METRICS``), the counters of its plug-in methods and
+    the window metrics of its rules (``tiring.result.metric_info``)."""
+    from .result import metric_info
+
+    return metric_info(grid.algorithms, grid.rules)
+
+
 def choose_action(path, grid, *, overwrite: bool = False, arch: str | None = None,
-                  precision: str | None = None, kind: str = KIND, metrics=METRICS) -> dict:
+                  precision: str | None = None, kind: str = KIND, metrics=None) -> dict:
     """Decide what to do with ``path`` for ``grid`` without touching it.
 
     Returns {"action": "create" | "resume" | "replace", "arch", "precision"}. Raises ConfigError
     for a foreign path, another grid's store (unless ``overwrite``), an unwritable location, or an
     arch or precision other than the store's when resuming. ``kind`` and ``metrics`` name the kind
-    of store and its per-simulation arrays (the sweep's unless told otherwise).
+    of store and its per-simulation arrays (the sweep's, ``grid_metrics``, unless told
+    otherwise). A resume whose plug-ins changed is refused (``tiring.plugins.check_recorded``).
     """
-    from . import runtime
+    from . import plugins, runtime
+
+    if metrics is None:
+        metrics = tuple(grid_metrics(grid))
 
     path = os.fspath(path)
     if not path:
@@ -138,6 +151,7 @@ def choose_action(path, grid, *, overwrite: bool = False, arch: str | None = Non
                               f"{arch} could change values (use --arch {s_arch} or --overwrite)")
         set_arch = arch  # nothing computed yet: the store takes the new arch
     a, p = runtime.check(set_arch or s_arch, s_prec)
+    plugins.check_recorded(attrs.get("plugins", {}), grid.algorithms, grid.rules, path)
     _check_arrays(path, grid, metrics)
     return {"action": "resume", "arch": a, "precision": p, "upgrade": upgrade, "set_arch": set_arch}
 
@@ -251,9 +265,11 @@ def chunk_codecs() -> list:
 
 
 def _attributes(grid, arch: str, precision: str, kind: str) -> dict:
-    """The group attributes of a new store (docs/STORE_LAYOUT.md)."""
+    """The group attributes of a new store (docs/STORE_LAYOUT.md); ``plugins``: what
+    ``tiring.plugins.store_record`` says of each plug-in the grid uses (origin, labels, c_r
+    scale, counters)."""
     from . import __version__
-    from . import registry
+    from . import plugins, registry
 
     steps = grid.time_steps()
     return {
@@ -274,6 +290,7 @@ def _attributes(grid, arch: str, precision: str, kind: str) -> dict:
         "cautiousness_scale": {a: registry.get(a).caut_scale for a in grid.algorithms},
         "cautiousness_meaning": {a: registry.get(a).caut_meaning for a in grid.algorithms},
         "simulations": grid.total_simulations,
+        "plugins": plugins.store_record(grid.algorithms, grid.rules),
         "created": _now(),
         "sessions": [],
     }
@@ -373,15 +390,16 @@ def create(path, grid, *, arch: str, precision: str, replace: bool = False, kind
     parent = os.path.dirname(path)
     tmp = os.path.join(parent, f".{os.path.basename(path)}.creating-{uuid.uuid4().hex[:8]}")
     try:
+        metrics = metrics if metrics is not None else grid_metrics(grid)
+        attrs = {**_attributes(grid, arch, precision, kind), **(attributes or {})}
+        if kind == KIND:
+            attrs["metrics"] = list(metrics)  # the per-simulation arrays (Store writes them)
         try:
             os.makedirs(parent, exist_ok=True)
-            g = zarr.open_group(tmp, mode="w-", zarr_format=3,
-                                attributes={**_attributes(grid, arch, precision, kind),
-                                            **(attributes or {})})
+            g = zarr.open_group(tmp, mode="w-", zarr_format=3, attributes=attrs)
         except OSError as e:
             raise ConfigError(f"out: cannot create {path!r}: {e.strerror or e}") from None
-        _create_arrays(g, grid, metrics if metrics is not None else {m: METRIC_INFO[m] for m in METRICS},
-                       cell_arrays or {})
+        _create_arrays(g, grid, metrics, cell_arrays or {})
         with warnings.catch_warnings():  # "not part of the v3 specification": we know
             warnings.simplefilter("ignore")
             zarr.consolidate_metadata(tmp)  # array metadata never changes after this
@@ -428,7 +446,8 @@ class Store:
 
         self.path = os.fspath(path)
         self.group = zarr.open_group(self.path, mode="r+")
-        self._arrays = {name: self.group[name] for name in METRICS}
+        names = METRICS + tuple(m for m in self.group.attrs.get("metrics", ()) if m not in METRICS)
+        self._arrays = {name: self.group[name] for name in names}
         self.lock = StoreLock(self.path)
 
     @property
@@ -454,8 +473,7 @@ class Store:
                 runs[-1][4] = k + 1
             else:
                 runs.append([r, l, l + 1, k, k + 1])
-        for name in METRICS:
-            arr = self._arrays[name]
+        for name, arr in self._arrays.items():
             v = np.asarray(values[name], dtype=np.float64)
             for r, l0, l1, k0, k1 in runs:
                 arr[a, m, r, l0:l1] = v[k0:k1]

@@ -43,9 +43,13 @@ from .result import METRICS
 
 def task_payload(g, task, arch: str, precision: str) -> dict:
     """Everything a worker needs for one task, as plain data."""
+    from . import plugins
+
     alg = task.algorithm
     return {
         "index": task.index,
+        "plugins": plugins.payload([alg], [g.params[alg].get("rule", "ring")]),
+        "metrics": list(g.metric_names),
         "algorithm": alg,
         "n_agents": int(g.n_agents[task.m]),
         "cells": [(float(g.radius[r]), float(g.sensing[l])) for r, l in task.cells],
@@ -58,11 +62,14 @@ def task_payload(g, task, arch: str, precision: str) -> dict:
 
 
 def run_task(payload: dict, progress=None) -> dict:
-    """Simulate one task; returns metrics [cells, C, Z] (C = 1 for 'none', broadcast later)."""
-    from . import runtime
+    """Simulate one task; returns metrics [cells, C, Z] (C = 1 for 'none', broadcast later): every
+    metric the store has (NaN for a rule's window metric this task's rule does not have). The
+    task's plug-ins are loaded first (``tiring.plugins.ensure``: a worker process)."""
+    from . import plugins, runtime
     from .engine import run_batch
     from .params import Params
 
+    plugins.ensure(payload.get("plugins"))
     alg = payload["algorithm"]
     seeds = payload["seeds"]
     cauts = payload["cautiousness"] or [None]
@@ -81,7 +88,9 @@ def run_task(payload: dict, progress=None) -> dict:
     shape = (len(payload["cells"]), len(cauts), len(seeds))
     return {
         "index": payload["index"],
-        "values": {m: np.asarray(out[m], dtype=np.float64).reshape(shape) for m in METRICS},
+        "values": {m: (np.asarray(out[m], dtype=np.float64) if m in out
+                       else np.full(len(plist), np.nan)).reshape(shape)
+                   for m in payload.get("metrics", METRICS)},
         "seconds": wall,
         "backend": runtime.actual_arch(),
         "provenance": runtime.provenance(payload["precision"]),
@@ -160,9 +169,14 @@ def run_grid(grid_or_path, out, *, workers: int | None = None, scheduler: str | 
     env.check_all()
     g = grid_mod.load(grid_or_path)
     _check_options(workers, scheduler)
+    if workers is not None or scheduler is not None:
+        from . import plugins
+
+        plugins.check_shippable(g.algorithms, g.rules)
     out = os.fspath(out)
     action = store_mod.choose_action(out, g, overwrite=overwrite, arch=arch, precision=precision)
     arch, precision = action["arch"], action["precision"]
+    _check_plugins(g, arch, precision)
     client, cluster = _connect(workers, scheduler)
     if action["action"] == "resume":
         store_mod.record_resume(out, g, action)
@@ -180,6 +194,17 @@ def run_grid(grid_or_path, out, *, workers: int | None = None, scheduler: str | 
             client.close()
         if cluster is not None:
             cluster.close()
+
+
+def _check_plugins(g, arch, precision) -> None:
+    """Compile and probe the grid's plug-ins here before the store is touched
+    (``tiring.plugins.check_compiles``; starts Taichi in this process when there are any)."""
+    from . import plugins, registry, runtime
+
+    if all(a in registry.BUILTIN for a in g.algorithms) and all(r in registry.BUILTIN for r in g.rules):
+        return
+    runtime.ensure(arch, precision)
+    plugins.check_compiles(g.algorithms, g.rules, arch=arch, precision=precision)
 
 
 def _pending(g, st, done=None):
