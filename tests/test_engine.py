@@ -164,26 +164,36 @@ def test_time_step_and_delay_rule():
     assert Params(algorithm="orca").t_end == 12000
 
 
-@pytest.mark.parametrize("n_agents,history,capacity,records,precision", [
-    (20, 192, 19, 1, "f64"), (2, 64, 1, 3, "f32"), (70, 128, 32, 1, "f64"), (300, 64, 32, 5, "f32"),
+@pytest.mark.parametrize("n_agents,history,capacity,records,precision,algorithm", [
+    (20, 192, 19, 1, "f64", "orca"), (2, 64, 1, 3, "f32", "cbc"), (70, 128, 32, 1, "f64", "none"),
+    (300, 64, 32, 5, "f32", "orca"), (20, 64, 19, 1, "f32", "cbc"),
 ])
-def test_memory_model_counts_the_allocated_fields(n_agents, history, capacity, records, precision):
-    """tiring.memory.state_bytes equals the bytes of every field of an allocated SwarmState, per
-    swarm (counted from the fields themselves: shape x components x dtype size)."""
+def test_memory_model_counts_the_allocated_fields(n_agents, history, capacity, records, precision,
+                                                  algorithm):
+    """tiring.memory.state_bytes + declared_bytes equals the bytes of every field of an allocated
+    SwarmState, per swarm (counted from the fields themselves: shape x components x dtype size);
+    a state holds the fields its method declares (ORCA's, CBC's) and no other method's."""
     import taichi as ti
 
-    from tiring import engine, runtime
-    from tiring.memory import StateShape, float_bytes, state_bytes
+    from tiring import engine, registry, runtime
+    from tiring.kernels.state import BatchShape
+    from tiring.memory import StateShape, declared_bytes, float_bytes, state_bytes
 
     runtime.ensure("cpu", precision)
     S = 3
-    sw = engine.swarm_state(S, n_agents, history, capacity, records, precision == "f64")
+    sw = engine.swarm_state(BatchShape(S, n_agents, history, capacity, records, precision == "f64"),
+                            Params(algorithm=algorithm, n_agents=max(n_agents, 2)))
     sizes = {ti.i32: 4, ti.f32: 4, ti.f64: 8}
     total = 0
     for value in vars(sw).values():
         if isinstance(value, ti.Field):
             components = value.n * value.m if isinstance(value, ti.MatrixField) else 1
             total += int(np.prod(value.shape)) * components * sizes[value.dtype]
-    model = state_bytes(StateShape(n_agents, history, capacity, records,
-                                   float_bytes=float_bytes(precision)))
+    shape = StateShape(n_agents, history, capacity, records, float_bytes=float_bytes(precision))
+    model = state_bytes(shape) + declared_bytes(shape, registry.get(algorithm),
+                                                registry.get_rule("ring"))
     assert total == S * model
+    others = {f.name for m in registry.METHODS.values() if m.name != algorithm for f in m.scratch}
+    own = {f.name for f in registry.get(algorithm).scratch}
+    assert not any(hasattr(sw, name) for name in others - own)
+    assert not hasattr(sw, "wide_box")

@@ -5,7 +5,9 @@ Everything that sizes or estimates a swarm's state calls this module: ``Params``
 cannot fit is refused), the engine (the buffer it allocates, the list capacity it starts with,
 the cap on growing lists), grids and sweeps (a task's batch), ``tiring bench`` (bytes per swarm).
 ``state_bytes`` counts the fields ``tiring.kernels.state.SwarmState`` allocates for one swarm,
-group by group (tests/test_engine.py checks it against an allocated state). No Taichi here.
+group by group, and ``declared_bytes`` those the batch's method and rule declare
+(``tiring.registry.Scratch``, counters, window metrics); tests/test_engine.py checks both against
+an allocated state. No Taichi here.
 """
 from __future__ import annotations
 
@@ -19,7 +21,8 @@ HASH_LIST_START = 32  # the spatial hash's first neighbour-list capacity (lists 
 HASH_CROSSOVER = 40  # neighbours = "auto" uses the spatial hash from this N on (benchmarks/README.md)
 PAIR_LISTS_MAX_N = 64  # the all-pairs mode keeps Verlet pair lists up to this N (kernels/pairs.py)
 HASH_PAIRS = 64  # colliding pairs the hash's collision pass holds per swarm and step
-GROUPS = ("common", "orca", "cbc", "hash", "pairs")  # the state's field groups
+GROUPS = ("common", "hash", "pairs")  # the field groups of every state
+DTYPE_BYTES = {"i32": 4, "f32": 4, "f64": 8}  # a Scratch's dtype ("float", vectors: per float)
 
 
 def history_slots(delay_steps: int) -> int:
@@ -70,20 +73,15 @@ def neighbour_list_bytes(n_agents: int, capacity: int) -> int:
 def _group_bytes(shape: StateShape) -> dict[str, int]:
     """Bytes of one swarm's fields, per group of ``SwarmState`` (its ``_<group>_fields``)."""
     N, H, K, R, f = shape.n_agents, shape.history, max(shape.neighbours, 1), shape.records, shape.float_bytes
-    L = shape.lines if shape.lines is not None else shape.neighbours + 4
     T = shape.buckets if shape.buckets is not None else hash_buckets(N)
     vec2 = 2 * f
     pair_lists = N <= PAIR_LISTS_MAX_N
     P = N * (N - 1) // 2 if pair_lists else 1
     return {
-        # pos, vel, ustar, u, respawned, nbr_count [N]; hist [H, N]; nbr [N, K]; lines [L] vec4;
-        # rec_pos, rec_vel [R, N]; 11 floats, 13 i32 and 4 f64 per swarm
+        # pos, vel, ustar, u, respawned, nbr_count [N]; hist [H, N]; nbr [N, K]; rec_pos, rec_vel
+        # [R, N]; 11 floats, 10 i32 and 4 f64 per swarm
         "common": (4 * N * vec2 + H * N * vec2 + neighbour_list_bytes(N, K) + 2 * 4 * N + 1 * 4
-                   + L * 4 * f + 2 * R * N * vec2 + 11 * f + 13 * 4 + 4 * 8),
-        # proj_lines [L] vec4, orca_order [N, K], orca_count [N], orca_dist2 [K], orca_mark [N]
-        "orca": L * 4 * f + 4 * N * K + 4 * N + K * f + 4 * N,
-        # cbc_flag [N], cbc_pair [N, K] vec2, cbc_pair_next [N]; cbc_hold; cbc_tol, cbc_skip_*
-        "cbc": 4 * N + N * K * vec2 + 4 * N + 4 + 3 * f,
+                   + 2 * R * N * vec2 + 11 * f + 10 * 4 + 4 * 8),
         # grid_start [T + 1], grid_sorted/_key/_bucket [N], grid_pos [N] vec2, grid_corner vec2,
         # grid_inv, 4 i32, grid_pairs [HASH_PAIRS] 2 i32, grid_nbr_want/_tag
         "hash": 4 * (T + 1) + 3 * 4 * N + N * vec2 + vec2 + f + 4 * 4 + HASH_PAIRS * 8 + 2 * 4,
@@ -102,6 +100,26 @@ def state_bytes(shape: StateShape, groups=GROUPS) -> int:
     return sum(sizes[g] for g in groups)
 
 
+def declared_bytes(shape: StateShape, method, rule=None) -> int:
+    """Bytes per swarm of the fields ``method`` and ``rule`` (``tiring.registry``) declare:
+    their Scratch fields ("S" counts once per swarm), one i32 per counter and one f64 per window
+    metric."""
+    sizes = {"S": 1, "N": shape.n_agents, "K": max(shape.neighbours, 1),
+             "L": shape.lines if shape.lines is not None else shape.neighbours + 4}
+    total = 4 * len(method.counters)
+    scratch = tuple(method.scratch)
+    if rule is not None:
+        total += 8 * len(rule.metrics)
+        scratch += tuple(rule.scratch)
+    for f in scratch:
+        count = 1
+        for d in f.shape:
+            count *= sizes[d] if isinstance(d, str) else int(d)
+        width = {"vec2": 2, "vec4": 4}.get(f.dtype, 1)
+        total += count * width * DTYPE_BYTES.get(f.dtype, shape.float_bytes)
+    return total
+
+
 def float_bytes(precision: str) -> int:
     """4 for 'f32', 8 for 'f64'."""
     return 8 if precision == "f64" else 4
@@ -109,10 +127,14 @@ def float_bytes(precision: str) -> int:
 
 def swarm_bytes(params, precision: str = "f32", groups=GROUPS) -> int:
     """Bytes one swarm of a ``Params`` takes in the engine's state at the start of a run (its own
-    delay buffer, the first neighbour-list capacity, no recording)."""
+    delay buffer, the first neighbour-list capacity, no recording), its method's and rule's
+    declared fields included."""
+    from . import registry
+
     shape = StateShape(params.n_agents, history_slots(params.delay_steps),
                        neighbour_list_start(params), float_bytes=float_bytes(precision))
-    return state_bytes(shape, groups)
+    return state_bytes(shape, groups) + declared_bytes(
+        shape, registry.get(params.algorithm), registry.get_rule(params.rule))
 
 
 def memory_limit() -> int:

@@ -27,7 +27,7 @@ import traceback
 from . import registry
 from .errors import ConfigError
 
-_loaded_files: dict[str, str] = {}  # sha256 -> module name (a file's module is executed once)
+_loaded_files: dict[str, tuple] = {}  # sha256 -> (module name, the bytes): executed once
 
 
 def load_entry_point(name: str) -> list:
@@ -72,13 +72,12 @@ def load_file(path, *, display_name: str | None = None) -> list:
     name = display_name or os.path.basename(path)
     origin = file_origin(name, data)
     digest = hashlib.sha256(data).hexdigest()
-    module_name = _loaded_files.get(digest)
-    if module_name is None:
+    if digest not in _loaded_files:
         module_name = f"tiring_plugin_{digest[:16]}"
         module = _exec_file(path, module_name, where)
-        _loaded_files[digest] = module_name
+        _loaded_files[digest] = (module_name, data)
     else:
-        module = sys.modules[module_name]
+        module = sys.modules[_loaded_files[digest][0]]
     decls = registry.declarations(module, where)
     return registry.register_declarations(decls, origin, replace_prefix=f"file {name} sha256 ")
 
@@ -184,13 +183,11 @@ def payload(algorithms, rules) -> list:
         if origin.startswith("package "):
             out.append({"name": obj.name, "kind": "package", "origin": origin})
         elif origin.startswith("file "):
-            module = _module_of(obj)
-            path = getattr(module, "__file__", None)
-            with open(path, "rb") as f:
-                data = f.read()
+            digest = origin.rsplit(" ", 1)[1]
+            data = _loaded_files[digest][1]  # the bytes that were executed (the file may change)
             out.append({"name": obj.name, "kind": "file", "origin": origin,
                         "file_name": origin.split(" ")[1], "source": data.decode("utf-8"),
-                        "sha256": hashlib.sha256(data).hexdigest()})
+                        "sha256": digest})
         else:
             out.append({"name": obj.name, "kind": "python", "origin": origin})
     return out
@@ -204,15 +201,6 @@ def check_shippable(algorithms, rules) -> None:
             raise ConfigError(f"{obj.name}: registered from Python ({obj.origin}); Dask workers "
                               f"cannot load it: put it in a plug-in file (a grid's [methods]) "
                               f"or an installed package")
-
-
-def _module_of(obj):
-    for ref in (getattr(obj, "avoid", None), getattr(obj, "desired", None)):
-        if isinstance(ref, str):
-            return sys.modules[ref.partition(":")[0]]
-        if ref is not None:
-            return sys.modules[ref.__module__]
-    raise ConfigError(f"{obj.name}: cannot find the file it came from")
 
 
 def ensure(specs) -> None:

@@ -116,6 +116,7 @@ class Rule:
     name: str
     desired: object  # ti.func desired(sw, s, k): writes sw.ustar[s, i] for every agent i
     label: str = ""
+    needs_neighbours: bool = False  # desired reads sw.nbr / sw.nbr_count (built before it)
     metrics: tuple = ()  # WindowMetric declarations
     sample: object = None  # ti.func sample(sw, s): adds each metric's value to sw.<metric>[s]
     scratch: tuple = ()  # Scratch fields
@@ -254,6 +255,8 @@ def check_rule(r) -> None:
     _check_text(f"{where}: label", r.label)
     _check_text(f"{where}: origin", r.origin)
     _check_func(f"{where}: desired", r.desired)
+    if not isinstance(r.needs_neighbours, bool):
+        raise _error(f"{where}: needs_neighbours", f"expected True or False, got {r.needs_neighbours!r}")
     taken = _check_scratch(f"{where}: scratch", r.scratch)
     if not isinstance(r.metrics, (tuple, list)):
         raise _error(f"{where}: metrics", f"expected a tuple of tiring.WindowMetric, got {r.metrics!r}")

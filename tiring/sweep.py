@@ -65,7 +65,7 @@ def run_task(payload: dict, progress=None) -> dict:
     """Simulate one task; returns metrics [cells, C, Z] (C = 1 for 'none', broadcast later): every
     metric the store has (NaN for a rule's window metric this task's rule does not have). The
     task's plug-ins are loaded first (``tiring.plugins.ensure``: a worker process)."""
-    from . import plugins, runtime
+    from . import plugins, registry, runtime
     from .engine import run_batch
     from .params import Params
 
@@ -82,6 +82,7 @@ def run_task(payload: dict, progress=None) -> dict:
             p = Params(algorithm=alg, n_agents=payload["n_agents"], radius=radius, sensing=sensing, **kw)
             swarm_params.extend([p] * len(seeds))
             swarm_seeds.extend(seeds)
+    counters = registry.counters_of(registry.METHODS)  # 0 for a method without the counter
     t0 = time.perf_counter()
     out = run_batch(swarm_params, swarm_seeds, arch=payload["arch"], precision=payload["precision"], progress=progress)
     wall = time.perf_counter() - t0
@@ -89,7 +90,7 @@ def run_task(payload: dict, progress=None) -> dict:
     return {
         "index": payload["index"],
         "values": {m: (np.asarray(out[m], dtype=np.float64) if m in out
-                       else np.full(len(plist), np.nan)).reshape(shape)
+                       else np.full(len(plist), 0.0 if m in counters else np.nan)).reshape(shape)
                    for m in payload.get("metrics", METRICS)},
         "seconds": wall,
         "backend": runtime.actual_arch(),

@@ -145,7 +145,7 @@ def make_run_kernel(method, mode: str, rule):
     ``rec_*[s, (k+1)//record_every - record_base]``."""
     avoid = method.avoid_func()
     desired = rule.desired_func()
-    needs_neighbours = method.needs_neighbours
+    needs_neighbours = method.needs_neighbours or rule.needs_neighbours
     build_neighbours = neighbours.for_mode(mode)
     advance = make_advance(mode, needs_neighbours, rule)
 
