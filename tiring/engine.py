@@ -116,7 +116,7 @@ def load_swarm_data(sw, params_list: Sequence[Params], float_type, active: int |
     run's precision."""
     from .kernels import pairs
 
-    plist, fdt = params_list, float_type
+    plist = params_list
     S = len(plist)
     floats = {
         "radius": [p.radius for p in plist],
@@ -129,7 +129,7 @@ def load_swarm_data(sw, params_list: Sequence[Params], float_type, active: int |
         "a_max": [p.a_max for p in plist],
     }
     for name, vals in floats.items():
-        getattr(sw, name).from_numpy(np.asarray(vals, dtype=fdt))
+        getattr(sw, name).from_numpy(np.asarray(vals, dtype=float_type))
     ints = {
         "delay_steps": [p.delay_steps for p in plist],
         "n_steps": [p.n_steps for p in plist],
@@ -148,10 +148,10 @@ def load_swarm_data(sw, params_list: Sequence[Params], float_type, active: int |
     sw.failed_step.from_numpy(np.full(S, -1, dtype=np.int32))
     for name in ("sum_phi", "sum_tau", "sum_radius", "sum_speed") + sw.WINDOW_METRICS:
         getattr(sw, name).from_numpy(np.zeros(S))
-    big = np.finfo(fdt).max
-    sw.min_d2.from_numpy(np.full(S, big, dtype=fdt))
-    sw.scan_d.from_numpy(np.zeros(S, dtype=fdt))  # 0: scan at the first step
-    sw.travel.from_numpy(np.zeros(S, dtype=fdt))
+    big = np.finfo(float_type).max
+    sw.min_d2.from_numpy(np.full(S, big, dtype=float_type))
+    sw.scan_d.from_numpy(np.zeros(S, dtype=float_type))  # 0: scan at the first step
+    sw.travel.from_numpy(np.zeros(S, dtype=float_type))
     sw.nbr_tag.from_numpy(zeros_i)
     pairs.load(sw, plist)  # no pair list survives from an earlier batch
 
@@ -208,9 +208,7 @@ def run_batch(plist: Sequence[Params], seeds: Sequence[int], *, arch=None, preci
 
     runtime.ensure(arch, precision)
     if plist[0].algorithm not in registry.BUILTIN or plist[0].rule not in registry.BUILTIN:
-        from . import plugins
-
-        plugins.check_compiles([plist[0].algorithm], [plist[0].rule], arch=arch, precision=precision)
+        check_plugins([plist[0].algorithm], [plist[0].rule], arch=arch, precision=precision)
     mode = neighbour_mode(plist[0])
     K = neighbour_list_start(plist[0])
     batch = Batch(list(plist), seeds, pos0, vel0, mode)
@@ -255,22 +253,25 @@ def _prepare(batch: Batch, K: int, settings: RunSettings):
     S = padded_size(S_real, N)
     plist, (pos0, vel0) = _pad(batch.params, [pos0, vel0], S)
     is64 = settings.precision == "f64"
-    fdt = np.float64 if is64 else np.float32
+    float_type = np.float64 if is64 else np.float32
     D = max(p.delay_steps for p in plist)
     H = history_slots(D)
     R = (CHUNK_MAX // record_every + 2) if record_every else 1
     sw = swarm_state(BatchShape(S, N, H, K, R, is64), plist[0])
-    load_swarm_data(sw, plist, fdt, active=S_real)
-    sw.pos.from_numpy(pos0.astype(fdt))
-    sw.vel.from_numpy(vel0.astype(fdt))
-    sw.hist.from_numpy(np.broadcast_to(pos0[:, None], (S, H, N, 2)).astype(fdt))
-    return sw, plist, fdt, S_real
+    load_swarm_data(sw, plist, float_type, active=S_real)
+    sw.pos.from_numpy(pos0.astype(float_type))
+    sw.vel.from_numpy(vel0.astype(float_type))
+    sw.hist.from_numpy(np.broadcast_to(pos0[:, None], (S, H, N, 2)).astype(float_type))
+    return sw, plist, float_type, S_real
 
 
-def _after_launch(sw, plist, seeds, K, done, n, record_every, records) -> bool:
-    """Checks after a launch that covered steps done .. done+n-1: False when a neighbour list
-    overflowed (the batch must be redone with more capacity); SimulationError for a non-finite
-    state; appends the launch's recorded states to ``records`` ([positions], [velocities])."""
+def _after_launch(sw, batch: Batch, K: int, launched: range, record_every, records) -> bool:
+    """Checks after a launch that covered the steps ``launched`` (done .. done+n-1): False when
+    a neighbour list overflowed (the batch must be redone with more capacity); SimulationError
+    for a non-finite state; appends the launch's recorded states to ``records`` ([positions],
+    [velocities])."""
+    plist, seeds = batch.params, batch.seeds
+    done, n = launched.start, len(launched)
     N = sw.N
     if K < N - 1 and int(sw.nbr_need.to_numpy().max()) > K:
         return False
@@ -311,7 +312,7 @@ def next_chunk(chunk: int, elapsed: float) -> int:
     return chunk
 
 
-def _results(sw, plist, fdt, S_real, record_every, records, **extra) -> dict:
+def _results(sw, plist, float_type, S_real, record_every, records, **extra) -> dict:
     """The run_batch dict from a finished state, padding slots dropped: the SPEC 3 metrics,
     every counter of ``registry.counters_of`` for the method (0 where the method does not
     declare it) and the rule's window metrics."""
@@ -321,7 +322,7 @@ def _results(sw, plist, fdt, S_real, record_every, records, **extra) -> dict:
     radii = np.array([p.radius for p in plist])
     min_d2 = sw.min_d2.to_numpy()
     min_d = np.sqrt(min_d2.astype(np.float64))
-    min_d[min_d2 >= np.finfo(fdt).max] = np.inf  # hash: no pair closer than max(l_r, 2r) seen
+    min_d[min_d2 >= np.finfo(float_type).max] = np.inf  # hash: no pair closer than max(l_r, 2r) seen
     min_d[radii == 0] = np.nan
     out = {
         "lam": 1.0 - np.maximum(fat, tan),
@@ -354,10 +355,10 @@ def _results(sw, plist, fdt, S_real, record_every, records, **extra) -> dict:
 def _run(batch: Batch, K: int, settings: RunSettings):
     """One attempt at the batch with neighbour capacity K: the results, or None when a list
     overflowed K."""
-    seeds, pos0, vel0, mode = batch.seeds, batch.pos0, batch.vel0, batch.mode
+    pos0, vel0, mode = batch.pos0, batch.vel0, batch.mode
     precision, record_every, progress = settings.precision, settings.record_every, settings.progress
-    sw, plist, fdt, S_real = _prepare(batch, K, settings)
-    stage = _stage(plist[0])(sw, plist, mode, precision, fdt)
+    sw, plist, float_type, S_real = _prepare(batch, K, settings)
+    stage = _stage(plist[0])(sw, plist, mode, precision, float_type)
     total = max(p.n_steps for p in plist)
     records = ([pos0.copy()[:, None]], [vel0.copy()[:, None]])
     done, chunk = 0, stage.chunk or first_chunk(S_real, sw.N)
@@ -368,7 +369,7 @@ def _run(batch: Batch, K: int, settings: RunSettings):
         base = done // record_every + 1 if record_every else 0
         t0 = time.perf_counter()
         stage.advance(n, done + n, record_every or 0, base)
-        if not _after_launch(sw, plist, seeds, K, done, n, record_every, records):
+        if not _after_launch(sw, batch, K, range(done, done + n), record_every, records):
             return None
         elapsed = time.perf_counter() - t0
         done += n
@@ -376,7 +377,7 @@ def _run(batch: Batch, K: int, settings: RunSettings):
             progress(done, total)
         if stage.chunk is None:
             chunk = next_chunk(chunk, elapsed)
-    return _results(sw, plist, fdt, S_real, record_every, records,
+    return _results(sw, plist, float_type, S_real, record_every, records,
                     wall_seconds=time.perf_counter() - t_start, neighbour_mode=mode,
                     neighbour_capacity=K, **stage.extra(S_real))
 
@@ -427,16 +428,16 @@ def control_stage(params: Params, positions, velocities, u_desired, *, dt=None, 
         params = params.replace(dt=float(dt))
     arch, precision = runtime.check(arch, precision)
     runtime.ensure(arch, precision)
-    fdt = np.float64 if precision == "f64" else np.float32
+    float_type = np.float64 if precision == "f64" else np.float32
     S = padded_size(B, N)
     plist, padded = _pad([params] * B, [pos, vel, ustar], S)
     from .kernels.state import BatchShape
 
     sw = swarm_state(BatchShape(S, N, 1, N - 1, 1, precision == "f64"), params)
-    load_swarm_data(sw, plist, fdt)
+    load_swarm_data(sw, plist, float_type)
     for field, value in zip((sw.pos, sw.vel, sw.ustar), padded):
-        field.from_numpy(value.astype(fdt))
-    return _stage(params)(sw, plist, neighbour_mode(params), precision, fdt), (pos, vel, ustar)
+        field.from_numpy(value.astype(float_type))
+    return _stage(params)(sw, plist, neighbour_mode(params), precision, float_type), (pos, vel, ustar)
 
 
 def control(params: Params, positions, velocities, u_desired, *, dt=None, arch=None,
@@ -449,3 +450,69 @@ def control(params: Params, positions, velocities, u_desired, *, dt=None, arch=N
     stage, inputs = control_stage(params, positions, velocities, u_desired, dt=dt, arch=arch,
                                   precision=precision)
     return stage.control(*inputs)
+
+
+# ---------------------------------------------------------------- plug-ins checked before a run
+
+_checked: set = set()  # (name, origin) of the plug-ins checked in this process
+
+
+def check_plugins(algorithms, rules, *, arch=None, precision=None) -> None:
+    """Compile and run every plug-in among ``algorithms`` and ``rules`` once on a small state
+    before a run (after ``runtime.ensure``): ConfigError with Taichi's message cut to the
+    plug-in's file and line when it does not compile, when its source writes the agents' state
+    (``plugins.check_source``) or when its ``avoid`` changed that state in the probe step
+    (compared before and after). Each (name, origin) is checked once per process; built-ins are
+    not."""
+    from . import plugins
+
+    for obj in plugins.used_plugins(algorithms, rules):
+        key = (obj.name, obj.origin)
+        if key in _checked:
+            continue
+        plugins.check_source(obj)
+        _checked.add(key)  # now: the probe's own run must not probe again
+        kind = "method" if isinstance(obj, registry.Method) else "rule"
+        func = obj.avoid_func() if kind == "method" else obj.desired_func()
+        found = plugins.source_of(func)
+        path = found[0] if found else None
+        try:
+            if kind == "method":
+                _probe_method(obj, arch, precision)
+            else:
+                p = Params(rule=obj.name, n_agents=4, t_end=0.1, window=0.05, dt=0.01)
+                simulate(p, [0], arch=arch, precision=precision)
+        except ConfigError:
+            _checked.discard(key)
+            raise
+        except Exception as e:  # noqa: BLE001 - Taichi's compile errors, cut to one line
+            _checked.discard(key)
+            if type(e).__module__.startswith("taichi"):
+                raise ConfigError(f"{kind} {obj.name!r}: Taichi cannot compile it: "
+                                  f"{plugins.taichi_message(e, path)}") from None
+            raise
+
+
+def _probe_method(method, arch, precision):
+    """One control step of ``method`` on 4 agents within each other's sensing radius; the
+    state must be the same after it."""
+    caut = method.caut_min if np.isfinite(method.caut_min) else 0.0
+    if method.caut_scale == "log" or not np.isfinite(method.caut_max):
+        caut = method.caut_min if np.isfinite(method.caut_min) else 1.0
+    p = Params(algorithm=method.name, n_agents=4, radius=0.05, sensing=1.0, cautiousness=caut)
+    pos = np.array([[[0.0, 0.0], [0.3, 0.0], [0.0, 0.3], [0.25, 0.25]]])
+    vel = np.array([[[0.1, 0.0], [-0.1, 0.0], [0.0, -0.1], [0.05, 0.05]]])
+    ustar = np.full((1, 4, 2), 0.01)
+    stage, inputs = control_stage(p, pos, vel, ustar, arch=arch,
+                                         precision=precision or "f64")
+    stage.control(*inputs)
+    sw = stage.sw
+    after_pos = sw.pos.to_numpy()[:1].astype(np.float64)
+    after_vel = sw.vel.to_numpy()[:1].astype(np.float64)
+    after_ustar = sw.ustar.to_numpy()[:1].astype(np.float64)
+    for name, before, after in (("pos", pos, after_pos), ("vel", vel, after_vel),
+                                ("ustar", ustar, after_ustar)):
+        if not np.allclose(before, after, rtol=1e-6, atol=1e-7):
+            raise ConfigError(f"method {method.name!r}: avoid changed the agents' state sw.{name} "
+                              f"in a control step (it may write only its own scratch fields and "
+                              f"counters, docs/METHODS.md)")

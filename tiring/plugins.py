@@ -12,9 +12,9 @@ record the origins (``store_record``) and a resume whose plug-in code changed is
 (``check_recorded``). Dask workers get ``payload`` and call ``ensure`` before a task: files
 travel as their source with its hash, packages are imported there and must have the same version.
 
-``check_compiles`` compiles a method's ``avoid`` in a one-swarm control kernel before any run
-(Taichi's message cut down to the plug-in's file and line) and checks that it leaves the agents'
-state alone.
+``check_source`` finds writes to the agents' state in a plug-in's source; ``tiring.engine.
+check_plugins`` compiles and probes a plug-in before any run (Taichi's message cut down to the
+plug-in's file and line by ``taichi_message``).
 """
 from __future__ import annotations
 
@@ -243,10 +243,9 @@ def ensure(specs) -> None:
 STATE_FIELDS = ("pos", "vel", "u", "ustar", "hist", "nbr", "nbr_count", "nbr_need", "respawned",
                 "step", "collisions", "collisions_window", "n_samples", "failed_step", "sum_phi",
                 "sum_tau", "sum_radius", "sum_speed", "min_d2", "rec_pos", "rec_vel")
-_checked: set = set()
 
 
-def _source_of(func):
+def source_of(func):
     """(file, first line, ast of the function) of a (ti.)func, or None without source."""
     import ast
     import inspect
@@ -309,7 +308,7 @@ def check_source(obj) -> None:
     for role, func, allowed in funcs:
         if func is None:
             continue
-        found = _source_of(func)
+        found = source_of(func)
         if found is None:
             continue
         path, first, tree = found
@@ -322,7 +321,7 @@ def check_source(obj) -> None:
                               f"scratch fields and counters (docs/METHODS.md)")
 
 
-def _taichi_message(e: BaseException, path: str | None) -> str:
+def taichi_message(e: BaseException, path: str | None) -> str:
     """Taichi's compile error cut down to the plug-in file's frame and the error itself."""
     import re
 
@@ -334,65 +333,3 @@ def _taichi_message(e: BaseException, path: str | None) -> str:
                 where = f"{os.path.basename(path)}, line {m.group(2)}, in {m.group(3)}: "
     last = [ln.strip() for ln in text.strip().splitlines() if ln.strip()]
     return where + (last[-1] if last else type(e).__name__)
-
-
-def check_compiles(algorithms, rules, *, arch=None, precision=None) -> None:
-    """Compile and run every plug-in among ``algorithms`` and ``rules`` once on a small state
-    before a run: ConfigError with Taichi's message cut to the plug-in's file and line when it
-    does not compile, or when its ``avoid`` changed the agents' state (compared before and
-    after). Each (name, origin) is checked once per process; built-ins are not."""
-    from . import engine
-    from .params import Params
-
-    for obj in used_plugins(algorithms, rules):
-        key = (obj.name, obj.origin)
-        if key in _checked:
-            continue
-        check_source(obj)
-        _checked.add(key)  # now: the probe's own run must not probe again
-        kind = "method" if isinstance(obj, registry.Method) else "rule"
-        func = obj.avoid_func() if kind == "method" else obj.desired_func()
-        found = _source_of(func)
-        path = found[0] if found else None
-        try:
-            if kind == "method":
-                _probe_method(obj, engine, Params, arch, precision)
-            else:
-                p = Params(rule=obj.name, n_agents=4, t_end=0.1, window=0.05, dt=0.01)
-                engine.simulate(p, [0], arch=arch, precision=precision)
-        except ConfigError:
-            _checked.discard(key)
-            raise
-        except Exception as e:  # noqa: BLE001 - Taichi's compile errors, cut to one line
-            _checked.discard(key)
-            if type(e).__module__.startswith("taichi"):
-                raise ConfigError(f"{kind} {obj.name!r}: Taichi cannot compile it: "
-                                  f"{_taichi_message(e, path)}") from None
-            raise
-
-
-def _probe_method(method, engine, Params, arch, precision):
-    """One control step of ``method`` on 4 agents within each other's sensing radius; the
-    state must be the same after it."""
-    import numpy as np
-
-    caut = method.caut_min if np.isfinite(method.caut_min) else 0.0
-    if method.caut_scale == "log" or not np.isfinite(method.caut_max):
-        caut = method.caut_min if np.isfinite(method.caut_min) else 1.0
-    p = Params(algorithm=method.name, n_agents=4, radius=0.05, sensing=1.0, cautiousness=caut)
-    pos = np.array([[[0.0, 0.0], [0.3, 0.0], [0.0, 0.3], [0.25, 0.25]]])
-    vel = np.array([[[0.1, 0.0], [-0.1, 0.0], [0.0, -0.1], [0.05, 0.05]]])
-    ustar = np.full((1, 4, 2), 0.01)
-    stage, inputs = engine.control_stage(p, pos, vel, ustar, arch=arch,
-                                         precision=precision or "f64")
-    stage.control(*inputs)
-    sw = stage.sw
-    after_pos = sw.pos.to_numpy()[:1].astype(np.float64)
-    after_vel = sw.vel.to_numpy()[:1].astype(np.float64)
-    after_ustar = sw.ustar.to_numpy()[:1].astype(np.float64)
-    for name, before, after in (("pos", pos, after_pos), ("vel", vel, after_vel),
-                                ("ustar", ustar, after_ustar)):
-        if not np.allclose(before, after, rtol=1e-6, atol=1e-7):
-            raise ConfigError(f"method {method.name!r}: avoid changed the agents' state sw.{name} "
-                              f"in a control step (it may write only its own scratch fields and "
-                              f"counters, docs/METHODS.md)")

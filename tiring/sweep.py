@@ -199,13 +199,14 @@ def run_grid(grid_or_path, out, *, workers: int | None = None, scheduler: str | 
 
 def _check_plugins(g, arch, precision) -> None:
     """Compile and probe the grid's plug-ins here before the store is touched
-    (``tiring.plugins.check_compiles``; starts Taichi in this process when there are any)."""
-    from . import plugins, registry, runtime
+    (``tiring.engine.check_plugins``; starts Taichi in this process when there are any)."""
+    from . import registry, runtime
+    from .engine import check_plugins
 
     if all(a in registry.BUILTIN for a in g.algorithms) and all(r in registry.BUILTIN for r in g.rules):
         return
     runtime.ensure(arch, precision)
-    plugins.check_compiles(g.algorithms, g.rules, arch=arch, precision=precision)
+    check_plugins(g.algorithms, g.rules, arch=arch, precision=precision)
 
 
 def _pending(g, st, done=None):
