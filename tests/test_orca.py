@@ -258,12 +258,12 @@ CASES = ["sparse", "dense", "at_v0", "boundary", "head_on", "overlap", "crowd"]
 
 
 def lp3_count():
-    """LP3 agent-steps of the last control() batch, read from the state the engine keeps cached
-    (key ("state", S, N, H, ...) with H = 1; S may be padded beyond B)."""
+    """LP3 agent-steps of the last control() batch, read from the ORCA state the engine keeps
+    cached (N agents, H = 1 history slot; S may be padded beyond B)."""
     from tiring.kernels import cache
 
-    for key, sw in reversed(list(cache._states.items())):
-        if key[2] == N and key[3] == 1 and key[1] >= B:
+    for sw in reversed(list(cache._states.values())):
+        if sw.method == "orca" and sw.N == N and sw.H == 1 and sw.S >= B:
             return int(sw.lp3.to_numpy()[:B].sum())
     return -1
 

@@ -31,6 +31,14 @@ import numpy as np
 from .errors import DamagedStoreError
 from .result import METRICS
 
+
+def metric_names(group) -> tuple:
+    """The per-simulation arrays of an open sweep store: METRICS and what its ``metrics``
+    attribute adds (a plug-in's counters, a rule's window metrics; older stores have none)."""
+    extra = tuple(m for m in group.attrs.get("metrics", ()) if m not in METRICS)
+    return METRICS + tuple(m for m in extra if m in group)
+
+
 CELL_ARRAY_NAMES = ("selected", "done", "task_seconds", "finished_at")
 COORDINATE_NAMES = ("algorithm", "n_agents", "radius", "sensing", "caut_index", "seed",
                     "cautiousness", "dt", "delay_steps", "effective_delay", "t_end", "window")
@@ -102,7 +110,7 @@ def scan(group) -> Damage:
     for a in range(A):
         if a not in dmg.cell_blocks.get("done", []):
             done[a] = np.asarray(group["done"][a], dtype=bool)
-    for name in METRICS:
+    for name in metric_names(group):  # plug-ins' counters and rules' metrics too
         for a in range(A):
             for m, r, l in _damaged_cells_of(group[name], a):
                 if done[a, m, r, l]:
@@ -234,7 +242,7 @@ def raise_damaged(path, group, array: str, error: Exception) -> None:
     """Raise DamagedStoreError naming ``array`` and its first damaged cell (or chunk)."""
     where = ""
     arr = group[array] if array in group else None
-    if arr is not None and array in METRICS:
+    if arr is not None and array in metric_names(group):
         names = _cell_names(group)
         for a in range(arr.shape[0]):
             cells = _damaged_cells_of(arr, a)

@@ -446,8 +446,9 @@ class Store:
 
         self.path = os.fspath(path)
         self.group = zarr.open_group(self.path, mode="r+")
-        names = METRICS + tuple(m for m in self.group.attrs.get("metrics", ()) if m not in METRICS)
-        self._arrays = {name: self.group[name] for name in names}
+        from .integrity import metric_names
+
+        self._arrays = {name: self.group[name] for name in metric_names(self.group)}
         self.lock = StoreLock(self.path)
 
     @property
