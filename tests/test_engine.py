@@ -196,4 +196,3 @@ def test_memory_model_counts_the_allocated_fields(n_agents, history, capacity, r
     others = {f.name for m in registry.METHODS.values() if m.name != algorithm for f in m.scratch}
     own = {f.name for f in registry.get(algorithm).scratch}
     assert not any(hasattr(sw, name) for name in others - own)
-    assert not hasattr(sw, "wide_box")

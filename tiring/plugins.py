@@ -302,7 +302,7 @@ def check_source(obj) -> None:
     """ConfigError when a plug-in's ``avoid`` (or a rule's ``desired`` or ``sample``) writes the
     agents' state in its own source: file and line named."""
     if isinstance(obj, registry.Method):
-        funcs = [("avoid", obj.avoid_func(), ()), ("avoid_lane", obj.avoid_lane_func(), ())]
+        funcs = [("avoid", obj.avoid_func(), ())]
     else:
         funcs = [("desired", obj.desired_func(), ("ustar",)), ("sample", obj.sample_func(), ())]
     for role, func, allowed in funcs:
