@@ -133,6 +133,28 @@ def test_grid_methods_table_store_origin_and_refused_resume(clean_registry, tmp_
     assert sorted(p.stat().st_mtime_ns for p in out.rglob("*") if p.is_file()) == before
 
 
+def test_a_task_on_a_worker_without_the_plugin_reports_its_counter_as_zero(clean_registry, tmp_path):
+    """A worker that has not loaded a plug-in yet runs a built-in task of a grid with one: the
+    plug-in's counter is 0 there (the driver's payload says it is a counter), a plug-in rule's
+    metric NaN."""
+    from tiring import grid, sweep
+
+    spec = {"algorithms": ["potential", "potcopy"], "n_agents": [5], "radius": [0.1],
+            "sensing": [0.8], "seeds": [0], "cautiousness": {"count": 1},
+            "methods": {"potcopy": str(DATA / "potential_copy.py"),
+                        "ringcopy": str(DATA / "ring_copy.py")},
+            "params": {"t_end": 15, "window": 5, "potcopy": {"rule": "ringcopy"}}}
+    g = grid.parse(spec)
+    task = g.tasks()[0]
+    assert task.algorithm == "potential"
+    payload = sweep.task_payload(g, task, "cpu", "f64")
+    registry.unregister("potcopy")
+    registry.unregister("ringcopy")
+    values = sweep.run_task(payload)["values"]
+    assert values["potcopy_calls"].tolist() == [[[0.0]]]
+    assert np.isnan(values["speed_copy"]).all() and np.isfinite(values["lam"]).all()
+
+
 def test_a_worker_process_loads_a_file_plugin_from_its_payload(clean_registry):
     plugins.load_file(DATA / "potential_copy.py")
     payload = plugins.payload(["potcopy", "orca"], ["ring"])

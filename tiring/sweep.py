@@ -42,14 +42,16 @@ from .result import METRICS
 # ---------------------------------------------------------------- one task (runs in a worker)
 
 def task_payload(g, task, arch: str, precision: str) -> dict:
-    """Everything a worker needs for one task, as plain data."""
-    from . import plugins
+    """Everything a worker needs for one task, as plain data: the task's plug-ins
+    (``tiring.plugins.payload``), the store's metrics and which of them are counters."""
+    from . import plugins, registry
 
     alg = task.algorithm
     return {
         "index": task.index,
         "plugins": plugins.payload([alg], [g.params[alg].get("rule", "ring")]),
         "metrics": list(g.metric_names),
+        "counters": list(registry.counters_of(g.algorithms)),  # 0 where a method lacks one
         "algorithm": alg,
         "n_agents": int(g.n_agents[task.m]),
         "cells": [(float(g.radius[r]), float(g.sensing[l])) for r, l in task.cells],
@@ -65,7 +67,7 @@ def run_task(payload: dict, progress=None) -> dict:
     """Simulate one task; returns metrics [cells, C, Z] (C = 1 for 'none', broadcast later): every
     metric the store has (NaN for a rule's window metric this task's rule does not have). The
     task's plug-ins are loaded first (``tiring.plugins.ensure``: a worker process)."""
-    from . import plugins, registry, runtime
+    from . import plugins, runtime
     from .engine import run_batch
     from .params import Params
 
@@ -82,7 +84,7 @@ def run_task(payload: dict, progress=None) -> dict:
             p = Params(algorithm=alg, n_agents=payload["n_agents"], radius=radius, sensing=sensing, **kw)
             swarm_params.extend([p] * len(seeds))
             swarm_seeds.extend(seeds)
-    counters = registry.counters_of(registry.METHODS)  # 0 for a method without the counter
+    counters = set(payload.get("counters", ()))  # 0 for a method without the counter
     t0 = time.perf_counter()
     out = run_batch(swarm_params, swarm_seeds, arch=payload["arch"], precision=payload["precision"], progress=progress)
     wall = time.perf_counter() - t0
@@ -90,7 +92,7 @@ def run_task(payload: dict, progress=None) -> dict:
     return {
         "index": payload["index"],
         "values": {m: (np.asarray(out[m], dtype=np.float64) if m in out
-                       else np.full(len(plist), 0.0 if m in counters else np.nan)).reshape(shape)
+                       else np.full(len(swarm_params), 0.0 if m in counters else np.nan)).reshape(shape)
                    for m in payload.get("metrics", METRICS)},
         "seconds": wall,
         "backend": runtime.actual_arch(),
