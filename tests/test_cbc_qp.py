@@ -106,7 +106,7 @@ def test_osqp_stage_brakes_and_solves_per_agent():
     radius, caut, a = np.full(S, 0.1), np.full(S, 1.0), np.full(S, A_MAX)
     stage = cbc_qp.OSQPStage(N, a)
     agents = [(s, i) for s in range(S) for i in range(N)]
-    F, brake = stage.finish(agents, pos, vel, ustar, mask, radius, caut)
+    F, brake = stage.finish(agents, (pos, vel, ustar), mask, radius, caut)
     n, bn, pre = cbc_qp.constraints(pos, vel, mask, radius, caut, a)
     for row, (s, i) in enumerate(agents):
         others = [j for j in range(N) if j != i]

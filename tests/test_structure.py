@@ -248,10 +248,6 @@ MAX_POSITIONAL = 6
 # functions over the limit, each named with the helper who owns it; the list only shrinks (a name
 # that is no longer over the limit must leave it)
 POSITIONAL_ALLOWED = {
-    "tiring.engine.swarm_state": "plugin-core",
-    "tiring.engine._after_launch": "plugin-core", "tiring.engine._run": "plugin-core",
-    "tiring.kernels.state.SwarmState.__init__": "plugin-core",
-    "tiring.cbc_qp.OSQPStage.finish": "plugin-core",
     "tiring.kernels.avoid.cbc.add_line": "perf", "tiring.kernels.avoid.cbc.finish": "perf",
     "tiring.kernels.avoid.orca.orca_line": "perf",
     "tiring.kernels.halfplane.bound_by_lines": "perf",

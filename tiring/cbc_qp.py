@@ -204,10 +204,12 @@ class OSQPStage:
             qp = self.problems[key] = AgentQP(self.N)
         return qp
 
-    def finish(self, agents, pos, vel, ustar, mask, radius, caut, shared_key=None):
-        """F (before the clip) and brake flags of the agents [(s, i), ...]; pos, vel, ustar
-        [S, N, 2], mask [S, N, N] (neighbours), radius, caut [S]. -> (F [len, 2], brake [len]).
-        ``shared_key``: one OSQP problem for all agents (control calls) instead of one each."""
+    def finish(self, agents, state, mask, radius, caut, shared_key=None):
+        """F (before the clip) and brake flags of the agents [(s, i), ...]; ``state`` = (pos,
+        vel, ustar), each [S, N, 2]; mask [S, N, N] (neighbours), radius, caut [S]. -> (F [len,
+        2], brake [len]). ``shared_key``: one OSQP problem for all agents (control calls)
+        instead of one each."""
+        pos, vel, ustar = state
         t0 = time.perf_counter()
         swarms = sorted({s for s, _ in agents})
         index = {s: k for k, s in enumerate(swarms)}

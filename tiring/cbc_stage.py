@@ -148,7 +148,7 @@ class CBCStage:
         nb = ex.nbr[held]
         mask = np.zeros((self.sw.S, N, N), dtype=bool)
         mask[held] = cbc_qp.neighbour_mask_from_lists(nb[..., 1:], nb[..., 0], N)
-        F, brake = self.qp.finish(agents, pos, vel, ustar, mask, self.radius, self.caut)
+        F, brake = self.qp.finish(agents, (pos, vel, ustar), mask, self.radius, self.caut)
         ex.take[:] = 0
         ex.add[:] = 0
         for (s, i), f, b in zip(agents, F, brake):
@@ -184,7 +184,7 @@ class CBCStage:
         if self.is_osqp:
             mask = cbc_qp.neighbour_mask(pos, np.full(B, self.plist[0].sensing))
             agents = [(s, i) for s in range(B) for i in range(N)]
-            F, _ = self.qp.finish(agents, pos, vel, ustar, mask, radius, caut, shared_key=0)
+            F, _ = self.qp.finish(agents, (pos, vel, ustar), mask, radius, caut, shared_key=0)
             return np.array([cbc_qp.clip(f, a) for f in F]).reshape(B, N, 2)
         u, flag = self.solve(clip=True)
         u, flag = u[:B], flag[:B]
@@ -192,7 +192,7 @@ class CBCStage:
         if agents:
             sw = self.sw
             mask = cbc_qp.neighbour_mask_from_lists(sw.nbr.to_numpy()[:B], sw.nbr_count.to_numpy()[:B], N)
-            F, _ = self.qp.finish(agents, pos, vel, ustar, mask, radius, caut, shared_key=0)
+            F, _ = self.qp.finish(agents, (pos, vel, ustar), mask, radius, caut, shared_key=0)
             for (s, i), f in zip(agents, F):
                 u[s, i] = cbc_qp.clip(f, a)
         return u
