@@ -106,6 +106,9 @@ def _table(res) -> str:
             "fallbacks", "min_dist", "radius", "speed"]
     keys = ["seeds", "lam", "fatness", "tangentness", "collisions", "collisions_window", "brakes",
             "lp3", "fallbacks", "min_distance", "ring_radius", "speed"]
+    more = list(getattr(res, "more", None) or {})  # a plug-in's counters and window metrics
+    cols += [m[:11] for m in more]
+    keys += more
     lines = ["  ".join(f"{c:>11}" for c in cols)]
 
     def fmt(v):
@@ -117,7 +120,7 @@ def _table(res) -> str:
         lines.append("  ".join(fmt(getattr(res, k)[s]) for k in keys))
     means = res.means()
     lines.append("  ".join([f"{'mean':>11}"] + [f"{means[k]:>11.4f}" for k in keys[1:]]))
-    assert set(keys[1:]) <= set(METRICS)
+    assert set(keys[1:]) <= set(METRICS) | set(more)
     return "\n".join(lines)
 
 
