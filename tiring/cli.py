@@ -183,7 +183,11 @@ def run(
     seed_list = seeds_from_text(DEFAULT_SEEDS if seeds is None else seeds)
     check_batch(params, 1, resolved_precision, field="n_agents")
     check_batch(params, len(seed_list), resolved_precision, field="seeds")
-    from .engine import simulate
+    from .engine import check_plugins, simulate
+
+    # a plug-in that does not compile or writes agent state: refused before the run's progress
+    runtime.ensure(arch, resolved_precision)
+    check_plugins([params.algorithm], [params.rule], arch=arch, precision=resolved_precision)
 
     label = f"{params.algorithm} N={params.n_agents} x{len(seed_list)} seeds"
     with Progress(label, params.t_end, unit="sim-s") as bar:
