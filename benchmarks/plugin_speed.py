@@ -6,8 +6,11 @@
 the package (``tiring.load_plugin``). Both run the paper's workload (N = 20, r = 0.15, l_r = 1,
 c_r = 0.286, the SPEC 5 start) on the same seeds, after one warm-up each (kernel compiles
 excluded), interleaved: built-in, copy, built-in, copy, ... so that a change in the machine's
-load hits both alike. Per method the fastest and the median rate are reported, and the ratio
-copy / built-in of each; the results of the two must be identical bit for bit (checked).
+load hits both alike. Per method the fastest and the median rate are reported, per wall second
+and per CPU second of this process (``time.process_time``: on a loaded machine the time spent
+waiting for a core is not counted), the ratio copy / built-in of each, and the median of the
+paired ratios (each copy run against the built-in run next to it); the results of the two must
+be identical bit for bit (checked).
 Issue #20 asks for the copy within 5% of the built-in.
 """
 import argparse
@@ -53,14 +56,16 @@ def main():
         tiring.simulate(params[m].replace(t_end=params[m].time_step * 4, window=0.0), seeds,
                         precision=a.precision)
     rates = {m: [] for m in methods}
+    cpu_rates = {m: [] for m in methods}
     results = {}
     load0 = os.getloadavg()[0]
     for rep in range(a.repeats):
         for m in (methods if rep % 2 == 0 else methods[::-1]):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             res = tiring.simulate(params[m], seeds, precision=a.precision)
-            wall = time.perf_counter() - t0
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
             rates[m].append(a.swarms * 20 * params[m].n_steps / wall)
+            cpu_rates[m].append(a.swarms * 20 * params[m].n_steps / cpu)
             results[m] = res
             print(f"# repeat {rep} {m:<15} {rates[m][-1]:.4g} agent-steps/s", file=sys.stderr,
                   flush=True)
@@ -70,12 +75,18 @@ def main():
     print(f"# {cpu_name()}, {os.cpu_count()} CPUs, load {load0:.1f} -> {os.getloadavg()[0]:.1f}; "
           f"{a.swarms} swarms x 20 agents x {params['potential'].n_steps} steps, {a.precision}, "
           f"{a.repeats} interleaved repeats")
-    print(f"{'method':<16}{'fastest':>12}{'median':>12}")
+    print(f"{'method':<16}{'wall fastest':>14}{'wall median':>14}{'CPU fastest':>14}{'CPU median':>14}"
+          "   (agent-steps/s)")
     for m in methods:
-        print(f"{m:<16}{max(rates[m]):>12.4g}{statistics.median(rates[m]):>12.4g}")
-    fast = max(rates["potential_copy"]) / max(rates["potential"])
-    med = statistics.median(rates["potential_copy"]) / statistics.median(rates["potential"])
-    print(f"copy / built-in: fastest {fast:.3f}, median {med:.3f}; results identical: {same}")
+        print(f"{m:<16}{max(rates[m]):>14.4g}{statistics.median(rates[m]):>14.4g}"
+              f"{max(cpu_rates[m]):>14.4g}{statistics.median(cpu_rates[m]):>14.4g}")
+    for name, r in (("wall", rates), ("CPU", cpu_rates)):
+        fast = max(r["potential_copy"]) / max(r["potential"])
+        med = statistics.median(r["potential_copy"]) / statistics.median(r["potential"])
+        paired = statistics.median(c / b for c, b in zip(r["potential_copy"], r["potential"]))
+        print(f"copy / built-in per {name} second: fastest {fast:.3f}, median {med:.3f}, "
+              f"median of paired ratios {paired:.3f}")
+    print(f"results identical: {same}")
     return 0 if same else 1
 
 
