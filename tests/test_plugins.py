@@ -278,9 +278,11 @@ def test_a_mixed_grid_gives_a_complete_store_with_the_plugins_arrays(site, mixed
 def test_resume_after_a_kill_equals_the_uninterrupted_sweep(tmp_path, env, mixed):
     grid, reference = mixed
     out = tmp_path / "resumed.zarr"
-    rc, _, err = cli(["run", "--grid", grid, "--out", out], env,
-                     extra_env={"TIRING_SWEEP_CRASH": "done:2"})
-    assert rc == -signal.SIGKILL, err
+    # tests/crashing.py: the command line with a kill -9 right after the 2nd task is marked done
+    crash = subprocess.run([sys.executable, str(ROOT / "tests" / "crashing.py"), "done:2", "run",
+                            "--grid", str(grid), "--out", str(out)], capture_output=True,
+                           text=True, env=env, timeout=300)
+    assert crash.returncode == -signal.SIGKILL, crash.stderr
     partial = tiring.open_results(out)
     assert 0 < int(partial["done"].sum()) < partial["done"].size
     rc, _, err = cli(["run", "--grid", grid, "--out", out], env)
