@@ -25,7 +25,8 @@ TINY = os.path.join(HERE, "data", "tiny.toml")
 OLD_STORE = os.path.join(HERE, "data", "tiny-20f709a.zarr")
 # the committed stores and the grid each was swept with
 COMMITTED = {"results/quick.zarr": "quick", "results/quick-tune.zarr": "quick",
-             "results/paper-lite.zarr": "paper-lite", "tests/data/tiny-20f709a.zarr": TINY}
+             "results/paper-lite.zarr": "paper-lite", "results/tuner-ref.zarr": "tuner-ref",
+             "tests/data/tiny-20f709a.zarr": TINY}
 # what results/quick.zarr held before its fingerprint was upgraded: the orca values an AVX-512
 # machine's numpy pow gave (the table), one ulp from the correctly rounded ones
 EARLIER_ORCA = {4: 0.22275429519995574, 16: 2.4620924014946253}
