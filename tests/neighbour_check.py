@@ -24,7 +24,7 @@ def _prepare(params: Params, positions, K, precision, velocities=None):
     is64 = precision == "f64"
     fdt = np.float64 if is64 else np.float32
     K = N - 1 if K is None else K
-    from .kernels.state import BatchShape
+    from tiring.kernels.state import BatchShape
 
     sw = engine.swarm_state(BatchShape(B, N, 1, K, 1, is64), params)
     engine.load_swarm_data(sw, [params] * B, fdt)
