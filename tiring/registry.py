@@ -301,21 +301,33 @@ def _counter_clash(m: Method):
     return None
 
 
+def _registered(entry, kind: str, replace: bool):
+    """The entry already registered as ``entry`` (same kind and origin: registering it again is
+    a no-op), None when its name is free (or ``replace`` lets a plug-in of the same kind take it);
+    ConfigError when the name is a built-in's or another plug-in's. ``kind``: "method" or "rule"."""
+    same_kind = Method if kind == "method" else Rule
+    old = METHODS.get(entry.name) or RULES.get(entry.name)
+    if old is None:
+        return None
+    if old.name in BUILTIN:
+        raise _error(f"{kind} {entry.name!r}", "clashes with the built-in of that name")
+    if isinstance(old, same_kind) and _same(old, entry):
+        return old
+    if not replace or not isinstance(old, same_kind):
+        raise _error(f"{kind} {entry.name!r}", f"clashes with the plug-in of that name "
+                                               f"({old.origin}; this one: {entry.origin})")
+    return None
+
+
 def register_method(method: Method, *, replace: bool = False) -> Method:
     """Add ``method`` to the table (docs/METHODS.md). ConfigError for an invalid declaration or
     a name that a built-in or another plug-in (of another origin) has; registering the same
     plug-in again (same origin) is a no-op. ``replace`` lets a plug-in (not a built-in) replace
     an earlier registration of its name."""
     check_method(method)
-    old = METHODS.get(method.name) or RULES.get(method.name)
+    old = _registered(method, "method", replace)
     if old is not None:
-        if old.name in BUILTIN:
-            raise _error(f"method {method.name!r}", "clashes with the built-in of that name")
-        if isinstance(old, Method) and _same(old, method):
-            return old
-        if not replace or not isinstance(old, Method):
-            raise _error(f"method {method.name!r}", f"clashes with the plug-in of that name "
-                                                    f"({old.origin}; this one: {method.origin})")
+        return old
     clash = _counter_clash(method)
     if clash:
         raise _error(f"method {method.name!r}", f"counter {clash[0]!r} is declared with another "
@@ -328,15 +340,9 @@ def register_method(method: Method, *, replace: bool = False) -> Method:
 def register_rule(rule: Rule, *, replace: bool = False) -> Rule:
     """Add a swarming rule (docs/METHODS.md); checks and clashes as ``register_method``."""
     check_rule(rule)
-    old = RULES.get(rule.name) or METHODS.get(rule.name)
+    old = _registered(rule, "rule", replace)
     if old is not None:
-        if old.name in BUILTIN:
-            raise _error(f"rule {rule.name!r}", "clashes with the built-in of that name")
-        if isinstance(old, Rule) and _same(old, rule):
-            return old
-        if not replace or not isinstance(old, Rule):
-            raise _error(f"rule {rule.name!r}", f"clashes with the plug-in of that name "
-                                                f"({old.origin}; this one: {rule.origin})")
+        return old
     for w in rule.metrics:
         for m in METHODS.values():
             if any(c.name == w.name for c in m.counters):
