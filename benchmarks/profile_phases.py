@@ -35,7 +35,7 @@ def build(algorithm, phases):
     from tiring.kernels.avoid import cbc
     from tiring.kernels.common import clip, desired_inputs
 
-    avoid = registry.get(algorithm).module().avoid
+    avoid = registry.get(algorithm).avoid_func()
     nbrs = neighbours.for_mode("all_pairs")
     collide = collisions.for_mode("all_pairs")
 
@@ -98,9 +98,11 @@ def main():
                 init["initial_positions"], init["initial_velocities"] = bench.ring_start(S, p.n_agents)
             # the settled state: rerun the engine's batch and keep its state object
             tiring.simulate(p, range(S), precision="f64", **init)
-            sw = engine.swarm_state(engine.padded_size(S, p.n_agents), p.n_agents,
-                                    ((p.delay_steps + 1 + 63) // 64) * 64, p.n_agents - 1,
-                                    1, True)
+            from tiring.kernels.state import BatchShape
+
+            sw = engine.swarm_state(BatchShape(engine.padded_size(S, p.n_agents), p.n_agents,
+                                               engine.history_slots(p.delay_steps),
+                                               engine.neighbour_list_start(p), 1, True), p)
             snap = {f: getattr(sw, f).to_numpy() for f in ("pos", "vel", "hist", "step", "u", "ustar")}
             long = p.replace(t_end=1e6, window=1e6)  # every step is in the window: metrics sampled
             plist = [long] * sw.S
