@@ -399,23 +399,23 @@ def test_check_shortcut_only_where_the_check_passes(runs, monkeypatch):
             for i in range(sw.N):
                 # avoid's steps, then both decisions on its lines
                 a = sw.a_max[s]
-                n_lines = cbc.box_lines(sw.lines, s, 0, a)
-                u, fail, near, moved = cbc.start_program(sw, s, sw.ustar[s, i])
+                cbc.box_lines(sw.lines, s, 0, a)
+                program = cbc.start_program(sw, s, sw.ustar[s, i])
                 brake = False
                 for k in range(sw.nbr_count[s, i]):
                     j = sw.nbr[s, i, k]
                     dp = sw.pos[s, i] - sw.pos[s, j]
-                    bn, inv_d = cbc.constraint(sw, s, dp, sw.vel[s, i] - sw.vel[s, j])
-                    if bn < -2.0 * a:
+                    pair = cbc.constraint(sw, s, dp, sw.vel[s, i] - sw.vel[s, j])
+                    if pair[0] < -2.0 * a:
                         brake = True
                     elif not brake:
-                        n_lines, u, fail, near, moved = cbc.add_line(
-                            sw, s, n_lines, dp, bn, inv_d, sw.ustar[s, i], u, fail, near, moved)
+                        program = cbc.add_line(sw, s, program, dp, pair)
                 out[s, i, 0] = -1
-                if not brake and fail < 0 and n_lines > 4:
-                    out[s, i, 0] = 1 if cbc.surely_checked(sw, s, u, near, moved) else 0
+                if not brake and program.fail < 0 and program.n_lines > 4:
+                    out[s, i, 0] = 1 if cbc.surely_checked(sw, s, program) else 0
                     tol = sw.cbc_tol[s] * a
-                    full = cbc.check_solution(sw, s, n_lines, u, sw.ustar[s, i], tol)
+                    full = cbc.check_solution(sw, s, program.n_lines, program.u, sw.ustar[s, i],
+                                              tol)
                     out[s, i, 1] = 1 if full else 0
 
     rng = np.random.default_rng(9)

@@ -248,12 +248,6 @@ MAX_POSITIONAL = 6
 # functions over the limit, each named with the helper who owns it; the list only shrinks (a name
 # that is no longer over the limit must leave it)
 POSITIONAL_ALLOWED = {
-    "tiring.kernels.avoid.cbc.add_line": "perf", "tiring.kernels.avoid.cbc.finish": "perf",
-    "tiring.kernels.avoid.orca.orca_line": "perf",
-    "tiring.kernels.halfplane.bound_by_lines": "perf",
-    "tiring.kernels.halfplane.linear_program1": "perf",
-    "tiring.kernels.halfplane.linear_program1_box": "perf",
-    "tiring.kernels.halfplane.linear_program3": "perf",
     "tiring.tuning.driver._open": "tuner",
 }
 

@@ -9,7 +9,7 @@ API (all `@ti.func`, inlined; `lines` and `proj_lines` are `ti.template()` field
   Lines:  `lines[s, k]` = vec4(point.x, point.y, direction.x, direction.y), the direction of unit
           length. The ALLOWED side is to the LEFT of the direction: v is admissible for line k iff
           det(direction, point - v) <= 0 (RVO2's test; `det(a, b) = a.x b.y - a.y b.x`).
-          The field has shape [S, L]; L is the fixed capacity (`sw.L` = K + 4 for `sw.lines`).
+          The field has shape [S, L]; L is the fixed capacity (`L` = K + 4 for the swarm state's `lines`).
           Writing line L or beyond is an error: callers prove their count statically with
           `check_capacity` (and `store_line` asserts in debug mode); nothing is ever dropped.
 
@@ -19,11 +19,12 @@ API (all `@ti.func`, inlined; `lines` and `proj_lines` are `ti.template()` field
                                                         k = first .. first+3; returns first + 4
   check_capacity(lines, n_max)                          compile-time: L >= n_max (static_assert)
 
-  linear_program1(lines, s, line_no, radius, opt_velocity, direction_opt, result) -> (ok, result)
+  linear_program1(lines, s, line_no, radius, opt_velocity, direction_opt) -> (ok, result)
       internal: the best point on line `line_no` subject to lines 0 .. line_no-1 and the disc
-      |v| <= radius. ok (i32) is 0 when infeasible (then `result` is returned unchanged).
+      |v| <= radius. ok (i32) is 0 when infeasible (then `result` means nothing: the caller keeps
+      its previous optimum, as RVO2 does).
 
-  linear_program1_box(lines, s, line_no, line, half_width, opt_velocity, result) -> (ok, result)
+  linear_program1_box(lines, s, line_no, line, half_width, opt_velocity) -> (ok, result)
       linear_program1 (closest point, radius 2 * half_width) on line `line_no` (its vec4 `line`)
       when lines 0-3 are `box_lines(lines, s, 0, half_width)`: the box's four bounds are
       computed analytically, with bit for bit the operations linear_program1 does on them, and
@@ -40,10 +41,12 @@ API (all `@ti.func`, inlined; `lines` and `proj_lines` are `ti.template()` field
       the convex polygon (half-planes and disc): for CBC, add `box_lines` and pass a radius
       larger than the box's half-diagonal (e.g. 2 * half_width), so that the disc never binds.
 
-  linear_program3(lines, proj_lines, s, n_lines, begin_line, radius, result) -> result
-      When linear_program2 fails at `begin_line`: the velocity that minimises the largest
-      violation of half-planes begin_line .. n_lines-1 (RVO2's linear program 3, no obstacle
-      lines). `proj_lines` is a second scratch field of the same capacity as `lines`.
+  linear_program3(scratch, s, n_lines, begin_line, radius, result) -> result
+      When linear_program2 fails at `begin_line` (its `result`): the velocity that minimises the
+      largest violation of half-planes begin_line .. n_lines-1 (RVO2's linear program 3, no
+      obstacle lines). `scratch` (ti.template()) holds two fields of the same capacity: the
+      lines in `scratch.lines` and the projected lines' scratch in `scratch.proj_lines` (the
+      swarm state is such a holder).
 
 Call these from inside the kernel's (parallel) swarm loop: the programs `break` out of their
 loops, which Taichi forbids in a kernel's outermost loop. One thread owns swarm s's scratch rows.
@@ -101,12 +104,15 @@ def box_lines(lines: ti.template(), s, first, half_width):
 
 
 @ti.func
-def bound_by_lines(lines: ti.template(), s, first, line_no, point, direction, t_left, t_right):
-    """Linear program 1's pass over lines first .. line_no-1: the interval [t_left, t_right] of
-    point + t direction narrowed by each of them. -> (ok, t_left, t_right), ok = 0 when empty."""
+def bound_by_lines(lines: ti.template(), s, first, line_no, line, interval):
+    """Linear program 1's pass over lines first .. line_no-1: the interval (vec2 [t_left,
+    t_right]) of point + t direction (`line` = vec4(point, direction)) narrowed by each of them.
+    -> (ok, interval), ok = 0 when empty."""
+    point = line.xy
+    direction = line.zw
     ok = 1
-    lo = t_left
-    hi = t_right
+    lo = interval[0]
+    hi = interval[1]
     for i in range(first, line_no):
         other = lines[s, i]
         denominator = det(direction, other.zw)
@@ -127,7 +133,7 @@ def bound_by_lines(lines: ti.template(), s, first, line_no, point, direction, t_
             if lo > hi:
                 ok = 0
                 break
-    return ok, lo, hi
+    return ok, vec2(lo, hi)
 
 
 @ti.func
@@ -149,13 +155,14 @@ def closest_on_segment(point, direction, opt_velocity, t_left, t_right):
 
 @ti.func
 def linear_program1(lines: ti.template(), s, line_no, radius, opt_velocity,
-                    direction_opt: ti.template(), result):
-    """The optimum on line `line_no` within lines 0 .. line_no-1 and the disc. -> (ok, result)."""
+                    direction_opt: ti.template()):
+    """The optimum on line `line_no` within lines 0 .. line_no-1 and the disc. -> (ok, result);
+    result is the line's point when infeasible (ok = 0: the caller keeps its own optimum)."""
     line = lines[s, line_no]
     point = line.xy
     direction = line.zw
     ok = 1
-    out = result
+    out = point
     dot_product = point.dot(direction)
     discriminant = dot_product * dot_product + radius * radius - point.dot(point)
     if discriminant < 0.0:
@@ -163,9 +170,11 @@ def linear_program1(lines: ti.template(), s, line_no, radius, opt_velocity,
         ok = 0
     else:
         sqrt_discriminant = ti.sqrt(discriminant)
-        ok, t_left, t_right = bound_by_lines(lines, s, 0, line_no, point, direction,
-                                             -dot_product - sqrt_discriminant,
-                                             -dot_product + sqrt_discriminant)
+        ok, interval = bound_by_lines(lines, s, 0, line_no, line,
+                                      vec2(-dot_product - sqrt_discriminant,
+                                           -dot_product + sqrt_discriminant))
+        t_left = interval[0]
+        t_right = interval[1]
         if ok != 0:
             if ti.static(direction_opt):
                 if opt_velocity.dot(direction) > 0.0:
@@ -209,8 +218,8 @@ def slab_bounds(p, d, w, t_left, t_right, ok):
 
 
 @ti.func
-def linear_program1_box(lines: ti.template(), s, line_no, line, half_width, opt_velocity, result):
-    """linear_program1(lines, s, line_no, 2 half_width, opt_velocity, False, result) when lines
+def linear_program1_box(lines: ti.template(), s, line_no, line, half_width, opt_velocity):
+    """linear_program1(lines, s, line_no, 2 half_width, opt_velocity, False) when lines
     0-3 are box_lines(lines, s, 0, half_width) and `line` is line `line_no`, its point the foot
     of the perpendicular from the origin (as CBC's lines are). -> (ok, result).
 
@@ -228,7 +237,7 @@ def linear_program1_box(lines: ti.template(), s, line_no, line, half_width, opt_
     point = line.xy
     direction = line.zw
     ok = 1
-    out = result
+    out = point
     # start from the chord of the disc |v| <= 2 w widened to -dot +- 2 w (no square root): it
     # holds the box's chord, so it never decides either
     dot_product = point.dot(direction)
@@ -238,8 +247,9 @@ def linear_program1_box(lines: ti.template(), s, line_no, line, half_width, opt_
     if t_left > t_right:
         ok = 0
     if ok != 0:
-        ok, t_left, t_right = bound_by_lines(lines, s, 4, line_no, point, direction, t_left,
-                                             t_right)
+        ok, interval = bound_by_lines(lines, s, 4, line_no, line, vec2(t_left, t_right))
+        t_left = interval[0]
+        t_right = interval[1]
     if ok != 0:
         out = closest_on_segment(point, direction, opt_velocity, t_left, t_right)
     return ok, out
@@ -264,8 +274,7 @@ def linear_program2(lines: ti.template(), s, n_lines, radius, opt_velocity,
         line = lines[s, i]
         if det(line.zw, line.xy - result) > 0.0:
             # the result violates line i: the new optimum lies on line i
-            ok, new_result = linear_program1(lines, s, i, radius, opt_velocity, direction_opt,
-                                             result)
+            ok, new_result = linear_program1(lines, s, i, radius, opt_velocity, direction_opt)
             if ok == 0:
                 line_fail = i
                 break
@@ -274,9 +283,12 @@ def linear_program2(lines: ti.template(), s, n_lines, radius, opt_velocity,
 
 
 @ti.func
-def linear_program3(lines: ti.template(), proj_lines: ti.template(), s, n_lines, begin_line,
-                    radius, result):
-    """Minimise the largest violation of lines begin_line .. n_lines-1 (RVO2's LP 3). -> result."""
+def linear_program3(scratch: ti.template(), s, n_lines, begin_line, radius, result):
+    """Minimise the largest violation of lines begin_line .. n_lines-1 (RVO2's LP 3), starting
+    from linear_program2's `result`, in `scratch.lines` (with `scratch.proj_lines` for the
+    projected lines). -> result."""
+    lines = ti.static(scratch.lines)
+    proj_lines = ti.static(scratch.proj_lines)
     out = result
     distance = 0.0
     for i in range(begin_line, n_lines):

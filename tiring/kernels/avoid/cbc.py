@@ -65,6 +65,23 @@ NEEDS_NEIGHBOURS = True
 FLAG_SOLVED, FLAG_OSQP, FLAG_BRAKE = 0, 1, 2
 H_CLAMP = 1e10  # |h| above this is clamped before cubing (f32 overflow guard, see above)
 ACTIVE_MAX = 12  # active lines the KKT check handles (more: the agent goes to OSQP)
+BOX_LINES = 4  # lines 0-3 of every agent: the box |u_x|, |u_y| <= a_max (box_lines)
+
+
+@ti.dataclass
+class Program:
+    """Linear program 2 over one agent's lines, taken a line at a time (add_line); a kernel
+    local. u_star: the target (vec2, length/s^2); n_lines: the lines stored so far in
+    sw.lines[s, :] (i32, the box's BOX_LINES first); u: the optimum of those lines (vec2,
+    length/s^2); fail: the first line it could not satisfy (i32, -1: none); near: how many lines
+    lie within 2 tol of the optimum on the feasible side (i32, counted while it has not moved from
+    the clamp of u*); moved: whether it has (u1)."""
+    u_star: vec2
+    n_lines: ti.i32
+    u: vec2
+    fail: ti.i32
+    near: ti.i32
+    moved: ti.u1
 
 
 @ti.func
@@ -163,7 +180,7 @@ def certify_infeasible(sw: ti.template(), s, fail, u_prev, tol):
 
 @ti.func
 def constraint(sw: ti.template(), s, dp, dv):
-    """(bn, 1/d) of one neighbour pair (dp = p_i - p_j, dv = v_i - v_j; module doc).
+    """vec2(bn, 1/d) of one neighbour pair (dp = p_i - p_j, dv = v_i - v_j; module doc).
 
     Codes in bn: -3 a_max for a neighbour at d <= D_s (a brake, as bn < -2 a_max is), 2 a_max
     for one the fast path leaves out (bn >= sqrt(2) a_max: no line); 1/d is then 0. Both agents of
@@ -191,18 +208,14 @@ def constraint(sw: ti.template(), s, dp, dv):
             h = ti.min(ti.max(radial + sq, -H_CLAMP), H_CLAMP)
             inv_c = 1.0 / sw.caut[s]
             bn = h * h * h * inv_c + w * w * inv_d + 2.0 * a * radial / sq
-    return bn, inv_d
+    return vec2(bn, inv_d)
 
 
 @ti.func
-def add_line(sw: ti.template(), s, n_lines, dp, bn, inv_d, u_star, u_in, fail_in, near_in,
-             moved_in):
-    """The agent's next neighbour (dp = p_i - p_j, its (bn, 1/d)): its line n.u <= bn,
-    n = -dp/d, stored as line n_lines when it can bind (bn < sqrt(2) a_max), and linear program
-    2's step on it taken at once. The program's state (u, fail, near, moved): linear program 2's
-    optimum of the lines so far, the first line it could not satisfy (-1: none), how many lines
-    lie within 2 tol of the optimum on the feasible side (near; counted while it has not moved
-    from the clamp of u*), and whether it has (moved). -> (n_lines, u, fail, near, moved).
+def add_line(sw: ti.template(), s, program, dp, pair):
+    """The agent's next neighbour (dp = p_i - p_j, its constraint `pair` = vec2(bn, 1/d)): its
+    line n.u <= bn, n = -dp/d, stored as line program.n_lines when it can bind
+    (bn < sqrt(2) a_max), and linear program 2's step on it taken at once. -> the Program after it.
 
     This is linear_program2(lines, s, n_lines, 2 a_max, u_star, False) step by step, bit for
     bit: after the box lines its optimum is the clamp of u* to the box (on them every product
@@ -211,42 +224,40 @@ def add_line(sw: ti.template(), s, n_lines, dp, bn, inv_d, u_star, u_in, fail_in
     gets linear program 1, here halfplane.linear_program1_box (the same answer, its doc)."""
     a = sw.a_max[s]
     tol = sw.cbc_tol[s] * a
-    count = n_lines
-    u = u_in
-    fail = fail_in
-    near = near_in
-    moved = moved_in
+    out = program
+    bn = pair[0]
     if bn < 1.4142135623730951 * a:
-        n = -dp * inv_d
+        n = -dp * pair[1]
         line = ti.math.vec4(bn * n[0], bn * n[1], -n[1], n[0])
-        sw.lines[s, count] = line
-        if fail < 0:
-            violation = det(line.zw, line.xy - u)
+        sw.lines[s, out.n_lines] = line
+        if out.fail < 0:
+            violation = det(line.zw, line.xy - out.u)
             if violation > 0.0:
                 # the optimum violates the new line: the new optimum lies on it
-                moved = True
-                ok, u_new = linear_program1_box(sw.lines, s, count, line, a, u_star, u)
+                out.moved = True
+                ok, u_new = linear_program1_box(sw.lines, s, out.n_lines, line, a, out.u_star)
                 if ok == 0:
-                    fail = count
+                    out.fail = out.n_lines
                 else:
-                    u = u_new
+                    out.u = u_new
             elif violation >= -2.0 * tol:
-                near += 1
-        count += 1
-    return count, u, fail, near, moved
+                out.near += 1
+        out.n_lines += 1
+    return out
 
 
 @ti.func
 def start_program(sw: ti.template(), s, u_star):
-    """add_line's program state on the box alone: (the clamp of u*, -1, 0, False)."""
+    """The Program on the box alone (lines 0-3, box_lines): its optimum the clamp of u*."""
     a = sw.a_max[s]
-    return ti.min(ti.max(u_star, -a), a), -1, 0, False
+    return Program(u_star=u_star, n_lines=BOX_LINES, u=ti.min(ti.max(u_star, -a), a), fail=-1,
+                   near=0, moved=False)
 
 
 @ti.func
-def surely_checked(sw: ti.template(), s, u, near, moved):
-    """True when check_solution(u) would surely pass for linear program 2's optimum u that never
-    moved from the clamp of u* (feasible: no line violated).
+def surely_checked(sw: ti.template(), s, program):
+    """True when check_solution(program.u) would surely pass for linear program 2's optimum that
+    never moved from the clamp of u* (feasible: no line violated).
 
     Each neighbour line's violation as add_line computes it, det(direction, point - u), and
     check_solution's n.u - bn are the same quantity, n.u - n.(bn n) (the line's point is bn n,
@@ -257,34 +268,35 @@ def surely_checked(sw: ti.template(), s, u, near, moved):
     box sides, active with exactly zero residual, tried alone or as a pair."""
     a = sw.a_max[s]
     tol = sw.cbc_tol[s] * a
+    u = program.u
     sides = 0
     for c in ti.static(range(2)):
         if u[c] - a >= -2.0 * tol:
             sides += 1
         if -u[c] - a >= -2.0 * tol:
             sides += 1
-    return not moved and near + sides <= ACTIVE_MAX
+    return not program.moved and program.near + sides <= ACTIVE_MAX
 
 
 @ti.func
-def finish(sw: ti.template(), s, i, n_lines, brake, u_star, u, fail, near, moved):
-    """F of agent i from add_line's program state on its lines 0 .. n_lines-1 (the box first) or its
+def finish(sw: ti.template(), s, i, program, brake):
+    """F of agent i from add_line's Program on its lines 0 .. n_lines-1 (the box first) or its
     brake, with the self-check; sets sw.cbc_flag[s, i] and counts the brake."""
     a = sw.a_max[s]
     tol = sw.cbc_tol[s] * a
-    out = u
+    out = program.u
     flag = FLAG_SOLVED
     if brake:
         flag = FLAG_BRAKE
     elif tol < 0.0:
         flag = FLAG_OSQP
-    elif n_lines == 4:
+    elif program.n_lines == BOX_LINES:
         pass  # only the box: the projection is the componentwise clamp (exact, nothing to check)
-    elif fail < 0:
-        if not surely_checked(sw, s, u, near, moved):
-            if not check_solution(sw, s, n_lines, u, u_star, tol):
+    elif program.fail < 0:
+        if not surely_checked(sw, s, program):
+            if not check_solution(sw, s, program.n_lines, program.u, program.u_star, tol):
                 flag = FLAG_OSQP
-    elif certify_infeasible(sw, s, fail, u, tol):
+    elif certify_infeasible(sw, s, program.fail, program.u, tol):
         flag = FLAG_BRAKE
     else:
         flag = FLAG_OSQP
@@ -302,19 +314,18 @@ def avoid(sw: ti.template(), s, i, u_star):
     a = sw.a_max[s]
     p = sw.pos[s, i]
     v = sw.vel[s, i]
-    n_lines = box_lines(sw.lines, s, 0, a)
-    u, fail, near, moved = start_program(sw, s, u_star)
+    box_lines(sw.lines, s, 0, a)
+    program = start_program(sw, s, u_star)
     brake = False
     for k in range(sw.nbr_count[s, i]):
         j = sw.nbr[s, i, k]
         dp = p - sw.pos[s, j]
-        bn, inv_d = constraint(sw, s, dp, v - sw.vel[s, j])
-        if bn < -2.0 * a:
+        pair = constraint(sw, s, dp, v - sw.vel[s, j])
+        if pair[0] < -2.0 * a:
             brake = True  # no point of the box satisfies this constraint (or d <= D_s)
             break
-        n_lines, u, fail, near, moved = add_line(sw, s, n_lines, dp, bn, inv_d, u_star, u, fail,
-                                                 near, moved)
-    return finish(sw, s, i, n_lines, brake, u_star, u, fail, near, moved)
+        program = add_line(sw, s, program, dp, pair)
+    return finish(sw, s, i, program, brake)
 
 
 @ti.func
@@ -339,8 +350,7 @@ def pair_constraints(sw: ti.template(), s):
             # (an overflowed list, nbr_need > K, breaks the symmetry: the chunk is redone)
             assert j > i or sw.nbr_need[s] > K, \
                 "cbc: neighbour lists must be symmetric and ascending"
-            bn, inv_d = constraint(sw, s, p - sw.pos[s, j], v - sw.vel[s, j])
-            e = ti.math.vec2(bn, inv_d)
+            e = constraint(sw, s, p - sw.pos[s, j], v - sw.vel[s, j])
             sw.cbc_pair[s, i, k] = e
             slot = sw.cbc_pair_next[s, j]
             if slot < K:
@@ -356,14 +366,12 @@ def avoid_paired(sw: ti.template(), s, i, u_star):
     check_capacity(sw.lines, ti.static(sw.K) + 4)
     a = sw.a_max[s]
     p = sw.pos[s, i]
-    n_lines = 4  # the box, from pair_constraints
-    u, fail, near, moved = start_program(sw, s, u_star)
+    program = start_program(sw, s, u_star)  # the box's lines are pair_constraints's
     brake = False
     for k in range(sw.nbr_count[s, i]):
         e = sw.cbc_pair[s, i, k]
         if e[0] < -2.0 * a:
             brake = True  # no point of the box satisfies this constraint (or d <= D_s)
             break
-        n_lines, u, fail, near, moved = add_line(sw, s, n_lines, p - sw.pos[s, sw.nbr[s, i, k]],
-                                                 e[0], e[1], u_star, u, fail, near, moved)
-    return finish(sw, s, i, n_lines, brake, u_star, u, fail, near, moved)
+        program = add_line(sw, s, program, p - sw.pos[s, sw.nbr[s, i, k]], e)
+    return finish(sw, s, i, program, brake)

@@ -29,6 +29,18 @@ NEEDS_NEIGHBOURS = True
 SMALL_SORT = 8  # up to this many neighbours the sort ignores the last step's order
 
 
+@ti.dataclass
+class Agent:
+    """Agent i as RVO2's `computeNewVelocity` sees it (one per agent-step, a kernel local):
+    position (vec2, length), velocity (vec2, length/s), combined_radius = D_s (length),
+    inv_time_horizon = 1/c_r and inv_time_step = 1/dt (1/s)."""
+    position: vec2
+    velocity: vec2
+    combined_radius: float
+    inv_time_horizon: float
+    inv_time_step: float
+
+
 @ti.func
 def insert_neighbour(sw: ti.template(), s, i, m, j, dist_sq):
     """Insert neighbour j (squared distance dist_sq) into the sorted prefix orca_order[s, i, :m]
@@ -89,9 +101,13 @@ def sort_neighbours(sw: ti.template(), s, i, count):
 
 
 @ti.func
-def orca_line(sw: ti.template(), s, i, j, position, velocity, combined_radius, inv_time_horizon,
-              inv_time_step):
-    """Agent i's (at position, velocity) ORCA half-plane for neighbour j: (point, direction)."""
+def orca_line(sw: ti.template(), s, i, j, agent):
+    """Agent i's (`agent`, an Agent) ORCA half-plane for neighbour j: (point, direction)."""
+    position = agent.position
+    velocity = agent.velocity
+    combined_radius = agent.combined_radius
+    inv_time_horizon = agent.inv_time_horizon
+    inv_time_step = agent.inv_time_step
     relative_position = sw.pos[s, j] - position
     relative_velocity = velocity - sw.vel[s, j]
     dist_sq = relative_position.dot(relative_position)
@@ -151,19 +167,17 @@ def avoid(sw: ti.template(), s, i, u_star):
     velocity = sw.vel[s, i]
     pref_velocity = velocity + dt * u_star
     max_speed = sw.v0[s]
-    combined_radius = safety_distance(sw, s)
-    inv_time_horizon = 1.0 / sw.caut[s]
     inv_time_step = 1.0 / dt
+    agent = Agent(position=position, velocity=velocity, combined_radius=safety_distance(sw, s),
+                  inv_time_horizon=1.0 / sw.caut[s], inv_time_step=inv_time_step)
     sort_neighbours(sw, s, i, count)
     for k in range(count):
-        point, direction = orca_line(sw, s, i, sw.orca_order[s, i, k], position, velocity,
-                                     combined_radius, inv_time_horizon, inv_time_step)
+        point, direction = orca_line(sw, s, i, sw.orca_order[s, i, k], agent)
         store_line(sw.lines, s, k, point, direction)
     new_velocity, line_fail = linear_program2(sw.lines, s, count, max_speed, pref_velocity,
                                               False)
     if line_fail < count:
         # linear program 2 is infeasible: minimise the largest violation
-        new_velocity = linear_program3(sw.lines, sw.proj_lines, s, count, line_fail, max_speed,
-                                       new_velocity)
+        new_velocity = linear_program3(sw, s, count, line_fail, max_speed, new_velocity)
         sw.lp3[s] += 1
     return (new_velocity - velocity) * inv_time_step
