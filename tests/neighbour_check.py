@@ -26,12 +26,12 @@ def _prepare(params: Params, positions, K, precision, velocities=None):
     K = N - 1 if K is None else K
     from tiring.kernels.state import BatchShape
 
-    sw = engine.swarm_state(BatchShape(B, N, 1, K, 1, is64), params)
-    engine.load_swarm_data(sw, [params] * B, fdt)
-    sw.pos.from_numpy(pos.astype(fdt))
+    state = engine.swarm_state(BatchShape(B, N, 1, K, 1, is64), params)
+    engine.load_swarm_data(state, [params] * B, fdt)
+    state.pos.from_numpy(pos.astype(fdt))
     vel = np.ones_like(pos) if velocities is None else np.asarray(velocities, dtype=np.float64)
-    sw.vel.from_numpy(vel.astype(fdt))
-    return sw
+    state.vel.from_numpy(vel.astype(fdt))
+    return state
 
 
 def _kernel(kind: str, mode: str):
@@ -44,14 +44,14 @@ def _kernel(kind: str, mode: str):
 
         if kind == "neighbours":
             @ti.kernel
-            def run(sw: ti.template()):
-                for s in range(sw.S):
-                    build_neighbours(sw, s)
+            def run(state: ti.template()):
+                for s in range(state.S):
+                    build_neighbours(state, s)
         else:
             @ti.kernel
-            def run(sw: ti.template()):
-                for s in range(sw.S):
-                    collide(sw, s, 0)
+            def run(state: ti.template()):
+                for s in range(state.S):
+                    collide(state, s, 0)
 
         return run
 
@@ -69,19 +69,19 @@ def check(params: Params, positions, mode: str, *, K: int | None = None, precisi
     counted), and ``nbr_next``, ``count_next``: the lists as the collision pass leaves them (the
     hash builds the next step's lists there, from the positions before any respawn).
     """
-    sw = _prepare(params, positions, K, precision, velocities)
-    _kernel("neighbours", mode)(sw)
-    out = {"nbr": sw.nbr.to_numpy(), "count": sw.nbr_count.to_numpy(),
-           "need": sw.nbr_need.to_numpy()}
-    _kernel("collisions", mode)(sw)
+    state = _prepare(params, positions, K, precision, velocities)
+    _kernel("neighbours", mode)(state)
+    out = {"nbr": state.nbr.to_numpy(), "count": state.nbr_count.to_numpy(),
+           "need": state.nbr_need.to_numpy()}
+    _kernel("collisions", mode)(state)
     out.update({
-        "positions": sw.pos.to_numpy().astype(np.float64),
-        "velocities": sw.vel.to_numpy().astype(np.float64),
-        "respawned": sw.respawned.to_numpy(),
-        "collisions": sw.collisions.to_numpy(),
-        "min_d2": sw.min_d2.to_numpy().astype(np.float64),
-        "nbr_next": sw.nbr.to_numpy(),
-        "count_next": sw.nbr_count.to_numpy(),
+        "positions": state.pos.to_numpy().astype(np.float64),
+        "velocities": state.vel.to_numpy().astype(np.float64),
+        "respawned": state.respawned.to_numpy(),
+        "collisions": state.collisions.to_numpy(),
+        "min_d2": state.min_d2.to_numpy().astype(np.float64),
+        "nbr_next": state.nbr.to_numpy(),
+        "count_next": state.nbr_count.to_numpy(),
     })
     return out
 

@@ -366,21 +366,21 @@ def test_pair_constraints_give_the_agent_alone_answer(runs):
     from tiring.kernels.avoid import cbc
 
     @ti.kernel
-    def alone(sw: ti.template()):
-        for s in range(sw.S):
-            for i in range(sw.N):
-                sw.u[s, i] = cbc.avoid(sw, s, i, sw.ustar[s, i])
+    def alone(state: ti.template()):
+        for s in range(state.S):
+            for i in range(state.N):
+                state.u[s, i] = cbc.avoid(state, s, i, state.ustar[s, i])
 
     rng = np.random.default_rng(8)
     pos, vel, us = real_states(runs, rng)
     for c in (1.0, 100.0):
         p = Params(algorithm="cbc", n_agents=N_REAL, radius=0.1, sensing=1.0, cautiousness=c,
                    a_max=A_MAX)
-        F, flag, sw = cbc_stage.kernel_solve(p, pos, vel, us)
-        alone(sw)  # on the same state and neighbour lists
+        F, flag, state = cbc_stage.kernel_solve(p, pos, vel, us)
+        alone(state)  # on the same state and neighbour lists
         B = pos.shape[0]
-        assert np.array_equal(sw.u.to_numpy()[:B], F)
-        assert np.array_equal(sw.cbc_flag.to_numpy()[:B], flag)
+        assert np.array_equal(state.u.to_numpy()[:B], F)
+        assert np.array_equal(state.cbc_flag.to_numpy()[:B], flag)
         assert np.any(flag == 2) == (c == 100.0)  # brakes among them at c_r = 100
         assert np.any(np.abs(F - np.clip(us, -A_MAX, A_MAX)).max(axis=-1) > 1e-9)  # lines bind
 
@@ -394,27 +394,27 @@ def test_check_shortcut_only_where_the_check_passes(runs, monkeypatch):
     from tiring.kernels.avoid import cbc
 
     @ti.kernel
-    def both(sw: ti.template(), out: ti.types.ndarray()):
-        for s in range(sw.S):
-            for i in range(sw.N):
+    def both(state: ti.template(), out: ti.types.ndarray()):
+        for s in range(state.S):
+            for i in range(state.N):
                 # avoid's steps, then both decisions on its lines
-                a = sw.a_max[s]
-                cbc.box_lines(sw.lines, s, 0, a)
-                program = cbc.start_program(sw, s, sw.ustar[s, i])
+                a = state.a_max[s]
+                cbc.box_lines(state.lines, s, 0, a)
+                program = cbc.start_program(state, s, state.ustar[s, i])
                 brake = False
-                for k in range(sw.nbr_count[s, i]):
-                    j = sw.nbr[s, i, k]
-                    dp = sw.pos[s, i] - sw.pos[s, j]
-                    pair = cbc.constraint(sw, s, dp, sw.vel[s, i] - sw.vel[s, j])
+                for k in range(state.nbr_count[s, i]):
+                    j = state.nbr[s, i, k]
+                    dp = state.pos[s, i] - state.pos[s, j]
+                    pair = cbc.constraint(state, s, dp, state.vel[s, i] - state.vel[s, j])
                     if pair[0] < -2.0 * a:
                         brake = True
                     elif not brake:
-                        program = cbc.add_line(sw, s, program, dp, pair)
+                        program = cbc.add_line(state, s, program, dp, pair)
                 out[s, i, 0] = -1
                 if not brake and program.fail < 0 and program.n_lines > 4:
-                    out[s, i, 0] = 1 if cbc.surely_checked(sw, s, program) else 0
-                    tol = sw.cbc_tol[s] * a
-                    full = cbc.check_solution(sw, s, program.n_lines, program.u, sw.ustar[s, i],
+                    out[s, i, 0] = 1 if cbc.surely_checked(state, s, program) else 0
+                    tol = state.cbc_tol[s] * a
+                    full = cbc.check_solution(state, s, program.n_lines, program.u, state.ustar[s, i],
                                               tol)
                     out[s, i, 1] = 1 if full else 0
 
@@ -429,9 +429,9 @@ def test_check_shortcut_only_where_the_check_passes(runs, monkeypatch):
         p = Params(algorithm="cbc", n_agents=N_REAL, radius=0.05, sensing=1.0, cautiousness=c,
                    a_max=A_MAX)
         monkeypatch.setattr(cbc_stage, "CHECK_TOLERANCE", {"f64": tol, "f32": tol})
-        _, _, sw = cbc_stage.kernel_solve(p, P, V, U)
-        out = np.zeros(sw.cbc_flag.shape + (2,), dtype=np.int32)
-        both(sw, out)
+        _, _, state = cbc_stage.kernel_solve(p, P, V, U)
+        out = np.zeros(state.cbc_flag.shape + (2,), dtype=np.int32)
+        both(state, out)
         out = out[: P.shape[0]].reshape(-1, 2)
         sure, full = out[out[:, 0] >= 0, 0], out[out[:, 0] >= 0, 1]
         assert np.all(full[sure == 1] == 1), name

@@ -181,11 +181,11 @@ def test_memory_model_counts_the_allocated_fields(n_agents, history, capacity, r
 
     runtime.ensure("cpu", precision)
     S = 3
-    sw = engine.swarm_state(BatchShape(S, n_agents, history, capacity, records, precision == "f64"),
+    state = engine.swarm_state(BatchShape(S, n_agents, history, capacity, records, precision == "f64"),
                             Params(algorithm=algorithm, n_agents=max(n_agents, 2)))
     sizes = {ti.i32: 4, ti.f32: 4, ti.f64: 8}
     total = 0
-    for value in vars(sw).values():
+    for value in vars(state).values():
         if isinstance(value, ti.Field):
             components = value.n * value.m if isinstance(value, ti.MatrixField) else 1
             total += int(np.prod(value.shape)) * components * sizes[value.dtype]
@@ -195,4 +195,4 @@ def test_memory_model_counts_the_allocated_fields(n_agents, history, capacity, r
     assert total == S * model
     others = {f.name for m in registry.METHODS.values() if m.name != algorithm for f in m.scratch}
     own = {f.name for f in registry.get(algorithm).scratch}
-    assert not any(hasattr(sw, name) for name in others - own)
+    assert not any(hasattr(state, name) for name in others - own)

@@ -262,9 +262,9 @@ def lp3_count():
     cached (N agents, H = 1 history slot; S may be padded beyond B)."""
     from tiring.kernels import cache
 
-    for sw in reversed(list(cache._states.values())):
-        if sw.method == "orca" and sw.N == N and sw.H == 1 and sw.S >= B:
-            return int(sw.lp3.to_numpy()[:B].sum())
+    for state in reversed(list(cache._states.values())):
+        if state.method == "orca" and state.N == N and state.H == 1 and state.S >= B:
+            return int(state.lp3.to_numpy()[:B].sum())
     return -1
 
 

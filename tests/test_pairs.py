@@ -12,8 +12,8 @@ def _run(monkeypatch, max_n, params, seeds):
     cache.clear()  # states (and so kernels) are built again with or without pair lists
     try:
         res = tiring.simulate(params, seeds, record_every=50, precision="f64")
-        sw = next(iter(cache._states.values()))
-        listed = sw.pair_count.to_numpy()[: len(seeds)] if sw.pair_lists else None
+        state = next(iter(cache._states.values()))
+        listed = state.pair_count.to_numpy()[: len(seeds)] if state.pair_lists else None
     finally:
         cache.clear()
     return res, listed

@@ -272,9 +272,9 @@ BAD_COMPILE = """
 
 
     @ti.func
-    def avoid(sw: ti.template(), s, i, u_star):
+    def avoid(state: ti.template(), s, i, u_star):
         out = u_star
-        out += sw.no_such_field[s]
+        out += state.no_such_field[s]
         return out
 
 
@@ -289,7 +289,7 @@ def test_an_avoid_taichi_cannot_compile_names_the_plugin_line(clean_registry, tm
     with pytest.raises(ConfigError) as err:
         tiring.simulate(tiring.Params(algorithm="pc_badc", n_agents=4, **SHORT), [0])
     text = str(err.value)
-    line = path.read_text().splitlines().index("    out += sw.no_such_field[s]") + 1
+    line = path.read_text().splitlines().index("    out += state.no_such_field[s]") + 1
     assert "\n" not in text and f"bad_compile.py, line {line}, in avoid" in text
     assert "no_such_field" in text and "site-packages" not in text
 
@@ -300,26 +300,26 @@ WRITES = """
 
 
     @ti.func
-    def avoid(sw: ti.template(), s, i, u_star):
-        sw.vel[s, i] = sw.vel[s, i] * 0.5
+    def avoid(state: ti.template(), s, i, u_star):
+        state.vel[s, i] = state.vel[s, i] * 0.5
         return u_star
 
 
     @ti.func
-    def slow_down(sw: ti.template(), s, i):
-        sw.vel[s, i] *= 0.5
+    def slow_down(state: ti.template(), s, i):
+        state.vel[s, i] *= 0.5
 
 
     @ti.func
-    def avoid_hidden(sw: ti.template(), s, i, u_star):
-        slow_down(sw, s, i)
+    def avoid_hidden(state: ti.template(), s, i, u_star):
+        slow_down(state, s, i)
         return u_star
 
 
     @ti.func
-    def avoid_branch(sw: ti.template(), s, i, u_star):
-        if sw.caut[s] > 0.5:
-            slow_down(sw, s, i)
+    def avoid_branch(state: ti.template(), s, i, u_star):
+        if state.caut[s] > 0.5:
+            slow_down(state, s, i)
         return u_star
 
 
@@ -338,10 +338,10 @@ def test_an_avoid_writing_agent_state(clean_registry, tmp_path):
     write takes effect (documented in docs/METHODS.md)."""
     path = _file(tmp_path, "writes.py", WRITES)
     plugins.load_file(path)
-    line = path.read_text().splitlines().index("    sw.vel[s, i] = sw.vel[s, i] * 0.5") + 1
-    with pytest.raises(ConfigError, match=rf"pc_w1'?: avoid writes agent state sw.vel \(.*writes.py, line {line}\)"):
+    line = path.read_text().splitlines().index("    state.vel[s, i] = state.vel[s, i] * 0.5") + 1
+    with pytest.raises(ConfigError, match=rf"pc_w1'?: avoid writes the agents' state, state.vel \(.*writes.py, line {line}\)"):
         tiring.simulate(tiring.Params(algorithm="pc_w1", n_agents=4, **SHORT), [0])
-    with pytest.raises(ConfigError, match="changed the agents' state sw.vel"):
+    with pytest.raises(ConfigError, match="changed the agents' state, field vel,"):
         tiring.simulate(tiring.Params(algorithm="pc_w2", n_agents=4, **SHORT), [0])
     kw = dict(SHORT, n_agents=4, cautiousness=0.9)
     undetected = tiring.simulate(tiring.Params(algorithm="pc_w3", **kw), [0])

@@ -3,7 +3,7 @@
 Every CBC run (``Params(algorithm="cbc")``, both ``cbc_solver`` values) and every CBC
 ``tiring.control`` goes through ``CBCStage`` (``tiring.registry`` names it; ``tiring.engine``
 drives it like any stage, see ``tiring.stage``). The QP maths on the host is ``tiring.cbc_qp``,
-the kernels are ``tiring.kernels.cbc_hold``.
+the kernels are ``tiring.kernels.cbc_step``.
 
 cbc_solver = "osqp" (the reference, the paper's method): every step, one kernel launch moves the
 swarms by the previous step with the host's inputs, then builds the neighbour sets and desired
@@ -69,21 +69,21 @@ def _tolerance(precision: str) -> float:
 
 
 def _kernel(kind: str, mode: str, force: bool = False, rule=None):
-    from .kernels import cache, cbc_hold
+    from .kernels import cache, cbc_step
 
     if kind == "run":
         return cache.kernel(("cbc run", mode, force, rule.name, rule.origin),
-                            lambda: cbc_hold.make_run_kernel(mode, force, rule))
-    return cache.kernel(("cbc solve", mode), lambda: cbc_hold.make_solve_kernel(mode))
+                            lambda: cbc_step.make_run_kernel(mode, force, rule))
+    return cache.kernel(("cbc solve", mode), lambda: cbc_step.make_solve_kernel(mode))
 
 
 class _Exchange:
     """Host buffers between ``advance`` launches of one run (see ``CBCStage._answer_held``)."""
 
     def __init__(self, S, N, K):
-        from .kernels import cbc_hold as c
+        from .kernels import cbc_step as c
 
-        # three buffers the kernel takes (columns: tiring.kernels.cbc_hold), and views of them
+        # three buffers the kernel takes (columns: tiring.kernels.cbc_step), and views of them
         self.swarm_io = np.zeros((S, 4), dtype=np.int32)
         self.agent_f = np.zeros((S, N, 8))
         self.agent_i = np.zeros((S, N, K + 3), dtype=np.int32)
@@ -93,9 +93,9 @@ class _Exchange:
         self.take, self.flag = self.agent_i[..., c.TAKE], self.agent_i[..., c.FLAG]
         self.nbr = self.agent_i[..., c.COUNT:]  # (count, neighbours...)
 
-    def launch(self, advance, sw, steps):
+    def launch(self, advance, state, steps):
         """One ``advance`` launch; ``steps`` = (n_iter, target, record_every, record_base)."""
-        advance(sw, steps, self.swarm_io, self.agent_f, self.agent_i)
+        advance(state, steps, self.swarm_io, self.agent_f, self.agent_i)
 
 
 class CBCStage:
@@ -104,40 +104,40 @@ class CBCStage:
 
     chunk = None  # the "osqp" solver's runs: OSQP_STEPS_PER_CHUNK
 
-    def __init__(self, sw, plist, mode: str, precision: str, fdt):
-        self.sw, self.plist, self.mode = sw, plist, mode
+    def __init__(self, state, plist, mode: str, precision: str, fdt):
+        self.state, self.plist, self.mode = state, plist, mode
         self.is_osqp = plist[0].cbc_solver == "osqp"
         self.rule = registry.get_rule(plist[0].rule)
         self.chunk = OSQP_STEPS_PER_CHUNK if self.is_osqp else None
         S = len(plist)
-        sw.cbc_tol.from_numpy(np.full(S, _tolerance(precision), dtype=fdt))
+        state.cbc_tol.from_numpy(np.full(S, _tolerance(precision), dtype=fdt))
         d2, q2 = skip_thresholds(plist)
-        sw.cbc_skip_d2.from_numpy(d2.astype(fdt))
-        sw.cbc_skip_q2.from_numpy(q2.astype(fdt))
-        sw.cbc_hold.from_numpy(np.zeros(S, dtype=np.int32))
+        state.cbc_skip_d2.from_numpy(d2.astype(fdt))
+        state.cbc_skip_q2.from_numpy(q2.astype(fdt))
+        state.cbc_hold.from_numpy(np.zeros(S, dtype=np.int32))
         self.radius, self.caut, self.a_max = (
             np.array([getattr(p, name) for p in plist], dtype=np.float64)
             for name in ("radius", "cautiousness", "a_max"))
-        self.qp = cbc_qp.OSQPStage(sw.N, self.a_max)
+        self.qp = cbc_qp.OSQPStage(state.N, self.a_max)
         self.exchange = None
 
     # ---- runs ----
 
     def advance(self, n: int, target: int, record_every: int, record_base: int):
         """Launches up to step ``target`` until no swarm holds, answering the held ones between."""
-        sw = self.sw
+        state = self.state
         if self.exchange is None:
-            self.exchange = _Exchange(sw.S, sw.N, sw.K)
+            self.exchange = _Exchange(state.S, state.N, state.K)
         kernel = _kernel("run", self.mode, self.is_osqp, self.rule)
         while True:
-            self.exchange.launch(kernel, sw, (n, target, record_every, record_base))
+            self.exchange.launch(kernel, state, (n, target, record_every, record_base))
             if not self._answer_held():
                 break
 
     def _answer_held(self) -> bool:
         """After a launch: solve the flagged agents of the held swarms with OSQP and stage their
         inputs and counters for the next launch (which moves them). False when none was held."""
-        ex, N = self.exchange, self.sw.N
+        ex, N = self.exchange, self.state.N
         ex.resume[:] = ex.hold
         held = np.nonzero(ex.hold)[0]
         if held.size == 0:
@@ -146,7 +146,7 @@ class CBCStage:
         agents = [(int(held[a]), int(i)) for a, i in zip(*np.nonzero(sub))]
         pos, vel, ustar = ex.state[..., 0:2], ex.state[..., 2:4], ex.state[..., 4:6]
         nb = ex.nbr[held]
-        mask = np.zeros((self.sw.S, N, N), dtype=bool)
+        mask = np.zeros((self.state.S, N, N), dtype=bool)
         mask[held] = cbc_qp.neighbour_mask_from_lists(nb[..., 1:], nb[..., 0], N)
         F, brake = self.qp.finish(agents, (pos, vel, ustar), mask, self.radius, self.caut)
         ex.take[:] = 0
@@ -171,8 +171,8 @@ class CBCStage:
         """The in-kernel answer alone for the loaded state: (F [S, N, 2] float64, flag [S, N])
         with flag 0 solved and checked, 1 failed its check, 2 brake; F before the 2-norm clip
         unless ``clip``."""
-        _kernel("solve", self.mode)(self.sw, 1 if clip else 0)
-        return self.sw.u.to_numpy().astype(np.float64), self.sw.cbc_flag.to_numpy()
+        _kernel("solve", self.mode)(self.state, 1 if clip else 0)
+        return self.state.u.to_numpy().astype(np.float64), self.state.cbc_flag.to_numpy()
 
     def control(self, pos, vel, ustar) -> np.ndarray:
         """cbc_solver "osqp": every agent by OSQP (neighbour sets on the host, SPEC 2.1).
@@ -190,8 +190,8 @@ class CBCStage:
         u, flag = u[:B], flag[:B]
         agents = [tuple(x) for x in np.argwhere(flag == FLAG_OSQP)]
         if agents:
-            sw = self.sw
-            mask = cbc_qp.neighbour_mask_from_lists(sw.nbr.to_numpy()[:B], sw.nbr_count.to_numpy()[:B], N)
+            state = self.state
+            mask = cbc_qp.neighbour_mask_from_lists(state.nbr.to_numpy()[:B], state.nbr_count.to_numpy()[:B], N)
             F, _ = self.qp.finish(agents, (pos, vel, ustar), mask, radius, caut, shared_key=0)
             for (s, i), f in zip(agents, F):
                 u[s, i] = cbc_qp.clip(f, a)
@@ -210,4 +210,4 @@ def kernel_solve(params: Params, pos, vel, ustar, *, clip: bool = False, arch=No
                                               precision=precision)
     F, flag = stage.solve(clip)
     B = pos.shape[0]
-    return F[:B], flag[:B], stage.sw
+    return F[:B], flag[:B], stage.state

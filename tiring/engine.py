@@ -110,7 +110,7 @@ def _stage(params: Params):
     return registry.get(params.algorithm).stage_class()
 
 
-def load_swarm_data(sw, params_list: Sequence[Params], float_type, active: int | None = None):
+def load_swarm_data(state, params_list: Sequence[Params], float_type, active: int | None = None):
     """Per-swarm data and zeroed counters and accumulators (the method's and rule's too);
     swarms from index ``active`` on are padding (no steps). ``float_type``: numpy's type of the
     run's precision."""
@@ -129,7 +129,7 @@ def load_swarm_data(sw, params_list: Sequence[Params], float_type, active: int |
         "a_max": [p.a_max for p in plist],
     }
     for name, vals in floats.items():
-        getattr(sw, name).from_numpy(np.asarray(vals, dtype=float_type))
+        getattr(state, name).from_numpy(np.asarray(vals, dtype=float_type))
     ints = {
         "delay_steps": [p.delay_steps for p in plist],
         "n_steps": [p.n_steps for p in plist],
@@ -140,20 +140,20 @@ def load_swarm_data(sw, params_list: Sequence[Params], float_type, active: int |
     if active is not None:
         ints["n_steps"][active:] = [0] * (S - active)
     for name, vals in ints.items():
-        getattr(sw, name).from_numpy(np.asarray(vals, dtype=np.int32))
+        getattr(state, name).from_numpy(np.asarray(vals, dtype=np.int32))
     zeros_i = np.zeros(S, dtype=np.int32)
-    for name in sw.COUNTERS:
-        getattr(sw, name).from_numpy(zeros_i)
-    sw.nbr_need.from_numpy(zeros_i)
-    sw.failed_step.from_numpy(np.full(S, -1, dtype=np.int32))
-    for name in ("sum_phi", "sum_tau", "sum_radius", "sum_speed") + sw.WINDOW_METRICS:
-        getattr(sw, name).from_numpy(np.zeros(S))
+    for name in state.COUNTERS:
+        getattr(state, name).from_numpy(zeros_i)
+    state.nbr_need.from_numpy(zeros_i)
+    state.failed_step.from_numpy(np.full(S, -1, dtype=np.int32))
+    for name in ("sum_phi", "sum_tau", "sum_radius", "sum_speed") + state.WINDOW_METRICS:
+        getattr(state, name).from_numpy(np.zeros(S))
     big = np.finfo(float_type).max
-    sw.min_d2.from_numpy(np.full(S, big, dtype=float_type))
-    sw.scan_d.from_numpy(np.zeros(S, dtype=float_type))  # 0: scan at the first step
-    sw.travel.from_numpy(np.zeros(S, dtype=float_type))
-    sw.nbr_tag.from_numpy(zeros_i)
-    pairs.load(sw, plist)  # no pair list survives from an earlier batch
+    state.min_d2.from_numpy(np.full(S, big, dtype=float_type))
+    state.scan_d.from_numpy(np.zeros(S, dtype=float_type))  # 0: scan at the first step
+    state.travel.from_numpy(np.zeros(S, dtype=float_type))
+    state.nbr_tag.from_numpy(zeros_i)
+    pairs.load(state, plist)  # no pair list survives from an earlier batch
 
 
 def validate_batch(plist: Sequence[Params]):
@@ -244,7 +244,7 @@ def _pad(plist, arrays, S):
 
 
 def _prepare(batch: Batch, K: int, settings: RunSettings):
-    """Pad the batch, allocate (or reuse) its state and load it. Returns (sw, padded params,
+    """Pad the batch, allocate (or reuse) its state and load it. Returns (state, padded params,
     numpy float type, S_real)."""
     from .kernels.state import BatchShape
 
@@ -257,25 +257,25 @@ def _prepare(batch: Batch, K: int, settings: RunSettings):
     D = max(p.delay_steps for p in plist)
     H = history_slots(D)
     R = (CHUNK_MAX // record_every + 2) if record_every else 1
-    sw = swarm_state(BatchShape(S, N, H, K, R, is64), plist[0])
-    load_swarm_data(sw, plist, float_type, active=S_real)
-    sw.pos.from_numpy(pos0.astype(float_type))
-    sw.vel.from_numpy(vel0.astype(float_type))
-    sw.hist.from_numpy(np.broadcast_to(pos0[:, None], (S, H, N, 2)).astype(float_type))
-    return sw, plist, float_type, S_real
+    state = swarm_state(BatchShape(S, N, H, K, R, is64), plist[0])
+    load_swarm_data(state, plist, float_type, active=S_real)
+    state.pos.from_numpy(pos0.astype(float_type))
+    state.vel.from_numpy(vel0.astype(float_type))
+    state.hist.from_numpy(np.broadcast_to(pos0[:, None], (S, H, N, 2)).astype(float_type))
+    return state, plist, float_type, S_real
 
 
-def _after_launch(sw, batch: Batch, K: int, launched: range, record_every, records) -> bool:
+def _after_launch(state, batch: Batch, K: int, launched: range, record_every, records) -> bool:
     """Checks after a launch that covered the steps ``launched`` (done .. done+n-1): False when
     a neighbour list overflowed (the batch must be redone with more capacity); SimulationError
     for a non-finite state; appends the launch's recorded states to ``records`` ([positions],
     [velocities])."""
     plist, seeds = batch.params, batch.seeds
     done, n = launched.start, len(launched)
-    N = sw.N
-    if K < N - 1 and int(sw.nbr_need.to_numpy().max()) > K:
+    N = state.N
+    if K < N - 1 and int(state.nbr_need.to_numpy().max()) > K:
         return False
-    failed = sw.failed_step.to_numpy()
+    failed = state.failed_step.to_numpy()
     if np.any(failed >= 0):
         s = int(np.argmax(failed >= 0))
         k = int(failed[s])
@@ -286,8 +286,8 @@ def _after_launch(sw, batch: Batch, K: int, launched: range, record_every, recor
         count = (done + n) // record_every - (done // record_every)
         if count:
             real = records[0][0].shape[0]  # the first record is the unpadded initial state
-            records[0].append(sw.rec_pos.to_numpy()[:real, :count].astype(np.float64))
-            records[1].append(sw.rec_vel.to_numpy()[:real, :count].astype(np.float64))
+            records[0].append(state.rec_pos.to_numpy()[:real, :count].astype(np.float64))
+            records[1].append(state.rec_vel.to_numpy()[:real, :count].astype(np.float64))
     return True
 
 
@@ -312,15 +312,15 @@ def next_chunk(chunk: int, elapsed: float) -> int:
     return chunk
 
 
-def _results(sw, plist, float_type, S_real, record_every, records, **extra) -> dict:
+def _results(state, plist, float_type, S_real, record_every, records, **extra) -> dict:
     """The run_batch dict from a finished state, padding slots dropped: the SPEC 3 metrics,
     every counter of ``registry.counters_of`` for the method (0 where the method does not
     declare it) and the rule's window metrics."""
-    n_samples = np.maximum(sw.n_samples.to_numpy(), 1)
-    fat = sw.sum_phi.to_numpy() / n_samples
-    tan = sw.sum_tau.to_numpy() / n_samples
+    n_samples = np.maximum(state.n_samples.to_numpy(), 1)
+    fat = state.sum_phi.to_numpy() / n_samples
+    tan = state.sum_tau.to_numpy() / n_samples
     radii = np.array([p.radius for p in plist])
-    min_d2 = sw.min_d2.to_numpy()
+    min_d2 = state.min_d2.to_numpy()
     min_d = np.sqrt(min_d2.astype(np.float64))
     min_d[min_d2 >= np.finfo(float_type).max] = np.inf  # hash: no pair closer than max(l_r, 2r) seen
     min_d[radii == 0] = np.nan
@@ -328,20 +328,20 @@ def _results(sw, plist, float_type, S_real, record_every, records, **extra) -> d
         "lam": 1.0 - np.maximum(fat, tan),
         "fatness": fat,
         "tangentness": tan,
-        "collisions": sw.collisions.to_numpy().astype(np.int64),
-        "collisions_window": sw.collisions_window.to_numpy().astype(np.int64),
+        "collisions": state.collisions.to_numpy().astype(np.int64),
+        "collisions_window": state.collisions_window.to_numpy().astype(np.int64),
         "min_distance": min_d,
-        "ring_radius": sw.sum_radius.to_numpy() / n_samples,
-        "speed": sw.sum_speed.to_numpy() / n_samples,
+        "ring_radius": state.sum_radius.to_numpy() / n_samples,
+        "speed": state.sum_speed.to_numpy() / n_samples,
         "dt": np.array([p.time_step for p in plist]),
         "delay_steps": np.array([p.delay_steps for p in plist]),
     }
-    declared = set(sw.COUNTERS)
-    for name in registry.counters_of([sw.method]):
-        out[name] = (getattr(sw, name).to_numpy().astype(np.int64) if name in declared
+    declared = set(state.COUNTERS)
+    for name in registry.counters_of([state.method]):
+        out[name] = (getattr(state, name).to_numpy().astype(np.int64) if name in declared
                      else np.zeros(len(plist), dtype=np.int64))
-    for name in sw.WINDOW_METRICS:
-        out[name] = getattr(sw, name).to_numpy() / n_samples
+    for name in state.WINDOW_METRICS:
+        out[name] = getattr(state, name).to_numpy() / n_samples
     for key, value in out.items():  # drop the padding slots
         out[key] = value[:S_real]
     out.update(extra)
@@ -357,11 +357,11 @@ def _run(batch: Batch, K: int, settings: RunSettings):
     overflowed K."""
     pos0, vel0, mode = batch.pos0, batch.vel0, batch.mode
     precision, record_every, progress = settings.precision, settings.record_every, settings.progress
-    sw, plist, float_type, S_real = _prepare(batch, K, settings)
-    stage = _stage(plist[0])(sw, plist, mode, precision, float_type)
+    state, plist, float_type, S_real = _prepare(batch, K, settings)
+    stage = _stage(plist[0])(state, plist, mode, precision, float_type)
     total = max(p.n_steps for p in plist)
     records = ([pos0.copy()[:, None]], [vel0.copy()[:, None]])
-    done, chunk = 0, stage.chunk or first_chunk(S_real, sw.N)
+    done, chunk = 0, stage.chunk or first_chunk(S_real, state.N)
     t_start = time.perf_counter()
     while done < total:
         n = min(chunk, total - done, CHUNK_MAX)
@@ -369,7 +369,7 @@ def _run(batch: Batch, K: int, settings: RunSettings):
         base = done // record_every + 1 if record_every else 0
         t0 = time.perf_counter()
         stage.advance(n, done + n, record_every or 0, base)
-        if not _after_launch(sw, batch, K, range(done, done + n), record_every, records):
+        if not _after_launch(state, batch, K, range(done, done + n), record_every, records):
             return None
         elapsed = time.perf_counter() - t0
         done += n
@@ -377,7 +377,7 @@ def _run(batch: Batch, K: int, settings: RunSettings):
             progress(done, total)
         if stage.chunk is None:
             chunk = next_chunk(chunk, elapsed)
-    return _results(sw, plist, float_type, S_real, record_every, records,
+    return _results(state, plist, float_type, S_real, record_every, records,
                     wall_seconds=time.perf_counter() - t_start, neighbour_mode=mode,
                     neighbour_capacity=K, **stage.extra(S_real))
 
@@ -433,11 +433,11 @@ def control_stage(params: Params, positions, velocities, u_desired, *, dt=None, 
     plist, padded = _pad([params] * B, [pos, vel, ustar], S)
     from .kernels.state import BatchShape
 
-    sw = swarm_state(BatchShape(S, N, 1, N - 1, 1, precision == "f64"), params)
-    load_swarm_data(sw, plist, float_type)
-    for field, value in zip((sw.pos, sw.vel, sw.ustar), padded):
+    state = swarm_state(BatchShape(S, N, 1, N - 1, 1, precision == "f64"), params)
+    load_swarm_data(state, plist, float_type)
+    for field, value in zip((state.pos, state.vel, state.ustar), padded):
         field.from_numpy(value.astype(float_type))
-    return _stage(params)(sw, plist, neighbour_mode(params), precision, float_type), (pos, vel, ustar)
+    return _stage(params)(state, plist, neighbour_mode(params), precision, float_type), (pos, vel, ustar)
 
 
 def control(params: Params, positions, velocities, u_desired, *, dt=None, arch=None,
@@ -506,13 +506,13 @@ def _probe_method(method, arch, precision):
     stage, inputs = control_stage(p, pos, vel, ustar, arch=arch,
                                          precision=precision or "f64")
     stage.control(*inputs)
-    sw = stage.sw
-    after_pos = sw.pos.to_numpy()[:1].astype(np.float64)
-    after_vel = sw.vel.to_numpy()[:1].astype(np.float64)
-    after_ustar = sw.ustar.to_numpy()[:1].astype(np.float64)
+    state = stage.state
+    after_pos = state.pos.to_numpy()[:1].astype(np.float64)
+    after_vel = state.vel.to_numpy()[:1].astype(np.float64)
+    after_ustar = state.ustar.to_numpy()[:1].astype(np.float64)
     for name, before, after in (("pos", pos, after_pos), ("vel", vel, after_vel),
                                 ("ustar", ustar, after_ustar)):
         if not np.allclose(before, after, rtol=1e-6, atol=1e-7):
-            raise ConfigError(f"method {method.name!r}: avoid changed the agents' state sw.{name} "
+            raise ConfigError(f"method {method.name!r}: avoid changed the agents' state, field {name}, "
                               f"in a control step (it may write only its own scratch fields and "
                               f"counters, docs/METHODS.md)")

@@ -262,7 +262,8 @@ def source_of(func):
 
 
 def _writes(tree, allowed=()) -> list:
-    """(field, line) of every write to ``<first argument>.<field>[...]`` in the function's source
+    """(``<first argument>.<field>``, line) of every write to ``<first argument>.<field>[...]`` in
+    the function's source
     (assignments, augmented assignments, ti.atomic_* calls) whose field is in STATE_FIELDS and
     not in ``allowed``."""
     import ast
@@ -270,14 +271,14 @@ def _writes(tree, allowed=()) -> list:
     fn = next((n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)), None)
     if fn is None or not fn.args.args:
         return []
-    sw = fn.args.args[0].arg
+    first = fn.args.args[0].arg
 
     def field_of(node):
         while isinstance(node, ast.Subscript):
             node = node.value
         if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
-                and node.value.id == sw and node.attr in STATE_FIELDS and node.attr not in allowed):
-            return node.attr
+                and node.value.id == first and node.attr in STATE_FIELDS and node.attr not in allowed):
+            return f"{first}.{node.attr}"
         return None
 
     found = []
@@ -316,7 +317,7 @@ def check_source(obj) -> None:
         if bad:
             name, line = bad[0]
             kind = "method" if isinstance(obj, registry.Method) else "rule"
-            raise ConfigError(f"{kind} {obj.name!r}: {role} writes agent state sw.{name} "
+            raise ConfigError(f"{kind} {obj.name!r}: {role} writes the agents' state, {name} "
                               f"({path}, line {first + line - 1}); it may write only its own "
                               f"scratch fields and counters (docs/METHODS.md)")
 

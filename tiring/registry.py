@@ -45,7 +45,7 @@ def _error(where: str, message: str):
 @dataclass(frozen=True)
 class Scratch:
     """A field a method or rule declares: allocated in a batch's state only when the batch runs
-    it, as ``sw.<name>``. ``dtype``: one of DTYPES ("float" follows the run's precision; "vec2",
+    it, as ``state.<name>``. ``dtype``: one of DTYPES ("float" follows the run's precision; "vec2",
     "vec4" are float vectors). ``shape``: symbols of DIMS or positive integers, the first "S" (one
     per swarm)."""
 
@@ -57,7 +57,7 @@ class Scratch:
 
 @dataclass(frozen=True)
 class Counter:
-    """A per-swarm event count (``sw.<name>``, [S] i32, zeroed at the start of a run) that the
+    """A per-swarm event count (``state.<name>``, [S] i32, zeroed at the start of a run) that the
     method increments; reported per simulation as the metric ``name`` (0 for methods that do not
     declare it)."""
 
@@ -68,7 +68,7 @@ class Counter:
 @dataclass(frozen=True)
 class WindowMetric:
     """A rule's extra metric: its ``sample`` adds the value of the state at each sampled step to
-    ``sw.<name>[s]`` ([S] f64, zeroed at the start); the metric is that sum / samples (NaN for
+    ``state.<name>[s]`` ([S] f64, zeroed at the start); the metric is that sum / samples (NaN for
     simulations of other rules)."""
 
     name: str
@@ -82,7 +82,7 @@ class Method:
     itself or "module:attribute", imported when first needed."""
 
     name: str
-    avoid: object  # ti.func avoid(sw, s, i, u_star) -> vec2, F before the clip, length/s^2
+    avoid: object  # ti.func avoid(state, s, i, u_star) -> vec2, F before the clip, length/s^2
     caut_min: float
     caut_max: float
     caut_scale: str  # "linear" or "log": how sweeps space c_r
@@ -114,11 +114,11 @@ class Rule:
     """A swarming rule: the desired input u* of SPEC 2.2 (docs/METHODS.md)."""
 
     name: str
-    desired: object  # ti.func desired(sw, s, k): writes sw.ustar[s, i] for every agent i
+    desired: object  # ti.func desired(state, s, k): writes state.ustar[s, i] for every agent i
     label: str = ""
-    needs_neighbours: bool = False  # desired reads sw.nbr / sw.nbr_count (built before it)
+    needs_neighbours: bool = False  # desired reads state.nbr / state.nbr_count (built before it)
     metrics: tuple = ()  # WindowMetric declarations
-    sample: object = None  # ti.func sample(sw, s): adds each metric's value to sw.<metric>[s]
+    sample: object = None  # ti.func sample(state, s): adds each metric's value to state.<metric>[s]
     scratch: tuple = ()  # Scratch fields
     origin: str = "builtin"
 

@@ -34,20 +34,20 @@ class KernelStage:
 
     chunk = None
 
-    def __init__(self, sw, plist, mode: str, precision: str, fdt):
+    def __init__(self, state, plist, mode: str, precision: str, fdt):
         from . import registry
 
-        self.sw = sw
+        self.state = state
         self.method = registry.get(plist[0].algorithm)
         self.rule = registry.get_rule(plist[0].rule)
         self.mode = mode
 
     def advance(self, n: int, target: int, record_every: int, record_base: int):
-        kernel("run", self.method, self.mode, self.rule)(self.sw, n, record_every, record_base)
+        kernel("run", self.method, self.mode, self.rule)(self.state, n, record_every, record_base)
 
     def extra(self, S_real: int) -> dict:
         return {}
 
     def control(self, pos, vel, ustar) -> np.ndarray:
-        kernel("control", self.method, self.mode, self.rule)(self.sw)
-        return self.sw.u.to_numpy().astype(np.float64)[:pos.shape[0]]
+        kernel("control", self.method, self.mode, self.rule)(self.state)
+        return self.state.u.to_numpy().astype(np.float64)[:pos.shape[0]]

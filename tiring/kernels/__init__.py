@@ -2,11 +2,11 @@
 
 Modules: ``state`` (the fields of a batch of swarms), ``common`` (clip, desired input, D_s, small
 helpers), ``step`` (one Euler step composed from the parts below, and the kernels built from it),
-``wide`` (the same step in phases, the agents of a swarm in parallel: the wide path),
 ``neighbours`` (neighbour sets), ``pairs`` (the all-pairs mode's Verlet pair lists),
 ``spatial_hash`` (the grid, its cell walk, neighbour sets through it), ``collisions`` (the respawn
-rule and the collision passes), ``halfplane`` (RVO2's linear programs), ``cbc_hold`` (CBC's
-hold-and-resume kernel, driven by ``tiring.cbc_stage``), ``cache`` (compiled kernels and
+rule and the collision passes), ``halfplane`` (RVO2's linear programs), ``cbc_step`` (CBC's
+step kernels: a swarm holds for the host's OSQP answers and resumes, driven by
+``tiring.cbc_stage``), ``cache`` (compiled kernels and
 allocated states, dropped when Taichi restarts), and ``avoid/`` (one module per
-collision-avoidance method, each defining ``avoid(sw, s, i, u_star) -> vec2``).
+collision-avoidance method, each defining ``avoid(state, s, i, u_star) -> vec2``).
 """

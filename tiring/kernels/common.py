@@ -18,9 +18,9 @@ def clip(x, a):
 
 
 @ti.func
-def safety_distance(sw: ti.template(), s):
+def safety_distance(state: ti.template(), s):
     """D_s of swarm s (``tiring.params.safety_distance``): the distance ORCA and CBC keep."""
-    return SAFETY_FACTOR * sw.radius[s]
+    return SAFETY_FACTOR * state.radius[s]
 
 
 @ti.func
@@ -30,10 +30,10 @@ def cross(a, b):
 
 
 @ti.func
-def nonfinite(sw: ti.template(), x):
+def nonfinite(state: ti.template(), x):
     """True when the float ``x`` is NaN or infinite (a bit test: fast_math folds x != x away)."""
     bad = False
-    if ti.static(sw.is64):
+    if ti.static(state.is64):
         bad = (ti.bit_cast(x, ti.u64) & ti.u64(0x7FF0000000000000)) == ti.u64(0x7FF0000000000000)
     else:
         bad = (ti.bit_cast(x, ti.u32) & ti.u32(0x7F800000)) == ti.u32(0x7F800000)
@@ -41,43 +41,43 @@ def nonfinite(sw: ti.template(), x):
 
 
 @ti.func
-def delay_slot(sw: ti.template(), s, k):
+def delay_slot(state: ti.template(), s, k):
     """Ring-buffer slot read by step k (time k-D) and written with the state at time k+1."""
-    return (k + 1) % (sw.delay_steps[s] + 1)
+    return (k + 1) % (state.delay_steps[s] + 1)
 
 
 @ti.func
-def delayed_sum(sw: ti.template(), s, slot):
+def delayed_sum(state: ti.template(), s, slot):
     """S(t - t_d): the sum of swarm s's delayed positions in history slot ``slot`` (vec2, length
     units), summed in index order."""
     total = vec2(0.0, 0.0)
-    for j in range(ti.static(sw.N)):
-        total += sw.hist[s, slot, j]
+    for j in range(ti.static(state.N)):
+        total += state.hist[s, slot, j]
     return total
 
 
 @ti.func
-def desired_input(sw: ti.template(), s, i, slot, total):
+def desired_input(state: ti.template(), s, i, slot, total):
     """u*_i from the delayed sum ``total`` of ``delayed_sum`` (``desired_inputs``); writes
-    ``sw.ustar[s, i]``."""
-    N = ti.static(sw.N)
-    beta, v0, alpha = sw.beta[s], sw.v0[s], sw.alpha[s]
+    ``state.ustar[s, i]``."""
+    N = ti.static(state.N)
+    beta, v0, alpha = state.beta[s], state.v0[s], state.alpha[s]
     gain = alpha / (N - 1)
-    v = sw.vel[s, i]
-    p = sw.pos[s, i]
-    attraction = total - sw.hist[s, slot, i] - (N - 1) * p
-    sw.ustar[s, i] = beta * (v0 * v0 - v.dot(v)) * v + gain * attraction
+    v = state.vel[s, i]
+    p = state.pos[s, i]
+    attraction = total - state.hist[s, slot, i] - (N - 1) * p
+    state.ustar[s, i] = beta * (v0 * v0 - v.dot(v)) * v + gain * attraction
 
 
 @ti.func
-def desired_inputs(sw: ti.template(), s, k):
+def desired_inputs(state: ti.template(), s, k):
     """u*_i = beta (v0^2 - |v_i|^2) v_i + alpha/(N-1) sum_{j != i} (p_j(t - t_d) - p_i(t)).
 
     The sum uses the delayed-sum identity S(t - t_d) - p_i(t - t_d) - (N-1) p_i(t), O(N) per swarm.
-    Writes ``sw.ustar[s, :]``.
+    Writes ``state.ustar[s, :]``.
     """
-    slot = delay_slot(sw, s, k)
-    total = delayed_sum(sw, s, slot)
-    for i in range(ti.static(sw.N)):
-        desired_input(sw, s, i, slot, total)
+    slot = delay_slot(state, s, k)
+    total = delayed_sum(state, s, slot)
+    for i in range(ti.static(state.N)):
+        desired_input(state, s, i, slot, total)
 

@@ -4,7 +4,7 @@
 ``tiring.kernels.pairs.neighbours`` gives the same lists from exact Verlet pair lists (the
 all-pairs mode's choice for N <= pairs.MAX_N), ``tiring.kernels.spatial_hash.neighbours``
 through a grid (``for_mode``).
-The lists have capacity K per agent; a larger count is recorded in ``sw.nbr_need[s]`` (the host
+The lists have capacity K per agent; a larger count is recorded in ``state.nbr_need[s]`` (the host
 grows K and redoes the chunk), never silently dropped.
 """
 
@@ -14,47 +14,47 @@ from . import pairs, spatial_hash
 
 
 def for_mode(mode: str):
-    """The neighbour-set builder ``build(sw, s)`` for ``mode``: 'all_pairs' or 'hash'."""
+    """The neighbour-set builder ``build(state, s)`` for ``mode``: 'all_pairs' or 'hash'."""
     return spatial_hash.neighbours if mode == "hash" else all_pairs_mode
 
 
 @ti.func
-def all_pairs_mode(sw: ti.template(), s):
+def all_pairs_mode(state: ti.template(), s):
     """The all-pairs mode's lists: from the pair lists where the state has them."""
-    if ti.static(sw.pair_lists):
-        pairs.neighbours(sw, s)
+    if ti.static(state.pair_lists):
+        pairs.neighbours(state, s)
     else:
-        all_pairs(sw, s)
+        all_pairs(state, s)
 
 
 @ti.func
-def all_pairs_agent(sw: ti.template(), s, i, l_r2):
+def all_pairs_agent(state: ti.template(), s, i, l_r2):
     """Agent i's list by checking every other agent (l_r > 0); returns the uncapped count.
     Writes only agent i's list: agents can be listed in any order."""
-    N = ti.static(sw.N)
-    K = ti.static(sw.K)
+    N = ti.static(state.N)
+    K = ti.static(state.K)
     count = 0
-    p = sw.pos[s, i]
+    p = state.pos[s, i]
     for j in range(N):
         if j != i:
-            dp = p - sw.pos[s, j]
+            dp = p - state.pos[s, j]
             if dp.dot(dp) <= l_r2:
                 if count < K:
-                    sw.nbr[s, i, count] = j
+                    state.nbr[s, i, count] = j
                 count += 1
-    sw.nbr_count[s, i] = ti.min(count, K)
+    state.nbr_count[s, i] = ti.min(count, K)
     return count
 
 
 @ti.func
-def all_pairs(sw: ti.template(), s):
-    N = ti.static(sw.N)
-    l_r = sw.sensing[s]
+def all_pairs(state: ti.template(), s):
+    N = ti.static(state.N)
+    l_r = state.sensing[s]
     l_r2 = l_r * l_r
-    need = sw.nbr_need[s]
+    need = state.nbr_need[s]
     for i in range(N):
         if l_r > 0:
-            need = ti.max(need, all_pairs_agent(sw, s, i, l_r2))
+            need = ti.max(need, all_pairs_agent(state, s, i, l_r2))
         else:
-            sw.nbr_count[s, i] = 0
-    sw.nbr_need[s] = need
+            state.nbr_count[s, i] = 0
+    state.nbr_need[s] = need

@@ -3,7 +3,7 @@
 After the move, one pass over a swarm's candidate pairs (i < j) computes every distance once and
 gives, from the same numbers, the three things a step needs from pairs:
   - the collision test (a pair closer than 2r: the exact ordered respawn pass then runs),
-  - the smallest distance seen (``sw.min_d2``),
+  - the smallest distance seen (``state.min_d2``),
   - the next step's neighbour lists (d <= l_r, SPEC 2.1), when no agent respawned.
 The candidates are the pairs closer than reach = max(l_r, 2r, seen) + skin when the list was built
 (``seen``: the smallest distance seen so far, which only decreases); the list is kept while every
@@ -15,10 +15,10 @@ and min_distance are exactly those of the plain all-pairs scan; pairs are visite
 which appends to agent m the j < m ascending, then the j > m ascending: the same lists in the
 same ascending order.
 
-Fields (``tiring.kernels.state``, where ``sw.pair_lists`` is True: N <= MAX_N): ``pair_list
+Fields (``tiring.kernels.state``, where ``state.pair_lists`` is True: N <= MAX_N): ``pair_list
 [S, P]`` i32 (i * 256 + j; P = N (N - 1) / 2), ``pair_count [S]`` i32 (-1: rebuild),
 ``pair_ref [S, N]`` vec2 (positions at the build), ``pair_skin [S]`` float (length units),
-``nbr_tag [S]`` i32 (k + 1 when ``sw.nbr`` holds the lists of the state at the start of step k).
+``nbr_tag [S]`` i32 (k + 1 when ``state.nbr`` holds the lists of the state at the start of step k).
 The host loads ``pair_count = -1`` and ``skin(params)`` with every batch (``load``).
 """
 
@@ -30,100 +30,100 @@ REUSE = 0.45  # a list is kept while every agent is within REUSE * skin of its b
 SKIN_STEPS = 20  # skin = SKIN_STEPS * 2 v0 * dt: about 9 steps at twice the cruise speed per list
 
 
-def load(sw, plist):
+def load(state, plist):
     """Host side, with every batch: stale lists from an earlier batch are never used."""
-    if sw.pair_lists:
-        sw.pair_count.from_numpy(np.full(sw.S, -1, dtype=np.int32))
+    if state.pair_lists:
+        state.pair_count.from_numpy(np.full(state.S, -1, dtype=np.int32))
         skin = np.array([SKIN_STEPS * 2.0 * p.v0 * p.time_step for p in plist])
-        sw.pair_skin.from_numpy(skin.astype(np.float64 if sw.is64 else np.float32))
+        state.pair_skin.from_numpy(skin.astype(np.float64 if state.is64 else np.float32))
 
 
 @ti.func
-def _add(sw: ti.template(), s, i, j):
+def _add(state: ti.template(), s, i, j):
     """Append j to agent i's list (counting past the capacity K: the host grows it)."""
-    c = sw.nbr_count[s, i]
-    if c < ti.static(sw.K):
-        sw.nbr[s, i, c] = j
-    sw.nbr_count[s, i] = c + 1
+    c = state.nbr_count[s, i]
+    if c < ti.static(state.K):
+        state.nbr[s, i, c] = j
+    state.nbr_count[s, i] = c + 1
 
 
 @ti.func
-def _list_valid(sw: ti.template(), s):
-    N = ti.static(sw.N)
-    ok = sw.pair_count[s] >= 0
+def _list_valid(state: ti.template(), s):
+    N = ti.static(state.N)
+    ok = state.pair_count[s] >= 0
     if ok:
-        reuse = REUSE * sw.pair_skin[s]
+        reuse = REUSE * state.pair_skin[s]
         reuse2 = reuse * reuse
         for i in range(N):
-            d = sw.pos[s, i] - sw.pair_ref[s, i]
+            d = state.pos[s, i] - state.pair_ref[s, i]
             if d.dot(d) >= reuse2:
                 ok = False
     return ok
 
 
 @ti.func
-def pass_pairs(sw: ti.template(), s, lists: ti.template()):
+def pass_pairs(state: ti.template(), s, lists: ti.template()):
     """One pass over the candidate pairs (rebuilding the list when it is stale). With ``lists``,
-    fills sw.nbr / sw.nbr_count / sw.nbr_need with the neighbour lists of the current state.
+    fills state.nbr / state.nbr_count / state.nbr_need with the neighbour lists of the current state.
     Returns the smallest squared distance met (an upper bound when no pair is listed)."""
-    N = ti.static(sw.N)
-    l_r = sw.sensing[s]
+    N = ti.static(state.N)
+    l_r = state.sensing[s]
     l_r2 = l_r * l_r
     if l_r <= 0:
         l_r2 = -1.0  # l_r = 0: no neighbours at all (as all_pairs)
-    closest = sw.min_d2[s] * 0.0 + (1e300 if ti.static(sw.is64) else 1e38)
+    closest = state.min_d2[s] * 0.0 + (1e300 if ti.static(state.is64) else 1e38)
     if ti.static(lists):
         for i in range(N):
-            sw.nbr_count[s, i] = 0
-    if _list_valid(sw, s):
-        for q in range(sw.pair_count[s]):
-            ij = sw.pair_list[s, q]
+            state.nbr_count[s, i] = 0
+    if _list_valid(state, s):
+        for q in range(state.pair_count[s]):
+            ij = state.pair_list[s, q]
             i = ij >> 8
             j = ij & 255
-            dp = sw.pos[s, i] - sw.pos[s, j]
+            dp = state.pos[s, i] - state.pos[s, j]
             d2 = dp.dot(dp)
             if ti.static(lists):
                 if d2 <= l_r2:
-                    _add(sw, s, i, j)
-                    _add(sw, s, j, i)
+                    _add(state, s, i, j)
+                    _add(state, s, j, i)
             closest = ti.min(closest, d2)
     else:
-        r = sw.radius[s]
+        r = state.radius[s]
         seen = 0.0
         if r > 0:
-            seen = ti.sqrt(sw.min_d2[s])
-        reach = ti.max(ti.max(l_r, 2.0 * r), seen) + sw.pair_skin[s]
+            seen = ti.sqrt(state.min_d2[s])
+        reach = ti.max(ti.max(l_r, 2.0 * r), seen) + state.pair_skin[s]
         reach2 = reach * reach
         m = 0
         for i in range(N):
-            sw.pair_ref[s, i] = sw.pos[s, i]
+            state.pair_ref[s, i] = state.pos[s, i]
         for i in range(N):
-            p = sw.pos[s, i]
+            p = state.pos[s, i]
             for j in range(i + 1, N):
-                dp = p - sw.pos[s, j]
+                dp = p - state.pos[s, j]
                 d2 = dp.dot(dp)
                 if d2 < reach2:
-                    sw.pair_list[s, m] = i * 256 + j
+                    state.pair_list[s, m] = i * 256 + j
                     m += 1
                 if ti.static(lists):
                     if d2 <= l_r2:
-                        _add(sw, s, i, j)
-                        _add(sw, s, j, i)
+                        _add(state, s, i, j)
+                        _add(state, s, j, i)
                 closest = ti.min(closest, d2)
-        sw.pair_count[s] = m
+        state.pair_count[s] = m
     if ti.static(lists):
-        need = sw.nbr_need[s]
+        need = state.nbr_need[s]
         for i in range(N):
-            c = sw.nbr_count[s, i]
+            c = state.nbr_count[s, i]
             need = ti.max(need, c)
-            sw.nbr_count[s, i] = ti.min(c, ti.static(sw.K))
-        sw.nbr_need[s] = need
+            state.nbr_count[s, i] = ti.min(c, ti.static(state.K))
+        state.nbr_need[s] = need
     return closest
 
 
 @ti.func
-def neighbours(sw: ti.template(), s):
-    """sw.nbr[s, i, :] = { j != i : |p_i - p_j| <= l_r } ascending, as ``neighbours.all_pairs``:
+def neighbours(state: ti.template(), s):
+    """state.nbr[s, i, :] = { j != i : |p_i - p_j| <= l_r } ascending, as ``neighbours.all_pairs``:
     kept from the collision pass of the last step when it built them (``nbr_tag``)."""
-    if sw.nbr_tag[s] != sw.step[s] + 1:
-        pass_pairs(sw, s, True)
+    if state.nbr_tag[s] != state.step[s] + 1:
+        pass_pairs(state, s, True)

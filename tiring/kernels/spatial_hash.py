@@ -29,8 +29,8 @@ neighbouring cells once.
 Neighbour sets: agents are visited in bucket order; agent i walks the 3x3 cells around its own,
 keeps j != i with |p_i - p_j|^2 <= l_r^2 (the very test of
 ``neighbours.all_pairs``, on a copy of the same positions) and insertion-sorts them into
-``sw.nbr[s, i, :]`` ascending, so every method sees the same list as with all pairs, in the same
-order. The count beyond capacity K is recorded in ``sw.nbr_need[s]``; the engine grows K and redoes
+``state.nbr[s, i, :]`` ascending, so every method sees the same list as with all pairs, in the same
+order. The count beyond capacity K is recorded in ``state.nbr_need[s]``; the engine grows K and redoes
 the batch (or stops with an error when the lists would pass TIRING_MAX_NEIGHBOUR_MB).
 
 Collisions (``tiring.kernels.collisions``): one pass in bucket order along the half walk, on the
@@ -55,7 +55,7 @@ only if the computed (x - x_min) / h values err by more than the margin; the cel
 capped at MAX_CELLS (the cell grows for a widely scattered swarm), so the error is at most about
 4 * eps * MAX_CELLS = 0.007 cells in f32 (and ~1e-11 in f64), below the 1/64 margin.
 
-Reuse: the collision pass leaves ``sw.grid_tag[s] = k + 2`` when no agent respawned, and the next
+Reuse: the collision pass leaves ``state.grid_tag[s] = k + 2`` when no agent respawned, and the next
 step's neighbour search then reuses its grid (the positions have not changed in between).
 """
 
@@ -69,94 +69,94 @@ HALF_WALK = 4  # parts of the walk over the own cell, the next in its row and th
 
 
 @ti.func
-def base_cell(sw: ti.template(), s):
+def base_cell(state: ti.template(), s):
     """max(l_r, 2r): every neighbour pair and every colliding pair is closer than this."""
-    return ti.max(sw.sensing[s], 2.0 * sw.radius[s])
+    return ti.max(state.sensing[s], 2.0 * state.radius[s])
 
 
 @ti.func
-def build_grid(sw: ti.template(), s):
+def build_grid(state: ti.template(), s):
     """Bin the current positions of swarm s (counting sort of cell keys modulo T)."""
-    N = ti.static(sw.N)
-    T = ti.static(sw.T)
-    mask = ti.static(sw.T - 1)
-    lo = sw.pos[s, 0]
-    hi = sw.pos[s, 0]
+    N = ti.static(state.N)
+    T = ti.static(state.T)
+    mask = ti.static(state.T - 1)
+    lo = state.pos[s, 0]
+    hi = state.pos[s, 0]
     for i in range(1, N):
-        p = sw.pos[s, i]
+        p = state.pos[s, i]
         lo = ti.min(lo, p)
         hi = ti.max(hi, p)
-    grid_shape(sw, s, lo, hi)
+    grid_shape(state, s, lo, hi)
     for b in range(T):
-        sw.grid_start[s, b] = 0
+        state.grid_start[s, b] = 0
     for i in range(N):
-        key = cell_key(sw, s, sw.pos[s, i])
-        sw.grid_key[s, i] = key
-        sw.grid_start[s, key & mask] += 1
-    bucket_ends(sw, s)
+        key = cell_key(state, s, state.pos[s, i])
+        state.grid_key[s, i] = key
+        state.grid_start[s, key & mask] += 1
+    bucket_ends(state, s)
     for ii in range(N):
-        bin_agent(sw, s, N - 1 - ii)
+        bin_agent(state, s, N - 1 - ii)
 
 
 @ti.func
-def grid_shape(sw: ti.template(), s, lo, hi):
+def grid_shape(state: ti.template(), s, lo, hi):
     """Swarm s's grid for positions in the box [lo, hi]: its corner, 1/cell, size and whether
     every cell has its own bucket."""
     ext = hi - lo
     w = ti.max(ext[0], ext[1])
-    inv = 1.0 / (base_cell(sw, s) * MARGIN)
+    inv = 1.0 / (base_cell(state, s) * MARGIN)
     if w * inv > MAX_CELLS:
         inv = MAX_CELLS / w
     # clamps keep every index inside the table even for a non-finite (failing) state
     gx = ti.min(ti.max(ti.cast(ti.floor(ext[0] * inv), ti.i32), 0), MAX_CELLS) + 1
     gy = ti.min(ti.max(ti.cast(ti.floor(ext[1] * inv), ti.i32), 0), MAX_CELLS) + 1
-    sw.grid_corner[s] = lo
-    sw.grid_inv[s] = inv
-    sw.grid_gx[s] = gx
-    sw.grid_gy[s] = gy
-    sw.grid_direct[s] = 1 if gx * gy <= ti.static(sw.T) else 0
+    state.grid_corner[s] = lo
+    state.grid_inv[s] = inv
+    state.grid_gx[s] = gx
+    state.grid_gy[s] = gy
+    state.grid_direct[s] = 1 if gx * gy <= ti.static(state.T) else 0
 
 
 @ti.func
-def cell_key(sw: ti.template(), s, p):
+def cell_key(state: ti.template(), s, p):
     """The key cx + cy * gx of the cell of position p in swarm s's grid (clamped into it)."""
-    gx = sw.grid_gx[s]
-    q = (p - sw.grid_corner[s]) * sw.grid_inv[s]
+    gx = state.grid_gx[s]
+    q = (p - state.grid_corner[s]) * state.grid_inv[s]
     cx = ti.min(ti.max(ti.cast(ti.floor(q[0]), ti.i32), 0), gx - 1)
-    cy = ti.min(ti.max(ti.cast(ti.floor(q[1]), ti.i32), 0), sw.grid_gy[s] - 1)
+    cy = ti.min(ti.max(ti.cast(ti.floor(q[1]), ti.i32), 0), state.grid_gy[s] - 1)
     return cx + cy * gx
 
 
 @ti.func
-def bucket_ends(sw: ti.template(), s):
+def bucket_ends(state: ti.template(), s):
     """grid_start[s, b] = the end of bucket b, from the per-bucket counts in it."""
-    T = ti.static(sw.T)
+    T = ti.static(state.T)
     total = 0
     for b in range(T):
-        total += sw.grid_start[s, b]
-        sw.grid_start[s, b] = total
-    sw.grid_start[s, T] = sw.N
+        total += state.grid_start[s, b]
+        state.grid_start[s, b] = total
+    state.grid_start[s, T] = state.N
 
 
 @ti.func
-def bin_agent(sw: ti.template(), s, i):
+def bin_agent(state: ti.template(), s, i):
     """Agent i into the last free place of its bucket (grid_start[s, b] ends at the bucket's
     start): agents binned in descending index leave every bucket ascending."""
-    key = sw.grid_key[s, i]
-    b = key & ti.static(sw.T - 1)
-    at = sw.grid_start[s, b] - 1
-    sw.grid_start[s, b] = at
-    sw.grid_sorted[s, at] = i
-    sw.grid_pos[s, at] = sw.pos[s, i]
-    sw.grid_bucket[s, at] = key
+    key = state.grid_key[s, i]
+    b = key & ti.static(state.T - 1)
+    at = state.grid_start[s, b] - 1
+    state.grid_start[s, b] = at
+    state.grid_sorted[s, at] = i
+    state.grid_pos[s, at] = state.pos[s, i]
+    state.grid_bucket[s, at] = key
 
 
 @ti.func
-def key_range(sw: ti.template(), s, klo, khi, part):
+def key_range(state: ti.template(), s, klo, khi, part):
     """Index range [lo, hi) of the bucket-ordered arrays that holds every agent with a cell key in
     [klo, khi] (consecutive cells of one row, so consecutive buckets; part 1 is the second piece
     when the buckets wrap around T, else empty). Other cells' agents in it fail the key test."""
-    mask = ti.static(sw.T - 1)
+    mask = ti.static(state.T - 1)
     lo = 0
     hi = 0
     if klo <= khi:
@@ -164,15 +164,15 @@ def key_range(sw: ti.template(), s, klo, khi, part):
         bhi = khi & mask
         if blo <= bhi:
             if part == 0:
-                lo = sw.grid_start[s, blo]
-                hi = sw.grid_start[s, bhi + 1]
+                lo = state.grid_start[s, blo]
+                hi = state.grid_start[s, bhi + 1]
         else:
             if part == 0:
-                lo = sw.grid_start[s, blo]
-                hi = sw.grid_start[s, ti.static(sw.T)]
+                lo = state.grid_start[s, blo]
+                hi = state.grid_start[s, ti.static(state.T)]
             else:
-                lo = sw.grid_start[s, 0]
-                hi = sw.grid_start[s, bhi + 1]
+                lo = state.grid_start[s, 0]
+                hi = state.grid_start[s, bhi + 1]
     return ti.math.ivec2(lo, hi)
 
 
@@ -189,14 +189,14 @@ def row_keys(cx, cy, dy, gx, gy):
 
 
 @ti.func
-def cell_xy(sw: ti.template(), s, key):
+def cell_xy(state: ti.template(), s, key):
     """The cell (cx, cy) of cell key ``key`` (key = cx + cy * gx)."""
-    gx = sw.grid_gx[s]
+    gx = state.grid_gx[s]
     return ti.math.ivec2(key % gx, key // gx)
 
 
 @ti.func
-def walk_part(sw: ti.template(), s, key, cell, c, half: ti.template()):
+def walk_part(state: ti.template(), s, key, cell, c, half: ti.template()):
     """Part c of the cell walk around the cell ``cell`` = (cx, cy) with key ``key``: ivec4(lo, hi,
     klo, khi), the index range [lo, hi) of the bucket-ordered arrays and the cell keys [klo, khi]
     it covers (entries of other cells in the range fail ``in_walk``).
@@ -209,11 +209,11 @@ def walk_part(sw: ti.template(), s, key, cell, c, half: ti.template()):
     dy = c // 2 - 1
     if ti.static(half):
         dy = c // 2
-    keys = row_keys(cell[0], cell[1], dy, sw.grid_gx[s], sw.grid_gy[s])
+    keys = row_keys(cell[0], cell[1], dy, state.grid_gx[s], state.grid_gy[s])
     if ti.static(half):
         if c < 2:
             keys[0] = key
-    rng = key_range(sw, s, keys[0], keys[1], c % 2)
+    rng = key_range(state, s, keys[0], keys[1], c % 2)
     return ti.math.ivec4(rng[0], rng[1], keys[0], keys[1])
 
 
@@ -229,113 +229,113 @@ def in_walk(part, key, a, kj, idx, half: ti.template()):
 
 
 @ti.func
-def insert_sorted(sw: ti.template(), s, i, count, j):
-    """Insert j into the ascending list sw.nbr[s, i, :count] (count < K)."""
+def insert_sorted(state: ti.template(), s, i, count, j):
+    """Insert j into the ascending list state.nbr[s, i, :count] (count < K)."""
     m = count
     while m > 0:
-        prev = sw.nbr[s, i, m - 1]
+        prev = state.nbr[s, i, m - 1]
         if prev < j:
             break
-        sw.nbr[s, i, m] = prev
+        state.nbr[s, i, m] = prev
         m -= 1
-    sw.nbr[s, i, m] = j
+    state.nbr[s, i, m] = j
 
 
 @ti.func
-def prepare_grid(sw: ti.template(), s):
+def prepare_grid(state: ti.template(), s):
     """Bin the state at the start of the step unless the last collision pass left its grid."""
-    if sw.grid_tag[s] != sw.step[s] + 1:
-        build_grid(sw, s)
-    sw.grid_tag[s] = 0
+    if state.grid_tag[s] != state.step[s] + 1:
+        build_grid(state, s)
+    state.grid_tag[s] = 0
 
 
 @ti.func
-def query_entry(sw: ti.template(), s, a, l_r2):
+def query_entry(state: ti.template(), s, a, l_r2):
     """The neighbour list of the agent at bucket-ordered entry a (i = grid_sorted[s, a]) into
-    sw.nbr[s, i, :] (ascending), sw.nbr_count[s, i] capped at K; returns the uncapped count.
+    state.nbr[s, i, :] (ascending), state.nbr_count[s, i] capped at K; returns the uncapped count.
     Reads only the grid and writes only agent i's list: entries can be queried in any order."""
-    K = ti.static(sw.K)
-    i = sw.grid_sorted[s, a]
-    p = sw.grid_pos[s, a]
-    key = sw.grid_bucket[s, a]
-    cell = cell_xy(sw, s, key)
+    K = ti.static(state.K)
+    i = state.grid_sorted[s, a]
+    p = state.grid_pos[s, a]
+    key = state.grid_bucket[s, a]
+    cell = cell_xy(state, s, key)
     count = 0
     for c in range(FULL_WALK):
-        part = walk_part(sw, s, key, cell, c, False)
+        part = walk_part(state, s, key, cell, c, False)
         for idx in range(part[0], part[1]):
-            dp = p - sw.grid_pos[s, idx]
+            dp = p - state.grid_pos[s, idx]
             if dp.dot(dp) <= l_r2:
-                if in_walk(part, key, a, sw.grid_bucket[s, idx], idx, False) and idx != a:
+                if in_walk(part, key, a, state.grid_bucket[s, idx], idx, False) and idx != a:
                     if count < K:
-                        insert_sorted(sw, s, i, count, sw.grid_sorted[s, idx])
+                        insert_sorted(state, s, i, count, state.grid_sorted[s, idx])
                     count += 1
-    sw.nbr_count[s, i] = ti.min(count, K)
+    state.nbr_count[s, i] = ti.min(count, K)
     return count
 
 
 @ti.func
-def neighbours(sw: ti.template(), s):
-    """sw.nbr[s, i, :] = { j != i : |p_i - p_j| <= l_r } ascending, as ``neighbours.all_pairs``.
+def neighbours(state: ti.template(), s):
+    """state.nbr[s, i, :] = { j != i : |p_i - p_j| <= l_r } ascending, as ``neighbours.all_pairs``.
 
     Agents are visited in bucket order (each list is independent of the others) and candidates
     come from the bucket-ordered copies, so that memory is read nearly in sequence."""
-    N = ti.static(sw.N)
-    l_r = sw.sensing[s]
+    N = ti.static(state.N)
+    l_r = state.sensing[s]
     l_r2 = l_r * l_r
-    need = sw.nbr_need[s]
-    k = sw.step[s]
-    sw.grid_nbr_want[s] = k + 1
-    if l_r > 0 and sw.grid_nbr_tag[s] == k + 1:
-        sw.grid_nbr_tag[s] = 0  # the collision pass of the last step built them (need counted)
+    need = state.nbr_need[s]
+    k = state.step[s]
+    state.grid_nbr_want[s] = k + 1
+    if l_r > 0 and state.grid_nbr_tag[s] == k + 1:
+        state.grid_nbr_tag[s] = 0  # the collision pass of the last step built them (need counted)
     elif l_r > 0:
-        prepare_grid(sw, s)
+        prepare_grid(state, s)
         for a in range(N):
-            need = ti.max(need, query_entry(sw, s, a, l_r2))
+            need = ti.max(need, query_entry(state, s, a, l_r2))
     else:
         for i in range(N):
-            sw.nbr_count[s, i] = 0
-    sw.nbr_need[s] = need
+            state.nbr_count[s, i] = 0
+    state.nbr_need[s] = need
 
 
 @ti.func
-def start_pair_lists(sw: ti.template(), s, k):
+def start_pair_lists(state: ti.template(), s, k):
     """Whether the collision pass of step k builds the next step's neighbour lists (the search ran
     in this step); if so, empties them. The pass then calls ``add_pair`` for every pair it meets
     within l_r and ``finish_pair_lists`` at its end."""
-    lists = sw.sensing[s] > 0 and sw.grid_nbr_want[s] == k + 1
+    lists = state.sensing[s] > 0 and state.grid_nbr_want[s] == k + 1
     if lists:
-        for i in range(ti.static(sw.N)):
-            sw.nbr_count[s, i] = 0
+        for i in range(ti.static(state.N)):
+            state.nbr_count[s, i] = 0
     return lists
 
 
 @ti.func
-def add_neighbour(sw: ti.template(), s, i, j):
-    """Put j in agent i's ascending list; sw.nbr_count holds the raw count meanwhile."""
-    c = sw.nbr_count[s, i]
-    if c < ti.static(sw.K):
-        insert_sorted(sw, s, i, c, j)
-    sw.nbr_count[s, i] = c + 1
+def add_neighbour(state: ti.template(), s, i, j):
+    """Put j in agent i's ascending list; state.nbr_count holds the raw count meanwhile."""
+    c = state.nbr_count[s, i]
+    if c < ti.static(state.K):
+        insert_sorted(state, s, i, c, j)
+    state.nbr_count[s, i] = c + 1
 
 
 @ti.func
-def add_pair(sw: ti.template(), s, i, j):
+def add_pair(state: ti.template(), s, i, j):
     """i and j are within l_r of each other: each goes into the other's list."""
-    add_neighbour(sw, s, i, j)
-    add_neighbour(sw, s, j, i)
+    add_neighbour(state, s, i, j)
+    add_neighbour(state, s, j, i)
 
 
 @ti.func
-def finish_pair_lists(sw: ti.template(), s, k, lists, respawns):
+def finish_pair_lists(state: ti.template(), s, k, lists, respawns):
     """End of the collision pass of step k: cap the counts at K and, unless agents respawned (then
     the lists are stale and the next step builds them again), count the need and mark the lists
     valid for step k + 1."""
     if lists:
         need = 0
-        for i in range(ti.static(sw.N)):
-            c = sw.nbr_count[s, i]
+        for i in range(ti.static(state.N)):
+            c = state.nbr_count[s, i]
             need = ti.max(need, c)
-            sw.nbr_count[s, i] = ti.min(c, ti.static(sw.K))
+            state.nbr_count[s, i] = ti.min(c, ti.static(state.K))
         if not respawns:
-            sw.nbr_need[s] = ti.max(sw.nbr_need[s], need)
-    sw.grid_nbr_tag[s] = k + 2 if lists and not respawns else 0
+            state.nbr_need[s] = ti.max(state.nbr_need[s], need)
+    state.grid_nbr_tag[s] = k + 2 if lists and not respawns else 0

@@ -72,7 +72,7 @@ class SwarmState:
             self._scratch(f)
 
     def _scratch(self, f):
-        """A declared scratch field ``sw.<name>`` (``tiring.registry.Scratch``)."""
+        """A declared scratch field ``state.<name>`` (``tiring.registry.Scratch``)."""
         sizes = {"S": self.S, "N": self.N, "K": max(self.K, 1), "L": self.L}
         shape = tuple(sizes[d] if isinstance(d, str) else int(d) for d in f.shape)
         if f.dtype == "vec2":
@@ -130,7 +130,7 @@ class SwarmState:
         # the hash's collision pass (tiring/kernels/collisions.py): the colliding pairs (i, j) of
         # the step in the order found (at most grid_pairs_cap), and the neighbour lists it builds
         # for the next step: grid_nbr_want[s] = k+1 when the neighbour search ran in step k,
-        # grid_nbr_tag[s] = k+1 when sw.nbr holds the lists of the state at the start of step k
+        # grid_nbr_tag[s] = k+1 when state.nbr holds the lists of the state at the start of step k
         # (0: no)
         self.grid_pairs_cap = 64
         self.grid_pairs = ti.Vector.field(2, ti.i32, shape=(S, self.grid_pairs_cap))
@@ -141,7 +141,7 @@ class SwarmState:
         # the all-pairs mode's Verlet pair lists (tiring/kernels/pairs.py), for N <= pairs.MAX_N:
         # pair_list [S, N(N-1)/2] i32 (i * 256 + j), pair_count [S] i32 (-1: rebuild), pair_ref
         # [S, N] vec2 the positions at the build, pair_skin [S] float (length units), nbr_tag [S]
-        # i32 (k+1: sw.nbr holds the lists of the state at the start of step k)
+        # i32 (k+1: state.nbr holds the lists of the state at the start of step k)
         from .pairs import MAX_N
 
         self.pair_lists = N <= MAX_N

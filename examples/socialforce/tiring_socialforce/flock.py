@@ -31,42 +31,42 @@ SOFTENING = 0.01  # length units: keeps the separation finite for coincident age
 
 
 @ti.func
-def desired(sw: ti.template(), s, k):
-    """u*_i (vec2, length/s^2) of every agent i of swarm s at step k, written to ``sw.ustar[s, i]``
+def desired(state: ti.template(), s, k):
+    """u*_i (vec2, length/s^2) of every agent i of swarm s at step k, written to ``state.ustar[s, i]``
     (the module docstring's formula). Reads the agents' states, their neighbour lists, the delay
     buffer's slot of step k (positions at time (k - D) dt) and the swarm's alpha, beta, v0."""
-    N = ti.static(sw.N)
-    slot = delay_slot(sw, s, k)
+    N = ti.static(state.N)
+    slot = delay_slot(state, s, k)
     delayed_total = ti.math.vec2(0.0, 0.0)
     for j in range(N):
-        delayed_total += sw.hist[s, slot, j]
-    gain = sw.alpha[s] / (N - 1)
+        delayed_total += state.hist[s, slot, j]
+    gain = state.alpha[s] / (N - 1)
     for i in range(N):
-        v = sw.vel[s, i]
-        p = sw.pos[s, i]
-        out = sw.beta[s] * (sw.v0[s] * sw.v0[s] - v.dot(v)) * v
-        out += gain * (delayed_total - sw.hist[s, slot, i] - (N - 1) * p)
-        count = sw.nbr_count[s, i]
+        v = state.vel[s, i]
+        p = state.pos[s, i]
+        out = state.beta[s] * (state.v0[s] * state.v0[s] - v.dot(v)) * v
+        out += gain * (delayed_total - state.hist[s, slot, i] - (N - 1) * p)
+        count = state.nbr_count[s, i]
         if count > 0:
             mean_v = ti.math.vec2(0.0, 0.0)
             push = ti.math.vec2(0.0, 0.0)
             for m in range(count):
-                j = sw.nbr[s, i, m]
-                mean_v += sw.vel[s, j]
-                dp = p - sw.pos[s, j]
+                j = state.nbr[s, i, m]
+                mean_v += state.vel[s, j]
+                dp = p - state.pos[s, j]
                 push += dp / (dp.dot(dp) + SOFTENING * SOFTENING)
             out += K_ALIGN * (mean_v / count - v) + K_SEPARATE * push
-        sw.ustar[s, i] = out
+        state.ustar[s, i] = out
 
 
 @ti.func
-def sample(sw: ti.template(), s):
+def sample(state: ti.template(), s):
     """Adds the polarisation |sum_i v_i/|v_i|| / N of swarm s's current state (agents at rest
-    count 0; 1 for a flock moving as one, about 0 for a ring) to ``sw.polarisation[s]``."""
+    count 0; 1 for a flock moving as one, about 0 for a ring) to ``state.polarisation[s]``."""
     total = ti.math.vec2(0.0, 0.0)
-    for i in range(ti.static(sw.N)):
-        v = sw.vel[s, i]
+    for i in range(ti.static(state.N)):
+        v = state.vel[s, i]
         speed = ti.sqrt(v.dot(v))
         if speed > 0:
             total += v / speed
-    sw.polarisation[s] += ti.cast(ti.sqrt(total.dot(total)) / sw.N, ti.f64)
+    state.polarisation[s] += ti.cast(ti.sqrt(total.dot(total)) / state.N, ti.f64)

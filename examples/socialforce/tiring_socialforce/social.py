@@ -41,23 +41,23 @@ RANGE_PER_SENSING = 0.25  # B = l_r / 4
 
 
 @ti.func
-def avoid(sw: ti.template(), s, i, u_star):
+def avoid(state: ti.template(), s, i, u_star):
     """F_i (vec2, length/s^2) of the social force model for agent i of swarm s (module docstring);
     reads the agent's own state, its neighbours' positions and the swarm's caut, a_max, radius
-    and sensing; writes only its counter ``sw.near_misses[s]``."""
+    and sensing; writes only its counter ``state.near_misses[s]``."""
     out = u_star
-    count = sw.nbr_count[s, i]
+    count = state.nbr_count[s, i]
     if count > 0:
-        strength = sw.caut[s] * sw.a_max[s]
-        inv_range = 1.0 / (RANGE_PER_SENSING * sw.sensing[s])
-        contact = 2.0 * sw.radius[s]
-        p = sw.pos[s, i]
-        v = sw.vel[s, i]
+        strength = state.caut[s] * state.a_max[s]
+        inv_range = 1.0 / (RANGE_PER_SENSING * state.sensing[s])
+        contact = 2.0 * state.radius[s]
+        p = state.pos[s, i]
+        v = state.vel[s, i]
         speed = ti.sqrt(v.dot(v))
-        closest = sw.sensing[s] + 1.0
+        closest = state.sensing[s] + 1.0
         for k in range(count):
-            j = sw.nbr[s, i, k]
-            dp = p - sw.pos[s, j]
+            j = state.nbr[s, i, k]
+            dp = p - state.pos[s, j]
             d = ti.sqrt(dp.dot(dp))
             closest = ti.min(closest, d)
             direction = ti.math.vec2(1.0, 0.0) if i < j else ti.math.vec2(-1.0, 0.0)
@@ -67,6 +67,6 @@ def avoid(sw: ti.template(), s, i, u_star):
             if -v.dot(dp) < speed * d * COS_HALF_VIEW:
                 weight = FIELD_OF_VIEW_WEIGHT
             out += weight * strength * ti.exp((contact - d) * inv_range) * direction
-        if closest < safety_distance(sw, s):
-            sw.near_misses[s] += 1
+        if closest < safety_distance(state, s):
+            state.near_misses[s] += 1
     return out

@@ -7,23 +7,23 @@ from tiring.kernels.common import vec2
 
 
 @ti.func
-def avoid(sw: ti.template(), s, i, u_star):
+def avoid(state: ti.template(), s, i, u_star):
     out = u_star
-    l_r = sw.sensing[s]
-    count = sw.nbr_count[s, i]
+    l_r = state.sensing[s]
+    count = state.nbr_count[s, i]
     if count > 0:
-        gain = 2.0 * sw.caut[s] / l_r
-        p = sw.pos[s, i]
+        gain = 2.0 * state.caut[s] / l_r
+        p = state.pos[s, i]
         for k in range(count):
-            j = sw.nbr[s, i, k]
-            dp = p - sw.pos[s, j]
+            j = state.nbr[s, i, k]
+            dp = p - state.pos[s, j]
             d = ti.sqrt(dp.dot(dp))
             direction = vec2(1.0, 0.0) if i < j else vec2(-1.0, 0.0)
             if d > 0:
                 direction = dp / d
             out += gain * ti.exp(-2.0 * d / l_r) * direction
-    sw.potcopy_calls[s] += 1
-    sw.potcopy_count[s, i] = count
+    state.potcopy_calls[s] += 1
+    state.potcopy_count[s, i] = count
     return out
 
 

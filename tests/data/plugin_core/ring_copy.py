@@ -7,17 +7,17 @@ from tiring.kernels.common import desired_inputs
 
 
 @ti.func
-def desired(sw: ti.template(), s, k):
-    desired_inputs(sw, s, k)
+def desired(state: ti.template(), s, k):
+    desired_inputs(state, s, k)
 
 
 @ti.func
-def sample(sw: ti.template(), s):
+def sample(state: ti.template(), s):
     total = 0.0
-    for i in range(sw.N):
-        v = sw.vel[s, i]
+    for i in range(state.N):
+        v = state.vel[s, i]
         total += ti.sqrt(v.dot(v))
-    sw.speed_copy[s] += ti.cast(total / sw.N, ti.f64)
+    state.speed_copy[s] += ti.cast(total / state.N, ti.f64)
 
 
 PLUGINS = [tiring.Rule(

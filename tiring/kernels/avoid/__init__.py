@@ -5,5 +5,5 @@
 contract, what an ``avoid`` may read and write, is docs/METHODS.md. Every module defines::
 
     @ti.func
-    def avoid(sw: ti.template(), s, i, u_star) -> vec2   # F before the clip, length/s^2
+    def avoid(state: ti.template(), s, i, u_star) -> vec2   # F before the clip, length/s^2
 """

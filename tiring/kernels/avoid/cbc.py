@@ -29,14 +29,14 @@ values avoid (the agent alone) computes.
 Fast path (exact): with S1 = cbrt(4.571 a_max c_r), a neighbour at d >= D1 = D_s + S1^2/(4 a_max)
 whose radial speed dp.dv/d >= -S1/4 has sqrt(4 a_max (d - D_s)) >= S1, h >= 3/4 S1 and so
 bn >= (3/4)^3 S1^3/c_r - a_max/2 = 1.428 a_max > sqrt(2) a_max (1% margin): its constraint holds on
-the whole box and is left out before any square root (`sw.cbc_skip_d2[s]` = D1^2,
-`sw.cbc_skip_q2[s]` = (S1/4)^2, set by tiring.cbc_stage; cbc_skip_d2 = 0 disables the fast path).
+the whole box and is left out before any square root (`state.cbc_skip_d2[s]` = D1^2,
+`state.cbc_skip_q2[s]` = (S1/4)^2, set by tiring.cbc_stage; cbc_skip_d2 = 0 disables the fast path).
 
 Brake (SPEC): F = -v_i when any neighbour has d <= D_s (or d - D_s underflows) or the constraints
-cannot all hold; `sw.brakes[s] += 1` per braking agent-step.
+cannot all hold; `state.brakes[s] += 1` per braking agent-step.
 
 Self-check and fallback. Every in-kernel answer is checked against its own lines with the
-tolerance tol = sw.cbc_tol[s] * a_max (tiring.cbc_stage sets 1e-9 in f64, 1e-4 in f32):
+tolerance tol = state.cbc_tol[s] * a_max (tiring.cbc_stage sets 1e-9 in f64, 1e-4 in f32):
   - a solution must be feasible (every n.u - bn <= tol, box included) and satisfy KKT:
     u* - u = sum of lambda_k n_k over the active lines (|n_k.u - bn_k| <= tol), lambda_k >= -tol,
     residual <= tol; tried with no line, each active line and each pair of them;
@@ -51,9 +51,9 @@ tolerance tol = sw.cbc_tol[s] * a_max (tiring.cbc_stage sets 1e-9 in f64, 1e-4 i
     its own tolerance and may brake where the kernel does not, or the reverse.
 The check of a solution is left out where it provably passes (surely_checked: linear program 2
 never left the clamp of u*, which satisfied every line, and at most ACTIVE_MAX lines are near).
-An answer that fails its check sets `sw.cbc_flag[s, i] = 1`: tiring.cbc_stage then holds the swarm
-before it moves and finishes that agent with OSQP (counted in `sw.fallbacks[s]`). The flag is 0
-for a checked solution and 2 for a brake. With `sw.cbc_tol[s] < 0` every QP is left to OSQP.
+An answer that fails its check sets `state.cbc_flag[s, i] = 1`: tiring.cbc_stage then holds the swarm
+before it moves and finishes that agent with OSQP (counted in `state.fallbacks[s]`). The flag is 0
+for a checked solution and 2 for a brake. With `state.cbc_tol[s] < 0` every QP is left to OSQP.
 """
 import taichi as ti
 
@@ -72,7 +72,7 @@ BOX_LINES = 4  # lines 0-3 of every agent: the box |u_x|, |u_y| <= a_max (box_li
 class Program:
     """Linear program 2 over one agent's lines, taken a line at a time (add_line); a kernel
     local. u_star: the target (vec2, length/s^2); n_lines: the lines stored so far in
-    sw.lines[s, :] (i32, the box's BOX_LINES first); u: the optimum of those lines (vec2,
+    state.lines[s, :] (i32, the box's BOX_LINES first); u: the optimum of those lines (vec2,
     length/s^2); fail: the first line it could not satisfy (i32, -1: none); near: how many lines
     lie within 2 tol of the optimum on the feasible side (i32, counted while it has not moved from
     the clamp of u*); moved: whether it has (u1)."""
@@ -92,7 +92,7 @@ def normal_bound(line):
 
 
 @ti.func
-def check_solution(sw: ti.template(), s, n_lines, u, u_star, tol):
+def check_solution(state: ti.template(), s, n_lines, u, u_star, tol):
     """True when u is feasible for lines 0 .. n_lines-1 and satisfies the KKT conditions of
     min |u - u*|^2 within tol (absolute, acceleration units): u* - u is a nonnegative combination
     of at most two active normals (Caratheodory in the plane), tried over all active lines
@@ -101,7 +101,7 @@ def check_solution(sw: ti.template(), s, n_lines, u, u_star, tol):
     n_active = 0
     active = ti.Vector([0] * ACTIVE_MAX, dt=ti.i32)
     for k in range(n_lines):
-        n, bn = normal_bound(sw.lines[s, k])
+        n, bn = normal_bound(state.lines[s, k])
         r = n.dot(u) - bn
         if r > tol:
             ok = False
@@ -117,7 +117,7 @@ def check_solution(sw: ti.template(), s, n_lines, u, u_star, tol):
         # one active line: g = lambda n, lambda >= 0
         for m in range(n_active):
             if not stationary:
-                n, bn = normal_bound(sw.lines[s, active[m]])
+                n, bn = normal_bound(state.lines[s, active[m]])
                 lam = n.dot(g)
                 res = g - lam * n
                 if lam >= -tol and res.dot(res) <= tol * tol:
@@ -126,8 +126,8 @@ def check_solution(sw: ti.template(), s, n_lines, u, u_star, tol):
         for m in range(n_active):
             for q in range(m):
                 if not stationary:
-                    nj, bj = normal_bound(sw.lines[s, active[q]])
-                    nk, bk = normal_bound(sw.lines[s, active[m]])
+                    nj, bj = normal_bound(state.lines[s, active[q]])
+                    nk, bk = normal_bound(state.lines[s, active[m]])
                     dt = cross(nj, nk)
                     if dt != 0.0:
                         lj = cross(g, nk) / dt
@@ -140,7 +140,7 @@ def check_solution(sw: ti.template(), s, n_lines, u, u_star, tol):
 
 
 @ti.func
-def certify_infeasible(sw: ti.template(), s, fail, u_prev, tol):
+def certify_infeasible(state: ti.template(), s, fail, u_prev, tol):
     """True when lines 0 .. fail provably have no common point (see module doc).
 
     u_prev is linear_program2's optimum of lines 0 .. fail-1: it must satisfy them within tol
@@ -150,9 +150,9 @@ def certify_infeasible(sw: ti.template(), s, fail, u_prev, tol):
     ok = True
     e = 0.0
     for j in range(fail):
-        n, bn = normal_bound(sw.lines[s, j])
+        n, bn = normal_bound(state.lines[s, j])
         e = ti.max(e, n.dot(u_prev) - bn)
-    line_f = sw.lines[s, fail]
+    line_f = state.lines[s, fail]
     nf, bf = normal_bound(line_f)
     if e > tol or nf.dot(u_prev) - bf <= 0.0:
         ok = False
@@ -164,7 +164,7 @@ def certify_infeasible(sw: ti.template(), s, fail, u_prev, tol):
         t_hi = 1e30
         empty = False
         for j in range(fail):
-            n, bn = normal_bound(sw.lines[s, j])
+            n, bn = normal_bound(state.lines[s, j])
             c = n.dot(direction)
             r = bn + e - n.dot(pf)
             if ti.abs(c) <= 1e-20:
@@ -179,16 +179,16 @@ def certify_infeasible(sw: ti.template(), s, fail, u_prev, tol):
 
 
 @ti.func
-def constraint(sw: ti.template(), s, dp, dv):
+def constraint(state: ti.template(), s, dp, dv):
     """vec2(bn, 1/d) of one neighbour pair (dp = p_i - p_j, dv = v_i - v_j; module doc).
 
     Codes in bn: -3 a_max for a neighbour at d <= D_s (a brake, as bn < -2 a_max is), 2 a_max
     for one the fast path leaves out (bn >= sqrt(2) a_max: no line); 1/d is then 0. Both agents of
     a pair get the same (bn, 1/d): every operation here gives the same result for (-dp, -dv)."""
-    a = sw.a_max[s]
-    d_s = safety_distance(sw, s)
-    skip_d2 = sw.cbc_skip_d2[s]
-    skip_q2 = sw.cbc_skip_q2[s]
+    a = state.a_max[s]
+    d_s = safety_distance(state, s)
+    skip_d2 = state.cbc_skip_d2[s]
+    skip_q2 = state.cbc_skip_q2[s]
     d2 = dp.dot(dp)
     q = dp.dot(dv)
     bn = 2.0 * a
@@ -206,13 +206,13 @@ def constraint(sw: ti.template(), s, dp, dv):
             radial = q * inv_d
             w = cross(dp, dv) * inv_d
             h = ti.min(ti.max(radial + sq, -H_CLAMP), H_CLAMP)
-            inv_c = 1.0 / sw.caut[s]
+            inv_c = 1.0 / state.caut[s]
             bn = h * h * h * inv_c + w * w * inv_d + 2.0 * a * radial / sq
     return vec2(bn, inv_d)
 
 
 @ti.func
-def add_line(sw: ti.template(), s, program, dp, pair):
+def add_line(state: ti.template(), s, program, dp, pair):
     """The agent's next neighbour (dp = p_i - p_j, its constraint `pair` = vec2(bn, 1/d)): its
     line n.u <= bn, n = -dp/d, stored as line program.n_lines when it can bind
     (bn < sqrt(2) a_max), and linear program 2's step on it taken at once. -> the Program after it.
@@ -222,20 +222,20 @@ def add_line(sw: ti.template(), s, program, dp, pair):
     is by 0 or +-1 and every sum with 0 or +-a_max, so its arithmetic is exact and yields the
     exact projection, up to the sign of a zero), then each later line that the optimum violates
     gets linear program 1, here halfplane.linear_program1_box (the same answer, its doc)."""
-    a = sw.a_max[s]
-    tol = sw.cbc_tol[s] * a
+    a = state.a_max[s]
+    tol = state.cbc_tol[s] * a
     out = program
     bn = pair[0]
     if bn < 1.4142135623730951 * a:
         n = -dp * pair[1]
         line = ti.math.vec4(bn * n[0], bn * n[1], -n[1], n[0])
-        sw.lines[s, out.n_lines] = line
+        state.lines[s, out.n_lines] = line
         if out.fail < 0:
             violation = det(line.zw, line.xy - out.u)
             if violation > 0.0:
                 # the optimum violates the new line: the new optimum lies on it
                 out.moved = True
-                ok, u_new = linear_program1_box(sw.lines, s, out.n_lines, line, a, out.u_star)
+                ok, u_new = linear_program1_box(state.lines, s, out.n_lines, line, a, out.u_star)
                 if ok == 0:
                     out.fail = out.n_lines
                 else:
@@ -247,15 +247,15 @@ def add_line(sw: ti.template(), s, program, dp, pair):
 
 
 @ti.func
-def start_program(sw: ti.template(), s, u_star):
+def start_program(state: ti.template(), s, u_star):
     """The Program on the box alone (lines 0-3, box_lines): its optimum the clamp of u*."""
-    a = sw.a_max[s]
+    a = state.a_max[s]
     return Program(u_star=u_star, n_lines=BOX_LINES, u=ti.min(ti.max(u_star, -a), a), fail=-1,
                    near=0, moved=False)
 
 
 @ti.func
-def surely_checked(sw: ti.template(), s, program):
+def surely_checked(state: ti.template(), s, program):
     """True when check_solution(program.u) would surely pass for linear program 2's optimum that
     never moved from the clamp of u* (feasible: no line violated).
 
@@ -266,8 +266,8 @@ def surely_checked(sw: ti.template(), s, program):
     are among the `near` ones or the box sides within 2 tol, and when those are at most
     ACTIVE_MAX, KKT holds: u* - u is 0 (u* in the box: stationary) or lies along the clamped
     box sides, active with exactly zero residual, tried alone or as a pair."""
-    a = sw.a_max[s]
-    tol = sw.cbc_tol[s] * a
+    a = state.a_max[s]
+    tol = state.cbc_tol[s] * a
     u = program.u
     sides = 0
     for c in ti.static(range(2)):
@@ -279,11 +279,11 @@ def surely_checked(sw: ti.template(), s, program):
 
 
 @ti.func
-def finish(sw: ti.template(), s, i, program, brake):
+def finish(state: ti.template(), s, i, program, brake):
     """F of agent i from add_line's Program on its lines 0 .. n_lines-1 (the box first) or its
-    brake, with the self-check; sets sw.cbc_flag[s, i] and counts the brake."""
-    a = sw.a_max[s]
-    tol = sw.cbc_tol[s] * a
+    brake, with the self-check; sets state.cbc_flag[s, i] and counts the brake."""
+    a = state.a_max[s]
+    tol = state.cbc_tol[s] * a
     out = program.u
     flag = FLAG_SOLVED
     if brake:
@@ -293,45 +293,45 @@ def finish(sw: ti.template(), s, i, program, brake):
     elif program.n_lines == BOX_LINES:
         pass  # only the box: the projection is the componentwise clamp (exact, nothing to check)
     elif program.fail < 0:
-        if not surely_checked(sw, s, program):
-            if not check_solution(sw, s, program.n_lines, program.u, program.u_star, tol):
+        if not surely_checked(state, s, program):
+            if not check_solution(state, s, program.n_lines, program.u, program.u_star, tol):
                 flag = FLAG_OSQP
-    elif certify_infeasible(sw, s, program.fail, program.u, tol):
+    elif certify_infeasible(state, s, program.fail, program.u, tol):
         flag = FLAG_BRAKE
     else:
         flag = FLAG_OSQP
     if flag == FLAG_BRAKE:
-        out = -sw.vel[s, i]
-        sw.brakes[s] += 1
-    sw.cbc_flag[s, i] = flag
+        out = -state.vel[s, i]
+        state.brakes[s] += 1
+    state.cbc_flag[s, i] = flag
     return out
 
 
 @ti.func
-def avoid(sw: ti.template(), s, i, u_star):
+def avoid(state: ti.template(), s, i, u_star):
     """F of agent i alone (each neighbour's constraint computed here)."""
-    check_capacity(sw.lines, ti.static(sw.K) + 4)
-    a = sw.a_max[s]
-    p = sw.pos[s, i]
-    v = sw.vel[s, i]
-    box_lines(sw.lines, s, 0, a)
-    program = start_program(sw, s, u_star)
+    check_capacity(state.lines, ti.static(state.K) + 4)
+    a = state.a_max[s]
+    p = state.pos[s, i]
+    v = state.vel[s, i]
+    box_lines(state.lines, s, 0, a)
+    program = start_program(state, s, u_star)
     brake = False
-    for k in range(sw.nbr_count[s, i]):
-        j = sw.nbr[s, i, k]
-        dp = p - sw.pos[s, j]
-        pair = constraint(sw, s, dp, v - sw.vel[s, j])
+    for k in range(state.nbr_count[s, i]):
+        j = state.nbr[s, i, k]
+        dp = p - state.pos[s, j]
+        pair = constraint(state, s, dp, v - state.vel[s, j])
         if pair[0] < -2.0 * a:
             brake = True  # no point of the box satisfies this constraint (or d <= D_s)
             break
-        program = add_line(sw, s, program, dp, pair)
-    return finish(sw, s, i, program, brake)
+        program = add_line(state, s, program, dp, pair)
+    return finish(state, s, i, program, brake)
 
 
 @ti.func
-def pair_constraints(sw: ti.template(), s):
+def pair_constraints(state: ti.template(), s):
     """Every neighbour pair's (bn, 1/d) of swarm s, computed once per pair, for avoid_paired: agent
-    i's k-th neighbour's in sw.cbc_pair[s, i, k]; lines 0-3 are made the box (the same for every
+    i's k-th neighbour's in state.cbc_pair[s, i, k]; lines 0-3 are made the box (the same for every
     agent of the swarm).
 
     Neighbour lists are symmetric and ascending, so agent i's neighbours below i come first in
@@ -339,39 +339,39 @@ def pair_constraints(sw: ti.template(), s):
     i, which fills its own slot k and j's next slot (cbc_pair_next[s, j], counting how many of
     j's slots are filled). The pair's values do not depend on which agent computes them
     (constraint's doc)."""
-    K = ti.static(sw.K)
-    for i in range(sw.N):
-        sw.cbc_pair_next[s, i] = 0
-    for i in range(sw.N):
-        p = sw.pos[s, i]
-        v = sw.vel[s, i]
-        for k in range(sw.cbc_pair_next[s, i], sw.nbr_count[s, i]):
-            j = sw.nbr[s, i, k]
+    K = ti.static(state.K)
+    for i in range(state.N):
+        state.cbc_pair_next[s, i] = 0
+    for i in range(state.N):
+        p = state.pos[s, i]
+        v = state.vel[s, i]
+        for k in range(state.cbc_pair_next[s, i], state.nbr_count[s, i]):
+            j = state.nbr[s, i, k]
             # (an overflowed list, nbr_need > K, breaks the symmetry: the chunk is redone)
-            assert j > i or sw.nbr_need[s] > K, \
+            assert j > i or state.nbr_need[s] > K, \
                 "cbc: neighbour lists must be symmetric and ascending"
-            e = constraint(sw, s, p - sw.pos[s, j], v - sw.vel[s, j])
-            sw.cbc_pair[s, i, k] = e
-            slot = sw.cbc_pair_next[s, j]
+            e = constraint(state, s, p - state.pos[s, j], v - state.vel[s, j])
+            state.cbc_pair[s, i, k] = e
+            slot = state.cbc_pair_next[s, j]
             if slot < K:
-                sw.cbc_pair[s, j, slot] = e
-                sw.cbc_pair_next[s, j] = slot + 1
-    box_lines(sw.lines, s, 0, sw.a_max[s])
+                state.cbc_pair[s, j, slot] = e
+                state.cbc_pair_next[s, j] = slot + 1
+    box_lines(state.lines, s, 0, state.a_max[s])
 
 
 @ti.func
-def avoid_paired(sw: ti.template(), s, i, u_star):
-    """F of agent i, the same as avoid's, after pair_constraints(sw, s): its lines are made from
+def avoid_paired(state: ti.template(), s, i, u_star):
+    """F of agent i, the same as avoid's, after pair_constraints(state, s): its lines are made from
     the pairs' (bn, 1/d) and its own dp exactly as avoid makes them."""
-    check_capacity(sw.lines, ti.static(sw.K) + 4)
-    a = sw.a_max[s]
-    p = sw.pos[s, i]
-    program = start_program(sw, s, u_star)  # the box's lines are pair_constraints's
+    check_capacity(state.lines, ti.static(state.K) + 4)
+    a = state.a_max[s]
+    p = state.pos[s, i]
+    program = start_program(state, s, u_star)  # the box's lines are pair_constraints's
     brake = False
-    for k in range(sw.nbr_count[s, i]):
-        e = sw.cbc_pair[s, i, k]
+    for k in range(state.nbr_count[s, i]):
+        e = state.cbc_pair[s, i, k]
         if e[0] < -2.0 * a:
             brake = True  # no point of the box satisfies this constraint (or d <= D_s)
             break
-        program = add_line(sw, s, program, p - sw.pos[s, sw.nbr[s, i, k]], e)
-    return finish(sw, s, i, program, brake)
+        program = add_line(state, s, program, p - state.pos[s, state.nbr[s, i, k]], e)
+    return finish(state, s, i, program, brake)

@@ -11,27 +11,27 @@ NEEDS_NEIGHBOURS = True
 
 
 @ti.func
-def avoid(sw: ti.template(), s, i, u_star):
+def avoid(state: ti.template(), s, i, u_star):
     out = u_star
-    count = sw.nbr_count[s, i]
-    v = sw.vel[s, i]
+    count = state.nbr_count[s, i]
+    v = state.vel[s, i]
     speed2 = v.dot(v)
     if count > 0 and speed2 > 0:
-        p = sw.pos[s, i]
-        nearest = sw.nbr[s, i, 0]
-        dp = sw.pos[s, nearest] - p
+        p = state.pos[s, i]
+        nearest = state.nbr[s, i, 0]
+        dp = state.pos[s, nearest] - p
         best = dp.dot(dp)
         for k in range(1, count):
-            j = sw.nbr[s, i, k]
-            dq = sw.pos[s, j] - p
+            j = state.nbr[s, i, k]
+            dq = state.pos[s, j] - p
             d2 = dq.dot(dq)
             if d2 < best:
                 best = d2
                 nearest = j
                 dp = dq
-        l_r = sw.sensing[s]
+        l_r = state.sensing[s]
         d = ti.sqrt(best)
-        magnitude = 2.0 * sw.caut[s] / l_r * ti.exp(-2.0 * d / l_r)
+        magnitude = 2.0 * state.caut[s] / l_r * ti.exp(-2.0 * d / l_r)
         side = 1.0 if cross(dp, v) >= 0 else -1.0
         heading = v / ti.sqrt(speed2)
         out += vec2(-heading[1], heading[0]) * side * magnitude

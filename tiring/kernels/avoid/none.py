@@ -5,5 +5,5 @@ NEEDS_NEIGHBOURS = False
 
 
 @ti.func
-def avoid(sw: ti.template(), s, i, u_star):
+def avoid(state: ti.template(), s, i, u_star):
     return u_star

@@ -6,13 +6,13 @@ distance, ties by ascending index), one ORCA half-plane per neighbour:
   the simulator's dt as RVO2's time step (used when two agents already overlap).
 Then linear program 2 inside the disc of radius max_speed = v_0, aiming at the preferred
 velocity pref_velocity = v_i + dt u*_i, and linear program 3 when 2 is infeasible
-(`sw.lp3[s] += 1` per such agent-step). The result v_safe gives F = (v_safe - v_i) / dt, and the
+(`state.lp3[s] += 1` per such agent-step). The result v_safe gives F = (v_safe - v_i) / dt, and the
 engine clips it to a_max afterwards.
 
 Units: positions length, velocities length/s, F length/s^2. Fields (one swarm per thread):
-`sw.orca_order[s, i, :]` ([S, N, K]) and `sw.orca_count[s, i]` the sorted neighbours (kept
-between steps to seed the next sort), scratch `sw.orca_dist2[s, :]` ([S, K]),
-`sw.orca_mark[s, :]` ([S, N]), and the half-planes `sw.lines[s, :]`, `sw.proj_lines[s, :]`
+`state.orca_order[s, i, :]` ([S, N, K]) and `state.orca_count[s, i]` the sorted neighbours (kept
+between steps to seed the next sort), scratch `state.orca_dist2[s, :]` ([S, K]),
+`state.orca_mark[s, :]` ([S, N]), and the half-planes `state.lines[s, :]`, `state.proj_lines[s, :]`
 ([S, L], L = K + 4 >= K).
 
 One deviation: where RVO2 divides by zero (two overlapping agents whose relative velocity equals
@@ -42,26 +42,26 @@ class Agent:
 
 
 @ti.func
-def insert_neighbour(sw: ti.template(), s, i, m, j, dist_sq):
+def insert_neighbour(state: ti.template(), s, i, m, j, dist_sq):
     """Insert neighbour j (squared distance dist_sq) into the sorted prefix orca_order[s, i, :m]
     (their distances in row s of orca_dist2)."""
     while m > 0:
-        d_prev = sw.orca_dist2[s, m - 1]
-        j_prev = sw.orca_order[s, i, m - 1]
+        d_prev = state.orca_dist2[s, m - 1]
+        j_prev = state.orca_order[s, i, m - 1]
         if dist_sq < d_prev or (dist_sq == d_prev and j < j_prev):
-            sw.orca_dist2[s, m] = d_prev
-            sw.orca_order[s, i, m] = j_prev
+            state.orca_dist2[s, m] = d_prev
+            state.orca_order[s, i, m] = j_prev
             m -= 1
         else:
             break
-    sw.orca_dist2[s, m] = dist_sq
-    sw.orca_order[s, i, m] = j
+    state.orca_dist2[s, m] = dist_sq
+    state.orca_order[s, i, m] = j
 
 
 @ti.func
-def sort_neighbours(sw: ti.template(), s, i, count):
-    """Agent i's neighbours in RVO2's order into `sw.orca_order[s, i, :count]` and their squared
-    distances into `sw.orca_dist2[s, :count]` (marks in `sw.orca_mark[s, :]`): ascending
+def sort_neighbours(state: ti.template(), s, i, count):
+    """Agent i's neighbours in RVO2's order into `state.orca_order[s, i, :count]` and their squared
+    distances into `state.orca_dist2[s, :count]` (marks in `state.orca_mark[s, :]`): ascending
     squared distance (RVO2's `insertAgentNeighbor`), ties by ascending index.
 
     The order is unique, so any starting permutation gives it. Up to SMALL_SORT neighbours the
@@ -69,47 +69,47 @@ def sort_neighbours(sw: ti.template(), s, i, count):
     step first (without agents that left), which is nearly sorted and costs about one comparison
     each, then the new neighbours.
     """
-    p = sw.pos[s, i]
+    p = state.pos[s, i]
     if count <= SMALL_SORT:
         # few neighbours: straight from the list (no marks, no pass over the last order)
         for k in range(count):
-            j = sw.nbr[s, i, k]
-            dp = p - sw.pos[s, j]
-            insert_neighbour(sw, s, i, k, j, dp.dot(dp))
+            j = state.nbr[s, i, k]
+            dp = p - state.pos[s, j]
+            insert_neighbour(state, s, i, k, j, dp.dot(dp))
     else:
         for k in range(count):
-            sw.orca_mark[s, sw.nbr[s, i, k]] = 1
+            state.orca_mark[s, state.nbr[s, i, k]] = 1
         m = 0
         # last step's order (entries k >= m are read before the sorted prefix can reach them)
-        for k in range(sw.orca_count[s, i]):
-            j = sw.orca_order[s, i, k]
-            if sw.orca_mark[s, j] != 0:
-                sw.orca_mark[s, j] = 0
-                dp = p - sw.pos[s, j]
-                insert_neighbour(sw, s, i, m, j, dp.dot(dp))
+        for k in range(state.orca_count[s, i]):
+            j = state.orca_order[s, i, k]
+            if state.orca_mark[s, j] != 0:
+                state.orca_mark[s, j] = 0
+                dp = p - state.pos[s, j]
+                insert_neighbour(state, s, i, m, j, dp.dot(dp))
                 m += 1
         # then the new neighbours (none when all count were kept); every mark is 0 again
         if m < count:
             for k in range(count):
-                j = sw.nbr[s, i, k]
-                if sw.orca_mark[s, j] != 0:
-                    sw.orca_mark[s, j] = 0
-                    dp = p - sw.pos[s, j]
-                    insert_neighbour(sw, s, i, m, j, dp.dot(dp))
+                j = state.nbr[s, i, k]
+                if state.orca_mark[s, j] != 0:
+                    state.orca_mark[s, j] = 0
+                    dp = p - state.pos[s, j]
+                    insert_neighbour(state, s, i, m, j, dp.dot(dp))
                     m += 1
-    sw.orca_count[s, i] = count
+    state.orca_count[s, i] = count
 
 
 @ti.func
-def orca_line(sw: ti.template(), s, i, j, agent):
+def orca_line(state: ti.template(), s, i, j, agent):
     """Agent i's (`agent`, an Agent) ORCA half-plane for neighbour j: (point, direction)."""
     position = agent.position
     velocity = agent.velocity
     combined_radius = agent.combined_radius
     inv_time_horizon = agent.inv_time_horizon
     inv_time_step = agent.inv_time_step
-    relative_position = sw.pos[s, j] - position
-    relative_velocity = velocity - sw.vel[s, j]
+    relative_position = state.pos[s, j] - position
+    relative_velocity = velocity - state.vel[s, j]
     dist_sq = relative_position.dot(relative_position)
     combined_radius_sq = combined_radius * combined_radius
     direction = vec2(0.0, 0.0)
@@ -157,27 +157,27 @@ def orca_line(sw: ti.template(), s, i, j, agent):
 
 
 @ti.func
-def avoid(sw: ti.template(), s, i, u_star):
+def avoid(state: ti.template(), s, i, u_star):
     """F = (v_safe - v_i) / dt with v_safe from ORCA's linear programs (length/s^2)."""
-    check_capacity(sw.lines, sw.K)
-    check_capacity(sw.proj_lines, sw.K)
-    count = sw.nbr_count[s, i]
-    dt = sw.dt[s]
-    position = sw.pos[s, i]
-    velocity = sw.vel[s, i]
+    check_capacity(state.lines, state.K)
+    check_capacity(state.proj_lines, state.K)
+    count = state.nbr_count[s, i]
+    dt = state.dt[s]
+    position = state.pos[s, i]
+    velocity = state.vel[s, i]
     pref_velocity = velocity + dt * u_star
-    max_speed = sw.v0[s]
+    max_speed = state.v0[s]
     inv_time_step = 1.0 / dt
-    agent = Agent(position=position, velocity=velocity, combined_radius=safety_distance(sw, s),
-                  inv_time_horizon=1.0 / sw.caut[s], inv_time_step=inv_time_step)
-    sort_neighbours(sw, s, i, count)
+    agent = Agent(position=position, velocity=velocity, combined_radius=safety_distance(state, s),
+                  inv_time_horizon=1.0 / state.caut[s], inv_time_step=inv_time_step)
+    sort_neighbours(state, s, i, count)
     for k in range(count):
-        point, direction = orca_line(sw, s, i, sw.orca_order[s, i, k], agent)
-        store_line(sw.lines, s, k, point, direction)
-    new_velocity, line_fail = linear_program2(sw.lines, s, count, max_speed, pref_velocity,
+        point, direction = orca_line(state, s, i, state.orca_order[s, i, k], agent)
+        store_line(state.lines, s, k, point, direction)
+    new_velocity, line_fail = linear_program2(state.lines, s, count, max_speed, pref_velocity,
                                               False)
     if line_fail < count:
         # linear program 2 is infeasible: minimise the largest violation
-        new_velocity = linear_program3(sw, s, count, line_fail, max_speed, new_velocity)
-        sw.lp3[s] += 1
+        new_velocity = linear_program3(state, s, count, line_fail, max_speed, new_velocity)
+        state.lp3[s] += 1
     return (new_velocity - velocity) * inv_time_step
