@@ -110,9 +110,12 @@ def test_method_is_a_pure_function_of_evaluations():
     coords = np.arange(4)[:, None]
     s = method.setting_for(16, 4, 0.25)
     ev = np.full(table.shape, np.nan)
-    for _ in range(6):
+    for rnd in range(6):
         want, _ = method.next_requests(ev, coords, s, 64)
-        assert want and method.next_requests(ev.copy(), coords, s, 64)[0] == want
+        if not want:  # the search has ended (after its screen of 8 values and a few rounds)
+            assert rnd >= 3
+            break
+        assert method.next_requests(ev.copy(), coords, s, 64)[0] == want
         for q in want[:-1]:  # all of a round but one: as if killed mid-round
             ev[q] = table[q]
         again, _ = method.next_requests(ev, coords, s, 64)
@@ -431,3 +434,35 @@ def test_replay_of_a_partial_store(tmp_path):
     assert s["partial"] and s["cells"] == 10 and s["grid_cells"] == 12
     r = tuning.heldout.replay_cells(str(gpath), path, budget=0.25, partial=True)
     assert (0, 0, 1, 0) not in r["regret"] and len(r["regret"]) == 10
+
+
+def test_screen_finds_a_narrow_peak_at_the_paper_resolution():
+    """100 c_r values, 4 cells, 5 seeds, 5% of the budget: a broad low hump and a narrow higher
+    peak (2.5% of the range wide, 0.45 above the base) at a random place, noise 0.1 per seed. The
+    screen takes half of a cell's 25 simulations (12 values, staggered: 24 over the checkerboard),
+    so the peak is found in most cells; version 4's 6-value screen mostly ends on the hump."""
+    rng = np.random.default_rng(11)
+    K, C, Z, budget = 4, 100, 5, 0.05
+    coords = np.array([(0, 0), (0, 1), (1, 0), (1, 1)])
+    x = np.linspace(0, 1, C)
+    s = method.setting_for(C, Z, budget)
+    assert s.screen == 12 and method.setting_for(24, 5, 0.1).screen == 6
+    old = method.Setting(screen=6)  # version 4's screen, everything else the same
+    gaps = {"new": [], "old": []}
+    for _ in range(6):
+        peak, hump = rng.uniform(0.1, 0.9), rng.uniform(0.1, 0.9)
+        truth = np.array([0.2 + 0.3 * np.exp(-((x - hump) / 0.2) ** 2)
+                          + 0.45 * np.exp(-((x - peak - 0.005 * k) / 0.025) ** 2) for k in range(K)])
+        table = np.clip(truth[:, :, None] + rng.normal(0, 0.1, (K, C, Z)), 0, 1)
+        for name, setting in (("new", s), ("old", old)):
+            ev, rounds = np.full(table.shape, np.nan), method.Rounds(table.shape)
+            while (want := rounds.next(ev, coords, setting, int(budget * K * C * Z))[0]):
+                for q in want:
+                    ev[q] = table[q]
+            assert np.sum(~np.isnan(ev)) <= budget * K * C * Z
+            best = method.answers(ev, coords, setting)[0]
+            gaps[name].extend(truth.max(axis=1) - truth[np.arange(K), best])
+    new, old_gaps = np.array(gaps["new"]), np.array(gaps["old"])
+    print(f"mean gap to the true best: {new.mean():.3f} (version 4's screen: {old_gaps.mean():.3f})")
+    assert new.mean() <= 0.045 and np.mean(new <= 0.05) >= 0.7  # measured 0.036, 75%
+    assert old_gaps.mean() >= new.mean() + 0.015  # measured 0.064: the screen is what matters
