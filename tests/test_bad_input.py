@@ -162,3 +162,33 @@ def test_simulate_refuses_a_batch_beyond_memory_before_listing_its_seeds():
     with pytest.raises(ConfigError, match=r"seeds: 1000000000000 swarms .* over the limit"):
         tiring.simulate(tiring.Params(algorithm="none"), range(10**12))
     assert time.monotonic() - t0 < 5.0
+
+
+def test_one_validation_pass_per_entry_point(monkeypatch):
+    """simulate and run_batch check their inputs once on the way to the run: the arch and
+    precision once, the seeds once, the memory once per question (simulate: one swarm, then all
+    of them; run_batch: the batch), the batch's shared fields once (calls made by tiring.engine)."""
+    import collections
+
+    from tiring import engine, runtime
+
+    calls = collections.Counter()
+
+    def counting(name, func):
+        def wrapper(*args, **kwargs):
+            if sys._getframe(1).f_globals.get("__name__") == "tiring.engine":
+                calls[name] += 1
+            return func(*args, **kwargs)
+        return wrapper
+
+    for name in ("check_seeds", "check_batch", "validate_batch", "_check_initial"):
+        monkeypatch.setattr(engine, name, counting(name, getattr(engine, name)))
+    monkeypatch.setattr(runtime, "check", counting("runtime.check", runtime.check))
+    p = Params(algorithm="none", n_agents=4, t_end=2.0, window=1.0)
+    start = np.zeros((2, 4, 2)) + np.arange(4)[None, :, None]
+    tiring.simulate(p, range(2), initial_positions=start)
+    assert calls == {"runtime.check": 1, "check_seeds": 1, "check_batch": 2, "_check_initial": 1}
+    calls.clear()
+    tiring.run_batch([p, p], [0, 1], initial_positions=start)
+    assert calls == {"runtime.check": 1, "check_seeds": 1, "check_batch": 1, "validate_batch": 1,
+                     "_check_initial": 1}

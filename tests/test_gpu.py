@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import tiring
-from tiring import Params, registry
+from tiring import Params
 
 pytestmark = pytest.mark.gpu
 
@@ -34,8 +34,6 @@ from test_precision import SETTINGS  # one collision-prone setting per method
 
 @pytest.mark.parametrize("algorithm", list(SETTINGS))
 def test_gpu_matches_cpu_short_run(algorithm):
-    if algorithm not in registry.available():
-        pytest.skip(f"{algorithm} kernel not built")
     p = Params(algorithm=algorithm, t_end=3.0, window=1.0, **SETTINGS[algorithm])
     cpu = tiring.simulate(p, range(8), arch="cpu", precision="f64", record_every=50)
     gpu = tiring.simulate(p, range(8), arch="gpu", precision="f64", record_every=50)

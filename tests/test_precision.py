@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 import tiring
-from tiring import Params, registry
+from tiring import Params
 
 SETTINGS = {
     "none": dict(radius=0.05),
@@ -16,8 +16,6 @@ SETTINGS = {
 
 @pytest.mark.parametrize("algorithm", list(SETTINGS))
 def test_f32_close_to_f64(algorithm):
-    if algorithm not in registry.available():
-        pytest.skip(f"{algorithm} kernel not built")
     # 600 s: long enough for collisions and avoidance to shape lambda, short enough that f32 and
     # f64 trajectories have not yet decorrelated (at 1000 s orca differed by 0.024, README)
     p = Params(algorithm=algorithm, t_end=600.0, window=200.0, **SETTINGS[algorithm])

@@ -2,7 +2,8 @@
 
 - no import cycle between modules of tiring/ (imports inside functions count too; importing
   ``__version__`` from the package is the one import of ``tiring/__init__.py`` allowed back);
-- no function longer than MAX_FUNCTION_LINES lines (its ``def`` line to its last line);
+- no function longer than MAX_FUNCTION_LINES lines (its ``def`` line to its last line), none with
+  more than MAX_POSITIONAL positional parameters;
 - no ticket numbers ("issue 4", "#4") in code or comments: comments say what a thing is;
 - the README's "Layout" section names every module, and only modules that exist.
 """
@@ -245,11 +246,6 @@ def test_no_module_only_for_tests():
 
 
 MAX_POSITIONAL = 6
-# functions over the limit, each named with the helper who owns it; the list only shrinks (a name
-# that is no longer over the limit must leave it)
-POSITIONAL_ALLOWED = {
-    "tiring.tuning.driver._open": "tuner",
-}
 
 
 def positional_counts() -> dict[str, int]:
@@ -276,8 +272,7 @@ def positional_counts() -> dict[str, int]:
 
 
 def test_no_long_positional_parameter_list():
-    counts = positional_counts()
-    over = {k: v for k, v in counts.items() if k not in POSITIONAL_ALLOWED}
+    """No function of tiring/ (Taichi functions included) takes more than MAX_POSITIONAL
+    positional parameters: group them into the small objects they are, or make them keywords."""
+    over = positional_counts()
     assert not over, f"functions with more than {MAX_POSITIONAL} positional parameters: {over}"
-    fixed = sorted(set(POSITIONAL_ALLOWED) - set(counts))
-    assert not fixed, f"no longer over the limit: take them off POSITIONAL_ALLOWED: {fixed}"

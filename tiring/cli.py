@@ -175,24 +175,20 @@ def run(
                        arch=arch, precision=precision, progress=True)
         return
     from . import runtime
-    from .memory import check_batch
+    from .engine import check_plugins, check_simulation, simulate_checked
 
-    # checked before the progress bar starts (what reaches the engine fits it)
-    _, resolved_precision = runtime.check(arch, precision)
+    # the run's one validation pass, before the progress bar starts (what reaches the engine fits)
     params = _params(given)
     seed_list = seeds_from_text(DEFAULT_SEEDS if seeds is None else seeds)
-    check_batch(params, 1, resolved_precision, field="n_agents")
-    check_batch(params, len(seed_list), resolved_precision, field="seeds")
-    from .engine import check_plugins, simulate
-
+    checked = check_simulation(params, seed_list, arch=arch, precision=precision)
     # a plug-in that does not compile or writes agent state: refused before the run's progress
-    runtime.ensure(arch, resolved_precision)
-    check_plugins([params.algorithm], [params.rule], arch=arch, precision=resolved_precision)
+    runtime.ensure(checked.arch, checked.precision)
+    check_plugins([params.algorithm], [params.rule], arch=checked.arch, precision=checked.precision)
 
     label = f"{params.algorithm} N={params.n_agents} x{len(seed_list)} seeds"
     with Progress(label, params.t_end, unit="sim-s") as bar:
-        res = simulate(params, seed_list, arch=arch, precision=precision,
-                       progress=lambda done, total: bar.update(params.t_end * done / max(total, 1)))
+        res = simulate_checked(checked, progress=lambda done, total:
+                               bar.update(params.t_end * done / max(total, 1)))
     if as_json:
         print(json.dumps(res.to_dict()))
     else:

@@ -169,6 +169,75 @@ def validate_batch(plist: Sequence[Params]):
                                   f"({getattr(p0, name)!r} and {getattr(p, name)!r})")
 
 
+@dataclass
+class Checked:
+    """A run's inputs after their one validation pass (``check_run`` for ``run_batch``,
+    ``check_simulation`` for ``simulate`` and ``tiring run``), what ``run_checked`` runs without
+    checking again: S = len(params) parameter sets sharing algorithm and N, their seeds [S] (ints
+    >= 0), the resolved arch and precision, states recorded every ``record_every`` steps (None:
+    none), and the SPEC 5 start replaced by ``initial_positions`` / ``initial_velocities``
+    ([S, N, 2] float64, length and length/s) where given."""
+
+    params: list
+    seeds: list
+    arch: str
+    precision: str
+    record_every: int | None = None
+    initial_positions: np.ndarray | None = None
+    initial_velocities: np.ndarray | None = None
+
+
+def _check_options(run: Checked, record_every, initial_positions, initial_velocities) -> Checked:
+    """``run`` with its options checked: record_every an integer >= 1 (every swarm sharing dt and
+    t_end), the initial arrays [S, N, 2] finite."""
+    S, N = len(run.params), run.params[0].n_agents
+    if initial_positions is not None:
+        run.initial_positions = _check_initial("initial_positions", initial_positions, S, N)
+    if initial_velocities is not None:
+        run.initial_velocities = _check_initial("initial_velocities", initial_velocities, S, N)
+    if record_every is not None:
+        if isinstance(record_every, bool) or not isinstance(record_every, (int, np.integer)) or record_every < 1:
+            raise ConfigError(f"record_every: expected an integer >= 1, got {record_every!r}")
+        if len({(p.n_steps, p.time_step) for p in run.params}) != 1:
+            raise ConfigError("record_every: every swarm of the batch must share dt and t_end")
+        run.record_every = int(record_every)
+    return run
+
+
+def check_run(plist: Sequence[Params], seeds: Sequence[int], *, arch=None, precision=None,
+              record_every: int | None = None, initial_positions=None,
+              initial_velocities=None) -> Checked:
+    """``run_batch``'s validation pass (its arguments); ConfigError on the first bad one."""
+    validate_batch(plist)
+    seeds = check_seeds(seeds)
+    if len(seeds) != len(plist):
+        raise ConfigError(f"seeds: {len(seeds)} seeds for {len(plist)} parameter sets")
+    arch, precision = runtime.check(arch, precision)
+    largest = max(plist, key=lambda p: swarm_bytes(p, precision))
+    check_batch(largest, len(plist), precision, field="seeds")
+    return _check_options(Checked(list(plist), seeds, arch, precision), record_every,
+                          initial_positions, initial_velocities)
+
+
+def check_simulation(params: Params, seeds, *, arch=None, precision=None, record_every=None,
+                     initial_positions=None, initial_velocities=None) -> Checked:
+    """``simulate``'s validation pass (its arguments; ``tiring run`` makes it before its progress
+    starts): one swarm must fit in memory (else the error names n_agents), then all of them (it
+    names seeds), counted before the seeds are listed: range(10**12) is refused at once."""
+    if not isinstance(params, Params):
+        raise ConfigError(f"params: expected tiring.Params, got {type(params).__name__}")
+    arch, precision = runtime.check(arch, precision)
+    check_batch(params, 1, precision, field="n_agents")
+    sized = hasattr(seeds, "__len__")
+    if sized:
+        check_batch(params, len(seeds), precision, field="seeds")
+    seeds = check_seeds(seeds)
+    if not sized:
+        check_batch(params, len(seeds), precision, field="seeds")
+    return _check_options(Checked([params] * len(seeds), seeds, arch, precision), record_every,
+                          initial_positions, initial_velocities)
+
+
 def run_batch(plist: Sequence[Params], seeds: Sequence[int], *, arch=None, precision=None,
               record_every: int | None = None, initial_positions=None, initial_velocities=None,
               progress: Callable[[int, int], None] | None = None) -> dict:
@@ -179,40 +248,31 @@ def run_batch(plist: Sequence[Params], seeds: Sequence[int], *, arch=None, preci
     ``velocities [S, T, N, 2]``. ``progress(done, total)`` is called between launches with the
     steps done by the longest swarm.
     """
-    validate_batch(plist)
-    seeds = check_seeds(seeds)
-    if len(seeds) != len(plist):
-        raise ConfigError(f"seeds: {len(seeds)} seeds for {len(plist)} parameter sets")
-    arch, precision = runtime.check(arch, precision)
-    largest = max(plist, key=lambda p: swarm_bytes(p, precision))
-    check_batch(largest, len(plist), precision, field="seeds")
+    return run_checked(check_run(plist, seeds, arch=arch, precision=precision,
+                                 record_every=record_every, initial_positions=initial_positions,
+                                 initial_velocities=initial_velocities), progress)
+
+
+def run_checked(run: Checked, progress: Callable[[int, int], None] | None = None) -> dict:
+    """``run_batch``'s results for a checked run (``check_run``, ``check_simulation``)."""
+    plist, seeds, precision = run.params, run.seeds, run.precision
     S, N = len(plist), plist[0].n_agents
-    if initial_positions is not None:
-        initial_positions = _check_initial("initial_positions", initial_positions, S, N)
-    if initial_velocities is not None:
-        initial_velocities = _check_initial("initial_velocities", initial_velocities, S, N)
-    if record_every is not None:
-        if isinstance(record_every, bool) or not isinstance(record_every, (int, np.integer)) or record_every < 1:
-            raise ConfigError(f"record_every: expected an integer >= 1, got {record_every!r}")
-        if len({(p.n_steps, p.time_step) for p in plist}) != 1:
-            raise ConfigError("record_every: every swarm of the batch must share dt and t_end")
-        record_every = int(record_every)
     pos0 = np.empty((S, N, 2))
     vel0 = np.empty((S, N, 2))
     for s, (p, seed) in enumerate(zip(plist, seeds)):
         pos0[s], vel0[s] = initial_state(N, p.radius, p.sensing, p.v0, seed)
-    if initial_positions is not None:
-        pos0 = initial_positions
-    if initial_velocities is not None:
-        vel0 = initial_velocities
+    if run.initial_positions is not None:
+        pos0 = run.initial_positions
+    if run.initial_velocities is not None:
+        vel0 = run.initial_velocities
 
-    runtime.ensure(arch, precision)
+    runtime.ensure(run.arch, precision)
     if plist[0].algorithm not in registry.BUILTIN or plist[0].rule not in registry.BUILTIN:
-        check_plugins([plist[0].algorithm], [plist[0].rule], arch=arch, precision=precision)
+        check_plugins([plist[0].algorithm], [plist[0].rule], arch=run.arch, precision=precision)
     mode = neighbour_mode(plist[0])
     K = neighbour_list_start(plist[0])
     batch = Batch(list(plist), seeds, pos0, vel0, mode)
-    settings = RunSettings(precision, record_every, progress)
+    settings = RunSettings(precision, run.record_every, progress)
     while True:
         out = _run(batch, K, settings)
         if out is not None:
@@ -388,20 +448,21 @@ def simulate(params: Params, seeds: Iterable[int], *, arch=None, precision=None,
 
     initial_positions, initial_velocities: [len(seeds), N, 2] float, replacing the SPEC 5 start.
     """
-    if not isinstance(params, Params):
-        raise ConfigError(f"params: expected tiring.Params, got {type(params).__name__}")
-    arch, precision = runtime.check(arch, precision)
-    if hasattr(seeds, "__len__"):  # before the seeds are listed: range(10**12) must not be
-        check_batch(params, len(seeds), precision, field="seeds")
-    seeds = check_seeds(seeds)
-    out = run_batch([params] * len(seeds), seeds, arch=arch, precision=precision,
-                    record_every=record_every, initial_positions=initial_positions,
-                    initial_velocities=initial_velocities, progress=progress)
+    return simulate_checked(check_simulation(params, seeds, arch=arch, precision=precision,
+                                             record_every=record_every,
+                                             initial_positions=initial_positions,
+                                             initial_velocities=initial_velocities), progress)
+
+
+def simulate_checked(run: Checked, progress=None) -> Result:
+    """``simulate``'s Result for a run checked by ``check_simulation``."""
+    out = run_checked(run, progress)
+    params, seeds = run.params[0], run.seeds
     res = Result.from_metrics(params=params, seeds=np.asarray(seeds), values=out,
                  dt=params.time_step, delay_steps=params.delay_steps,
-                 effective_delay=params.effective_delay, precision=precision,
-                 arch=runtime.actual_arch() or arch, wall_seconds=float(out["wall_seconds"]))
-    if record_every:
+                 effective_delay=params.effective_delay, precision=run.precision,
+                 arch=runtime.actual_arch() or run.arch, wall_seconds=float(out["wall_seconds"]))
+    if run.record_every:
         res.times, res.positions, res.velocities = out["times"], out["positions"], out["velocities"]
     res.extra = {k: out[k] for k in ("neighbour_mode", "neighbour_capacity", "cbc_safe") if k in out}
     return res

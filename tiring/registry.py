@@ -385,11 +385,6 @@ def get_rule(name: str) -> Rule:
     return RULES[name]
 
 
-def available() -> list[str]:
-    """The names of every registered method (built-ins first)."""
-    return list(METHODS)
-
-
 # ---------------------------------------------------------------- plug-in declarations
 
 ENTRY_POINT_GROUP = "tiring.methods"

@@ -159,7 +159,7 @@ def tuning_seed_count(g, tuning_seeds) -> int:
     return int(k)
 
 
-def _open(out, g, budget, Z, overwrite, arch, precision):
+def _open(out, g, budget, Z, *, overwrite, arch, precision):
     """The tune store at ``out`` for grid ``g`` (created, replaced or resumed) as an open zarr
     group, and the (arch, precision) to run with. Checks everything before touching anything."""
     import zarr
@@ -208,7 +208,8 @@ def tune(grid_or_path, out, *, budget: float = 0.1, tuning_seeds=None, overwrite
     if out is None or not os.fspath(out):
         raise ConfigError("out: give the tune store's path (--out), or --replay STORE")
     Z = tuning_seed_count(g, tuning_seeds)
-    grp, arch, precision = _open(out, g, budget, Z, overwrite, arch, precision)
+    grp, arch, precision = _open(out, g, budget, Z, overwrite=overwrite, arch=arch,
+                                     precision=precision)
     C = g.n_caut
     probs = problems(g)
     lam_eval = grp["lam_eval"][...]
