@@ -22,15 +22,15 @@ def _prepare(params: Params, positions, K, precision, velocities=None):
         raise ValueError(f"positions: {N} agents but params.n_agents = {params.n_agents}")
     runtime.ensure("cpu", precision)
     is64 = precision == "f64"
-    fdt = np.float64 if is64 else np.float32
+    float_type = np.float64 if is64 else np.float32
     K = N - 1 if K is None else K
     from tiring.kernels.state import BatchShape
 
     state = engine.swarm_state(BatchShape(B, N, 1, K, 1, is64), params)
-    engine.load_swarm_data(state, [params] * B, fdt)
-    state.pos.from_numpy(pos.astype(fdt))
+    engine.load_swarm_data(state, [params] * B, float_type)
+    state.pos.from_numpy(pos.astype(float_type))
     vel = np.ones_like(pos) if velocities is None else np.asarray(velocities, dtype=np.float64)
-    state.vel.from_numpy(vel.astype(fdt))
+    state.vel.from_numpy(vel.astype(float_type))
     return state
 
 

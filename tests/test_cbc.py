@@ -565,9 +565,9 @@ def test_safety_bound():
     # a_max and v0 enter as in the paper
     assert cbc_safety_bound(2.1 * 0.1 + (np.cbrt(4 * 2.0) + 4 * 0.2) ** 2 / 8.0 + 1e-9, 0.1, 1.0,
                             a_max=2.0, v0=0.2)
-    plist = [Params(algorithm="cbc", sensing=l, radius=0.05, cautiousness=c)
+    swarm_params = [Params(algorithm="cbc", sensing=l, radius=0.05, cautiousness=c)
              for l in (0.2, 1.0) for c in (1e-5, 1.0)]
-    np.testing.assert_array_equal(cbc_stage.safety_bound_ok(plist), [False, False, True, False])
+    np.testing.assert_array_equal(cbc_stage.safety_bound_ok(swarm_params), [False, False, True, False])
     assert tiring.cbc_safety_bound is cbc_safety_bound
 
 

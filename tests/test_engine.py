@@ -126,11 +126,11 @@ def test_seed_alone_equals_seed_in_mixed_batch():
     base = Params(algorithm="potential", radius=0.1, sensing=0.5, cautiousness=0.3, t_end=60, window=20)
     alone = tiring.simulate(base, [7])
     rng = np.random.default_rng(0)
-    plist = [base.replace(radius=float(rng.uniform(0.02, 0.2)), sensing=float(rng.uniform(0, 1)),
+    swarm_params = [base.replace(radius=float(rng.uniform(0.02, 0.2)), sensing=float(rng.uniform(0, 1)),
                           cautiousness=float(rng.uniform(0, 1))) for _ in range(64)]
-    plist.insert(17, base)
+    swarm_params.insert(17, base)
     seeds = list(range(100, 117)) + [7] + list(range(117, 164))
-    out = tiring.run_batch(plist, seeds)
+    out = tiring.run_batch(swarm_params, seeds)
     for m in ("lam", "fatness", "tangentness", "collisions", "min_distance", "ring_radius", "speed"):
         assert out[m][17] == getattr(alone, m)[0], m
 

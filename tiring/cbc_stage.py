@@ -46,19 +46,19 @@ CHECK_TOLERANCE = {"f64": 1e-9, "f32": 1e-4}
 OSQP_STEPS_PER_CHUNK = 64  # steps per launch (and between progress calls) of the "osqp" solver
 
 
-def safety_bound_ok(plist) -> np.ndarray:
+def safety_bound_ok(swarm_params) -> np.ndarray:
     """Per parameter set, whether l_r >= D_s + (cbrt(4 c_r a_max) + 2 v_max)^2 / (4 a_max)
-    (the paper's condition for CBC to guarantee safety); [len(plist)] bool."""
+    (the paper's condition for CBC to guarantee safety); [len(swarm_params)] bool."""
     return np.array([cbc_safety_bound(p.sensing, p.radius, p.cautiousness, p.a_max, p.v0)
-                     for p in plist], dtype=bool)
+                     for p in swarm_params], dtype=bool)
 
 
-def skip_thresholds(plist):
+def skip_thresholds(swarm_params):
     """(D1^2, (S1/4)^2) per swarm for the kernel's exact fast path: S1 = cbrt(4.571 a_max c_r),
     D1 = D_s + S1^2 / (4 a_max) (see tiring/kernels/avoid/cbc.py)."""
-    a = np.array([p.a_max for p in plist], dtype=np.float64)
-    c = np.array([p.cautiousness for p in plist], dtype=np.float64)
-    d_s = safety_distance(np.array([p.radius for p in plist], dtype=np.float64))
+    a = np.array([p.a_max for p in swarm_params], dtype=np.float64)
+    c = np.array([p.cautiousness for p in swarm_params], dtype=np.float64)
+    d_s = safety_distance(np.array([p.radius for p in swarm_params], dtype=np.float64))
     s1 = np.cbrt(4.571 * a * c)
     d1 = d_s + s1 * s1 / (4.0 * a)
     return d1 * d1, (s1 / 4.0) ** 2
@@ -104,19 +104,19 @@ class CBCStage:
 
     chunk = None  # the "osqp" solver's runs: OSQP_STEPS_PER_CHUNK
 
-    def __init__(self, state, plist, mode: str, precision: str, fdt):
-        self.state, self.plist, self.mode = state, plist, mode
-        self.is_osqp = plist[0].cbc_solver == "osqp"
-        self.rule = registry.get_rule(plist[0].rule)
+    def __init__(self, state, swarm_params, mode: str, precision: str, float_type):
+        self.state, self.swarm_params, self.mode = state, swarm_params, mode
+        self.is_osqp = swarm_params[0].cbc_solver == "osqp"
+        self.rule = registry.get_rule(swarm_params[0].rule)
         self.chunk = OSQP_STEPS_PER_CHUNK if self.is_osqp else None
-        S = len(plist)
-        state.cbc_tol.from_numpy(np.full(S, _tolerance(precision), dtype=fdt))
-        d2, q2 = skip_thresholds(plist)
-        state.cbc_skip_d2.from_numpy(d2.astype(fdt))
-        state.cbc_skip_q2.from_numpy(q2.astype(fdt))
+        S = len(swarm_params)
+        state.cbc_tol.from_numpy(np.full(S, _tolerance(precision), dtype=float_type))
+        d2, q2 = skip_thresholds(swarm_params)
+        state.cbc_skip_d2.from_numpy(d2.astype(float_type))
+        state.cbc_skip_q2.from_numpy(q2.astype(float_type))
         state.cbc_hold.from_numpy(np.zeros(S, dtype=np.int32))
         self.radius, self.caut, self.a_max = (
-            np.array([getattr(p, name) for p in plist], dtype=np.float64)
+            np.array([getattr(p, name) for p in swarm_params], dtype=np.float64)
             for name in ("radius", "cautiousness", "a_max"))
         self.qp = cbc_qp.OSQPStage(state.N, self.a_max)
         self.exchange = None
@@ -163,7 +163,8 @@ class CBCStage:
         """``cbc_safe [S]`` (the paper's safety bound holds), ``osqp_solves``,
         ``osqp_inaccurate`` (solves that ended without OSQP's "solved" status), ``osqp_seconds``."""
         return {"osqp_solves": self.qp.solves, "osqp_inaccurate": self.qp.inaccurate,
-                "osqp_seconds": self.qp.seconds, "cbc_safe": safety_bound_ok(self.plist[:S_real])}
+                "osqp_seconds": self.qp.seconds,
+                "cbc_safe": safety_bound_ok(self.swarm_params[:S_real])}
 
     # ---- control ----
 
@@ -179,10 +180,10 @@ class CBCStage:
         cbc_solver "kernel": the in-kernel solver, agents failing its check finished by OSQP.
         One OSQP problem serves every agent of the call."""
         B, N = pos.shape[:2]
-        a = self.plist[0].a_max
+        a = self.swarm_params[0].a_max
         radius, caut = self.radius[:B], self.caut[:B]
         if self.is_osqp:
-            mask = cbc_qp.neighbour_mask(pos, np.full(B, self.plist[0].sensing))
+            mask = cbc_qp.neighbour_mask(pos, np.full(B, self.swarm_params[0].sensing))
             agents = [(s, i) for s in range(B) for i in range(N)]
             F, _ = self.qp.finish(agents, (pos, vel, ustar), mask, radius, caut, shared_key=0)
             return np.array([cbc_qp.clip(f, a) for f in F]).reshape(B, N, 2)

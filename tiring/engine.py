@@ -116,26 +116,26 @@ def load_swarm_data(state, params_list: Sequence[Params], float_type, active: in
     run's precision."""
     from .kernels import pairs
 
-    plist = params_list
-    S = len(plist)
+    swarm_params = params_list
+    S = len(swarm_params)
     floats = {
-        "radius": [p.radius for p in plist],
-        "sensing": [p.sensing for p in plist],
-        "caut": [p.cautiousness for p in plist],
-        "dt": [p.time_step for p in plist],
-        "alpha": [p.alpha for p in plist],
-        "beta": [p.beta for p in plist],
-        "v0": [p.v0 for p in plist],
-        "a_max": [p.a_max for p in plist],
+        "radius": [p.radius for p in swarm_params],
+        "sensing": [p.sensing for p in swarm_params],
+        "caut": [p.cautiousness for p in swarm_params],
+        "dt": [p.time_step for p in swarm_params],
+        "alpha": [p.alpha for p in swarm_params],
+        "beta": [p.beta for p in swarm_params],
+        "v0": [p.v0 for p in swarm_params],
+        "a_max": [p.a_max for p in swarm_params],
     }
     for name, vals in floats.items():
         getattr(state, name).from_numpy(np.asarray(vals, dtype=float_type))
     ints = {
-        "delay_steps": [p.delay_steps for p in plist],
-        "n_steps": [p.n_steps for p in plist],
-        "win_first": [p.n_steps - p.window_steps + 1 for p in plist],
-        "sample_every": [p.sample_every for p in plist],
-        "collide": [int(p.collisions) for p in plist],
+        "delay_steps": [p.delay_steps for p in swarm_params],
+        "n_steps": [p.n_steps for p in swarm_params],
+        "win_first": [p.n_steps - p.window_steps + 1 for p in swarm_params],
+        "sample_every": [p.sample_every for p in swarm_params],
+        "collide": [int(p.collisions) for p in swarm_params],
     }
     if active is not None:
         ints["n_steps"][active:] = [0] * (S - active)
@@ -153,14 +153,14 @@ def load_swarm_data(state, params_list: Sequence[Params], float_type, active: in
     state.scan_d.from_numpy(np.zeros(S, dtype=float_type))  # 0: scan at the first step
     state.travel.from_numpy(np.zeros(S, dtype=float_type))
     state.nbr_tag.from_numpy(zeros_i)
-    pairs.load(state, plist)  # no pair list survives from an earlier batch
+    pairs.load(state, swarm_params)  # no pair list survives from an earlier batch
 
 
-def validate_batch(plist: Sequence[Params]):
-    if not plist:
+def validate_batch(swarm_params: Sequence[Params]):
+    if not swarm_params:
         raise ConfigError("batch: no parameter sets")
-    p0 = plist[0]
-    for p in plist:
+    p0 = swarm_params[0]
+    for p in swarm_params:
         if not isinstance(p, Params):
             raise ConfigError(f"params: expected tiring.Params, got {type(p).__name__}")
         for name in ("algorithm", "n_agents", "neighbours", "cbc_solver", "rule"):
@@ -204,18 +204,18 @@ def _check_options(run: Checked, record_every, initial_positions, initial_veloci
     return run
 
 
-def check_run(plist: Sequence[Params], seeds: Sequence[int], *, arch=None, precision=None,
+def check_run(swarm_params: Sequence[Params], seeds: Sequence[int], *, arch=None, precision=None,
               record_every: int | None = None, initial_positions=None,
               initial_velocities=None) -> Checked:
     """``run_batch``'s validation pass (its arguments); ConfigError on the first bad one."""
-    validate_batch(plist)
+    validate_batch(swarm_params)
     seeds = check_seeds(seeds)
-    if len(seeds) != len(plist):
-        raise ConfigError(f"seeds: {len(seeds)} seeds for {len(plist)} parameter sets")
+    if len(seeds) != len(swarm_params):
+        raise ConfigError(f"seeds: {len(seeds)} seeds for {len(swarm_params)} parameter sets")
     arch, precision = runtime.check(arch, precision)
-    largest = max(plist, key=lambda p: swarm_bytes(p, precision))
-    check_batch(largest, len(plist), precision, field="seeds")
-    return _check_options(Checked(list(plist), seeds, arch, precision), record_every,
+    largest = max(swarm_params, key=lambda p: swarm_bytes(p, precision))
+    check_batch(largest, len(swarm_params), precision, field="seeds")
+    return _check_options(Checked(list(swarm_params), seeds, arch, precision), record_every,
                           initial_positions, initial_velocities)
 
 
@@ -238,28 +238,28 @@ def check_simulation(params: Params, seeds, *, arch=None, precision=None, record
                           initial_positions, initial_velocities)
 
 
-def run_batch(plist: Sequence[Params], seeds: Sequence[int], *, arch=None, precision=None,
+def run_batch(swarm_params: Sequence[Params], seeds: Sequence[int], *, arch=None, precision=None,
               record_every: int | None = None, initial_positions=None, initial_velocities=None,
               progress: Callable[[int, int], None] | None = None) -> dict:
-    """Run S = len(plist) swarms; swarm s uses ``plist[s]`` and ``seeds[s]``.
+    """Run S = len(swarm_params) swarms; swarm s uses ``swarm_params[s]`` and ``seeds[s]``.
 
     Returns a dict of numpy arrays [S] (every name in ``tiring.result.METRICS``) plus ``dt``,
     ``delay_steps`` and, with ``record_every``, ``times [T]``, ``positions [S, T, N, 2]`` and
     ``velocities [S, T, N, 2]``. ``progress(done, total)`` is called between launches with the
     steps done by the longest swarm.
     """
-    return run_checked(check_run(plist, seeds, arch=arch, precision=precision,
+    return run_checked(check_run(swarm_params, seeds, arch=arch, precision=precision,
                                  record_every=record_every, initial_positions=initial_positions,
                                  initial_velocities=initial_velocities), progress)
 
 
 def run_checked(run: Checked, progress: Callable[[int, int], None] | None = None) -> dict:
     """``run_batch``'s results for a checked run (``check_run``, ``check_simulation``)."""
-    plist, seeds, precision = run.params, run.seeds, run.precision
-    S, N = len(plist), plist[0].n_agents
+    swarm_params, seeds, precision = run.params, run.seeds, run.precision
+    S, N = len(swarm_params), swarm_params[0].n_agents
     pos0 = np.empty((S, N, 2))
     vel0 = np.empty((S, N, 2))
-    for s, (p, seed) in enumerate(zip(plist, seeds)):
+    for s, (p, seed) in enumerate(zip(swarm_params, seeds)):
         pos0[s], vel0[s] = initial_state(N, p.radius, p.sensing, p.v0, seed)
     if run.initial_positions is not None:
         pos0 = run.initial_positions
@@ -267,11 +267,12 @@ def run_checked(run: Checked, progress: Callable[[int, int], None] | None = None
         vel0 = run.initial_velocities
 
     runtime.ensure(run.arch, precision)
-    if plist[0].algorithm not in registry.BUILTIN or plist[0].rule not in registry.BUILTIN:
-        check_plugins([plist[0].algorithm], [plist[0].rule], arch=run.arch, precision=precision)
-    mode = neighbour_mode(plist[0])
-    K = neighbour_list_start(plist[0])
-    batch = Batch(list(plist), seeds, pos0, vel0, mode)
+    first = swarm_params[0]
+    if first.algorithm not in registry.BUILTIN or first.rule not in registry.BUILTIN:
+        check_plugins([first.algorithm], [first.rule], arch=run.arch, precision=precision)
+    mode = neighbour_mode(swarm_params[0])
+    K = neighbour_list_start(swarm_params[0])
+    batch = Batch(list(swarm_params), seeds, pos0, vel0, mode)
     settings = RunSettings(precision, run.record_every, progress)
     while True:
         out = _run(batch, K, settings)
@@ -294,12 +295,12 @@ def padded_size(S: int, N: int) -> int:
     return -(-S // step) * step
 
 
-def _pad(plist, arrays, S):
+def _pad(swarm_params, arrays, S):
     """Extend the batch to S slots with copies of swarm 0 (they are loaded with n_steps = 0)."""
-    extra = S - len(plist)
+    extra = S - len(swarm_params)
     if extra <= 0:
-        return list(plist), arrays
-    return (list(plist) + [plist[0]] * extra,
+        return list(swarm_params), arrays
+    return (list(swarm_params) + [swarm_params[0]] * extra,
             [np.concatenate([a, np.repeat(a[:1], extra, axis=0)]) for a in arrays])
 
 
@@ -311,18 +312,18 @@ def _prepare(batch: Batch, K: int, settings: RunSettings):
     pos0, vel0, record_every = batch.pos0, batch.vel0, settings.record_every
     S_real, N = pos0.shape[0], pos0.shape[1]
     S = padded_size(S_real, N)
-    plist, (pos0, vel0) = _pad(batch.params, [pos0, vel0], S)
+    swarm_params, (pos0, vel0) = _pad(batch.params, [pos0, vel0], S)
     is64 = settings.precision == "f64"
     float_type = np.float64 if is64 else np.float32
-    D = max(p.delay_steps for p in plist)
+    D = max(p.delay_steps for p in swarm_params)
     H = history_slots(D)
     R = (CHUNK_MAX // record_every + 2) if record_every else 1
-    state = swarm_state(BatchShape(S, N, H, K, R, is64), plist[0])
-    load_swarm_data(state, plist, float_type, active=S_real)
+    state = swarm_state(BatchShape(S, N, H, K, R, is64), swarm_params[0])
+    load_swarm_data(state, swarm_params, float_type, active=S_real)
     state.pos.from_numpy(pos0.astype(float_type))
     state.vel.from_numpy(vel0.astype(float_type))
     state.hist.from_numpy(np.broadcast_to(pos0[:, None], (S, H, N, 2)).astype(float_type))
-    return state, plist, float_type, S_real
+    return state, swarm_params, float_type, S_real
 
 
 def _after_launch(state, batch: Batch, K: int, launched: range, record_every, records) -> bool:
@@ -330,7 +331,7 @@ def _after_launch(state, batch: Batch, K: int, launched: range, record_every, re
     a neighbour list overflowed (the batch must be redone with more capacity); SimulationError
     for a non-finite state; appends the launch's recorded states to ``records`` ([positions],
     [velocities])."""
-    plist, seeds = batch.params, batch.seeds
+    swarm_params, seeds = batch.params, batch.seeds
     done, n = launched.start, len(launched)
     N = state.N
     if K < N - 1 and int(state.nbr_need.to_numpy().max()) > K:
@@ -341,7 +342,7 @@ def _after_launch(state, batch: Batch, K: int, launched: range, record_every, re
         k = int(failed[s])
         raise SimulationError(
             f"non-finite state in swarm {s} (seed {seeds[s]}) at step {k} "
-            f"(t = {(k + 1) * plist[s].time_step:.6g} s)")
+            f"(t = {(k + 1) * swarm_params[s].time_step:.6g} s)")
     if record_every:
         count = (done + n) // record_every - (done // record_every)
         if count:
@@ -372,14 +373,14 @@ def next_chunk(chunk: int, elapsed: float) -> int:
     return chunk
 
 
-def _results(state, plist, float_type, S_real, record_every, records, **extra) -> dict:
+def _results(state, swarm_params, float_type, S_real, record_every, records, **extra) -> dict:
     """The run_batch dict from a finished state, padding slots dropped: the SPEC 3 metrics,
     every counter of ``registry.counters_of`` for the method (0 where the method does not
     declare it) and the rule's window metrics."""
     n_samples = np.maximum(state.n_samples.to_numpy(), 1)
     fat = state.sum_phi.to_numpy() / n_samples
     tan = state.sum_tau.to_numpy() / n_samples
-    radii = np.array([p.radius for p in plist])
+    radii = np.array([p.radius for p in swarm_params])
     min_d2 = state.min_d2.to_numpy()
     min_d = np.sqrt(min_d2.astype(np.float64))
     min_d[min_d2 >= np.finfo(float_type).max] = np.inf  # hash: no pair closer than max(l_r, 2r) seen
@@ -393,13 +394,13 @@ def _results(state, plist, float_type, S_real, record_every, records, **extra) -
         "min_distance": min_d,
         "ring_radius": state.sum_radius.to_numpy() / n_samples,
         "speed": state.sum_speed.to_numpy() / n_samples,
-        "dt": np.array([p.time_step for p in plist]),
-        "delay_steps": np.array([p.delay_steps for p in plist]),
+        "dt": np.array([p.time_step for p in swarm_params]),
+        "delay_steps": np.array([p.delay_steps for p in swarm_params]),
     }
     declared = set(state.COUNTERS)
     for name in registry.counters_of([state.method]):
         out[name] = (getattr(state, name).to_numpy().astype(np.int64) if name in declared
-                     else np.zeros(len(plist), dtype=np.int64))
+                     else np.zeros(len(swarm_params), dtype=np.int64))
     for name in state.WINDOW_METRICS:
         out[name] = getattr(state, name).to_numpy() / n_samples
     for key, value in out.items():  # drop the padding slots
@@ -408,7 +409,8 @@ def _results(state, plist, float_type, S_real, record_every, records, **extra) -
     if record_every:
         out["positions"] = np.concatenate(records[0], axis=1)
         out["velocities"] = np.concatenate(records[1], axis=1)
-        out["times"] = np.arange(out["positions"].shape[1]) * record_every * plist[0].time_step
+        out["times"] = (np.arange(out["positions"].shape[1]) * record_every
+                        * swarm_params[0].time_step)
     return out
 
 
@@ -417,9 +419,9 @@ def _run(batch: Batch, K: int, settings: RunSettings):
     overflowed K."""
     pos0, vel0, mode = batch.pos0, batch.vel0, batch.mode
     precision, record_every, progress = settings.precision, settings.record_every, settings.progress
-    state, plist, float_type, S_real = _prepare(batch, K, settings)
-    stage = _stage(plist[0])(state, plist, mode, precision, float_type)
-    total = max(p.n_steps for p in plist)
+    state, swarm_params, float_type, S_real = _prepare(batch, K, settings)
+    stage = _stage(swarm_params[0])(state, swarm_params, mode, precision, float_type)
+    total = max(p.n_steps for p in swarm_params)
     records = ([pos0.copy()[:, None]], [vel0.copy()[:, None]])
     done, chunk = 0, stage.chunk or first_chunk(S_real, state.N)
     t_start = time.perf_counter()
@@ -437,7 +439,7 @@ def _run(batch: Batch, K: int, settings: RunSettings):
             progress(done, total)
         if stage.chunk is None:
             chunk = next_chunk(chunk, elapsed)
-    return _results(state, plist, float_type, S_real, record_every, records,
+    return _results(state, swarm_params, float_type, S_real, record_every, records,
                     wall_seconds=time.perf_counter() - t_start, neighbour_mode=mode,
                     neighbour_capacity=K, **stage.extra(S_real))
 
@@ -491,14 +493,15 @@ def control_stage(params: Params, positions, velocities, u_desired, *, dt=None, 
     runtime.ensure(arch, precision)
     float_type = np.float64 if precision == "f64" else np.float32
     S = padded_size(B, N)
-    plist, padded = _pad([params] * B, [pos, vel, ustar], S)
+    swarm_params, padded = _pad([params] * B, [pos, vel, ustar], S)
     from .kernels.state import BatchShape
 
     state = swarm_state(BatchShape(S, N, 1, N - 1, 1, precision == "f64"), params)
-    load_swarm_data(state, plist, float_type)
+    load_swarm_data(state, swarm_params, float_type)
     for field, value in zip((state.pos, state.vel, state.ustar), padded):
         field.from_numpy(value.astype(float_type))
-    return _stage(params)(state, plist, neighbour_mode(params), precision, float_type), (pos, vel, ustar)
+    stage = _stage(params)(state, swarm_params, neighbour_mode(params), precision, float_type)
+    return stage, (pos, vel, ustar)
 
 
 def control(params: Params, positions, velocities, u_desired, *, dt=None, arch=None,

@@ -34,12 +34,12 @@ class KernelStage:
 
     chunk = None
 
-    def __init__(self, state, plist, mode: str, precision: str, fdt):
+    def __init__(self, state, swarm_params, mode: str, precision: str, float_type):
         from . import registry
 
         self.state = state
-        self.method = registry.get(plist[0].algorithm)
-        self.rule = registry.get_rule(plist[0].rule)
+        self.method = registry.get(swarm_params[0].algorithm)
+        self.rule = registry.get_rule(swarm_params[0].rule)
         self.mode = mode
 
     def advance(self, n: int, target: int, record_every: int, record_base: int):

@@ -30,11 +30,11 @@ REUSE = 0.45  # a list is kept while every agent is within REUSE * skin of its b
 SKIN_STEPS = 20  # skin = SKIN_STEPS * 2 v0 * dt: about 9 steps at twice the cruise speed per list
 
 
-def load(state, plist):
+def load(state, swarm_params):
     """Host side, with every batch: stale lists from an earlier batch are never used."""
     if state.pair_lists:
         state.pair_count.from_numpy(np.full(state.S, -1, dtype=np.int32))
-        skin = np.array([SKIN_STEPS * 2.0 * p.v0 * p.time_step for p in plist])
+        skin = np.array([SKIN_STEPS * 2.0 * p.v0 * p.time_step for p in swarm_params])
         state.pair_skin.from_numpy(skin.astype(np.float64 if state.is64 else np.float32))
 
 

@@ -109,14 +109,15 @@ class _Run:
         for i, (k, c, z) in enumerate(want):
             by_n.setdefault(problem.cells[k][1], []).append(i)
         for m, idx in by_n.items():
-            plist, seeds = [], []
+            swarm_params, seeds = [], []
             for i in idx:
                 k, c, z = want[i]
                 a, _, r, l = problem.cells[k]
-                plist.append(g.base_params(problem.algorithm, int(g.n_agents[m]), float(g.radius[r]),
-                                           float(g.sensing[l]), float(g.cautiousness[a, c])))
+                swarm_params.append(g.base_params(problem.algorithm, int(g.n_agents[m]),
+                                                  float(g.radius[r]), float(g.sensing[l]),
+                                                  float(g.cautiousness[a, c])))
                 seeds.append(int(g.seeds[z]))
-            res = run_batch(plist, seeds, arch=self.arch, precision=self.precision)
+            res = run_batch(swarm_params, seeds, arch=self.arch, precision=self.precision)
             for i, lam in zip(idx, res["lam"]):
                 values[i] = float(lam)
         for (k, c, z), v in zip(want, values):
