@@ -289,3 +289,15 @@ def test_store_creation_race(tmp_path):
     with pytest.raises(ConfigError, match="appeared while this store was being made"):
         S.create(out, other, arch="cpu", precision="f64")
     assert [n for n in os.listdir(tmp_path) if n.startswith(".")] == []  # no temporary left
+
+
+def test_replay_names_a_damaged_chunk(tmp_path):
+    """The tuner's replay reads its sweep store through store.open_results (the one opener, which
+    verifies): a damaged lam chunk is named with its cell."""
+    from test_tune import _synthetic_store
+    from tiring.tuning import heldout
+
+    gpath, path, _ = _synthetic_store(tmp_path)
+    _damage(str(path), "lam", (1, 0, 2, 1, 0, 0))  # orca, r = 0.2, l_r = 1
+    with pytest.raises(DamagedStoreError, match=r"array 'lam' is damaged at cell \(algorithm='orca'"):
+        heldout.replay(str(gpath), str(path), splits=1)

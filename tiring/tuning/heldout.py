@@ -34,9 +34,8 @@ from . import driver, method
 
 def _sweep_lam(store_path, g, partial: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """(lam [A, M, R, L, C, Z], done [A, M, R, L] bool) of a sweep store of grid ``g``: complete,
-    or with ``partial`` any number of finished cells (only those are replayed)."""
-    import zarr
-
+    or with ``partial`` any number of finished cells (only those are replayed). Read through
+    ``store.open_results``: a damaged chunk is named with its cell."""
     from .. import store
 
     path = os.fspath(store_path)
@@ -44,15 +43,15 @@ def _sweep_lam(store_path, g, partial: bool = False) -> tuple[np.ndarray, np.nda
     if attrs.get("tiring_kind", store.KIND) != store.KIND:
         raise ConfigError(f"replay: {path!r} is a {attrs.get('tiring_kind')} store, not a sweep store")
     store.same_grid(path, attrs, g, field="replay", advice="give the grid the store was swept with")
-    grp = zarr.open_group(path, mode="r")
-    done = np.asarray(grp["done"][...], dtype=bool) & g.selected
+    ds = store.open_results(path)
+    done = np.asarray(ds["done"].values, dtype=bool) & g.selected
     missing = sum(1 for c in g.cells() if not done[c])
     if missing and not partial:
         raise ConfigError(f"replay: {path!r} is not complete ({missing} of {len(g.cells())} cells "
                           f"not done); replay needs every cell (or --partial: the finished ones)")
     if not done.any():
         raise ConfigError(f"replay: {path!r} has no finished cell yet")
-    return np.asarray(grp["lam"][...], dtype=np.float64), done
+    return np.asarray(ds["lam"].values, dtype=np.float64), done
 
 
 def split_seeds(Z: int, tuning_seeds) -> int:
