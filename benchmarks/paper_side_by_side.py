@@ -55,8 +55,12 @@ def main(argv=None):
             got = {"base": [], "mine": []}
             for _ in range(a.repeats):
                 for side in ("base", "mine"):
-                    got[side].append(bench.run_worker(spec, env=env[side], threads=a.threads,
-                                                      prefix=prefix, any_checkout=True))
+                    run = bench.run_worker(spec, env=env[side], threads=a.threads,
+                                           prefix=prefix, any_checkout=True)
+                    if os.path.dirname(os.path.abspath(run["tiring"])) != sides[side]:
+                        raise SystemExit(f"the {side} run imported {run['tiring']}, not "
+                                         f"{sides[side]}'s tiring")
+                    got[side].append(run)
             best = {k: {m: max(r[m] for r in v) for m in ("agent_steps_per_cpu_s", "agent_steps_per_s")}
                     for k, v in got.items()}
             b, m = got["base"][0], got["mine"][0]

@@ -297,7 +297,7 @@ def measure(spec: dict) -> dict:
     runs = [_timed_run(p, S, init) for _ in range(int(spec.get("repeats", 1)))]
     out = min(runs, key=lambda r: r["wall_s"])
     out.update(method=spec["method"], start=spec["start"], warmup_s=warm,
-               wall_s_all=[r["wall_s"] for r in runs])
+               wall_s_all=[r["wall_s"] for r in runs], tiring=os.path.dirname(tiring.__file__))
     return out
 
 
@@ -350,7 +350,9 @@ def run_worker(spec: dict, env: dict | None = None, python: str | None = None,
     else:
         e.pop("TIRING_CPU_THREADS", None)
     if any_checkout:  # this file's ``measure`` run with whichever tiring PYTHONPATH names
-        worker = ["-c", ANY_CHECKOUT_WORKER, os.path.abspath(__file__)]
+        # -P: ``python -c`` would put the working directory first on sys.path, ahead of
+        # PYTHONPATH, so a run from inside a checkout imported that checkout's tiring on both sides
+        worker = ["-P", "-c", ANY_CHECKOUT_WORKER, os.path.abspath(__file__)]
     else:
         worker = ["-m", "tiring.cli", "bench", "--worker"]
     cmd = list(prefix) + [python or sys.executable, *worker, json.dumps(spec)]
