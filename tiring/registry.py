@@ -501,6 +501,7 @@ def _builtins():
                 "each agent's neighbours in RVO2's order (kept between steps to seed the sort)"),
         Scratch("orca_count", "i32", ("S", "N"), "how many of orca_order are valid"),
         Scratch("orca_dist2", "float", ("S", "K"), "squared distances of the sorted neighbours"),
+        Scratch("orca_sorted", "i32", ("S", "K"), "the sorted neighbours of the agent being solved"),
         Scratch("orca_mark", "i32", ("S", "N"), "marks of the agent's neighbours (0 between agents)"),
     )
     cbc_scratch = (

@@ -10,10 +10,16 @@ velocity pref_velocity = v_i + dt u*_i, and linear program 3 when 2 is infeasibl
 engine clips it to a_max afterwards.
 
 Units: positions length, velocities length/s, F length/s^2. Fields (one swarm per thread):
-`state.orca_order[s, i, :]` ([S, N, K]) and `state.orca_count[s, i]` the sorted neighbours (kept
-between steps to seed the next sort), scratch `state.orca_dist2[s, :]` ([S, K]),
+`state.orca_order[s, i, :]` ([S, N, K]) and `state.orca_count[s, i]` the sorted neighbours of an
+agent with more than SMALL_SORT of them (kept between steps to seed the next sort; the count is 0
+after a step with fewer), scratch `state.orca_dist2[s, :]`, `state.orca_sorted[s, :]` ([S, K]),
 `state.orca_mark[s, :]` ([S, N]), and the half-planes `state.lines[s, :]`, `state.proj_lines[s, :]`
 ([S, L], L = K + 4 >= K).
+
+Up to SMALL_SORT neighbours (nearly every agent-step of the paper's workloads) the lines are made
+in the neighbour list's order and insertion-sorted with their keys (`sorted_lines`): one loop over
+the neighbours instead of a sort and a second pass (measured 1.30x on the whole step of the SPEC
+start, benchmarks/README.md); the lines are the same numbers in the same order.
 
 One deviation: where RVO2 divides by zero (two overlapping agents whose relative velocity equals
 relative_position / dt exactly, which includes coincident agents at equal velocity), unit_w is
@@ -23,7 +29,8 @@ as the `potential` method does; RVO2 would return NaN.
 import taichi as ti
 
 from ..common import vec2, safety_distance
-from ..halfplane import (det, check_capacity, store_line, linear_program2, linear_program3)
+from ..halfplane import (det, check_capacity, make_line, store_line, linear_program2,
+                         linear_program3)
 
 NEEDS_NEIGHBOURS = True
 SMALL_SORT = 8  # up to this many neighbours the sort ignores the last step's order
@@ -64,40 +71,68 @@ def sort_neighbours(state: ti.template(), s, i, count):
     distances into `state.orca_dist2[s, :count]` (marks in `state.orca_mark[s, :]`): ascending
     squared distance (RVO2's `insertAgentNeighbor`), ties by ascending index.
 
-    The order is unique, so any starting permutation gives it. Up to SMALL_SORT neighbours the
-    insertion sort takes them in list order; above, it takes the agent's order of the previous
-    step first (without agents that left), which is nearly sorted and costs about one comparison
-    each, then the new neighbours.
+    The order is unique, so any starting permutation gives it. The insertion sort takes the
+    agent's order of the previous step first (without agents that left), which is nearly sorted
+    and costs about one comparison each, then the new neighbours. For more than SMALL_SORT
+    neighbours (fewer go through ``sorted_lines``).
     """
     p = state.pos[s, i]
-    if count <= SMALL_SORT:
-        # few neighbours: straight from the list (no marks, no pass over the last order)
+    for k in range(count):
+        state.orca_mark[s, state.nbr[s, i, k]] = 1
+    m = 0
+    # last step's order (entries k >= m are read before the sorted prefix can reach them)
+    for k in range(state.orca_count[s, i]):
+        j = state.orca_order[s, i, k]
+        if state.orca_mark[s, j] != 0:
+            state.orca_mark[s, j] = 0
+            dp = p - state.pos[s, j]
+            insert_neighbour(state, s, i, m, j, dp.dot(dp))
+            m += 1
+    # then the new neighbours (none when all count were kept); every mark is 0 again
+    if m < count:
         for k in range(count):
             j = state.nbr[s, i, k]
-            dp = p - state.pos[s, j]
-            insert_neighbour(state, s, i, k, j, dp.dot(dp))
-    else:
-        for k in range(count):
-            state.orca_mark[s, state.nbr[s, i, k]] = 1
-        m = 0
-        # last step's order (entries k >= m are read before the sorted prefix can reach them)
-        for k in range(state.orca_count[s, i]):
-            j = state.orca_order[s, i, k]
             if state.orca_mark[s, j] != 0:
                 state.orca_mark[s, j] = 0
                 dp = p - state.pos[s, j]
                 insert_neighbour(state, s, i, m, j, dp.dot(dp))
                 m += 1
-        # then the new neighbours (none when all count were kept); every mark is 0 again
-        if m < count:
-            for k in range(count):
-                j = state.nbr[s, i, k]
-                if state.orca_mark[s, j] != 0:
-                    state.orca_mark[s, j] = 0
-                    dp = p - state.pos[s, j]
-                    insert_neighbour(state, s, i, m, j, dp.dot(dp))
-                    m += 1
     state.orca_count[s, i] = count
+
+
+@ti.func
+def insert_line(state: ti.template(), s, m, dist_sq, j, line):
+    """Insert neighbour j's line (vec4) with its key (squared distance dist_sq, then j) into the
+    sorted prefix lines[s, :m] (keys in orca_dist2[s, :m], orca_sorted[s, :m])."""
+    while m > 0:
+        d_prev = state.orca_dist2[s, m - 1]
+        if dist_sq < d_prev or (dist_sq == d_prev and j < state.orca_sorted[s, m - 1]):
+            state.orca_dist2[s, m] = d_prev
+            state.orca_sorted[s, m] = state.orca_sorted[s, m - 1]
+            state.lines[s, m] = state.lines[s, m - 1]
+            m -= 1
+        else:
+            break
+    state.orca_dist2[s, m] = dist_sq
+    state.orca_sorted[s, m] = j
+    state.lines[s, m] = line
+
+
+@ti.func
+def sorted_lines(state: ti.template(), s, i, count, agent):
+    """Agent i's (`agent`) ORCA lines of its `count` neighbours (at most SMALL_SORT) in RVO2's
+    order into `state.lines[s, :count]`: each line is made as its neighbour comes in the list and
+    insertion-sorted at once with its key (``insert_line``; the order of ``sort_neighbours``).
+    `orca_count[s, i]` = 0: the next step's seeded sort, if any, starts from nothing (any
+    starting order gives the same order)."""
+    check_capacity(state.lines, SMALL_SORT)
+    p = agent.position
+    for k in range(count):
+        j = state.nbr[s, i, k]
+        dp = p - state.pos[s, j]
+        point, direction = orca_line(state, s, i, j, agent)
+        insert_line(state, s, k, dp.dot(dp), j, make_line(point, direction))
+    state.orca_count[s, i] = 0
 
 
 @ti.func
@@ -170,10 +205,13 @@ def avoid(state: ti.template(), s, i, u_star):
     inv_time_step = 1.0 / dt
     agent = Agent(position=position, velocity=velocity, combined_radius=safety_distance(state, s),
                   inv_time_horizon=1.0 / state.caut[s], inv_time_step=inv_time_step)
-    sort_neighbours(state, s, i, count)
-    for k in range(count):
-        point, direction = orca_line(state, s, i, state.orca_order[s, i, k], agent)
-        store_line(state.lines, s, k, point, direction)
+    if count <= SMALL_SORT:
+        sorted_lines(state, s, i, count, agent)
+    else:
+        sort_neighbours(state, s, i, count)
+        for k in range(count):
+            point, direction = orca_line(state, s, i, state.orca_order[s, i, k], agent)
+            store_line(state.lines, s, k, point, direction)
     new_velocity, line_fail = linear_program2(state.lines, s, count, max_speed, pref_velocity,
                                               False)
     if line_fail < count:
