@@ -24,10 +24,9 @@ ENV = {**os.environ, "ENABLE_TAICHI_HEADER_PRINT": "0",
 
 
 @pytest.fixture(scope="module")
-def reference(tmp_path_factory):
-    out = str(tmp_path_factory.mktemp("ref") / "ref.zarr")
-    assert sweep.run_grid(GRID, out, progress=False)["complete"]
-    return out
+def reference(tiny_reference):
+    """GRID swept once, uninterrupted (tests/conftest.py: shared by the session)."""
+    return tiny_reference
 
 
 def _copy(src, tmp_path):

@@ -93,16 +93,22 @@ def cli(args, env, timeout=300, extra_env=None):
     return proc.returncode, proc.stdout, proc.stderr
 
 
-def cli_here(args, capsys):
-    """``tiring`` in this process (``tiring.cli.main``): (exit code, stdout, stderr). Shares this
-    process's compiled kernels, so it is quicker than a new process."""
+def main_here(args) -> int:
+    """``tiring ARGS`` in this process (``tiring.cli.main``): its exit code. Shares this process's
+    compiled kernels, so it is quicker than a new process (each pays Taichi's start and the
+    kernels' compilation or cache load)."""
     from tiring.cli import main
 
     try:
         main([str(a) for a in args])
-        rc = 0
+        return 0
     except SystemExit as e:
-        rc = e.code
+        return e.code
+
+
+def cli_here(args, capsys):
+    """``main_here``: (exit code, stdout, stderr)."""
+    rc = main_here(args)
     out = capsys.readouterr()
     return rc, out.out, out.err
 
@@ -119,8 +125,7 @@ def mixed(tmp_path_factory, env):
     grid = folder / "mixed.toml"
     grid.write_text(MIXED)
     out = folder / "mixed.zarr"
-    rc, _, err = cli(["run", "--grid", grid, "--out", out], env)
-    assert rc == 0, err
+    assert main_here(["run", "--grid", grid, "--out", out]) == 0
     return grid, out
 
 
@@ -234,15 +239,16 @@ def test_run_json_names_the_plugins_metrics(site, capsys):
     assert all(0.0 <= x <= 1.0 for x in d["polarisation"])
 
 
-def test_a_plugin_file_on_the_command_line_runs_like_the_builtin(env):
+def test_a_plugin_file_on_the_command_line_runs_like_the_builtin(env, capsys):
     """benchmarks/plugin/potential_copy.py is potential's code in a file outside the package:
-    ``--methods FILE`` registers it, and its results equal the built-in's bit for bit."""
+    ``--methods FILE`` registers it (in a ``tiring`` process), and its results equal the
+    built-in's (run in this process) bit for bit."""
     common = ["--n-agents", "5", "--radius", "0.05", "--sensing", "0.6", "--cautiousness", "0.3",
               "--t-end", "15", "--window", "5", "--seeds", "0:3", "--json", "--precision", "f64"]
     copy = ROOT / "benchmarks" / "plugin" / "potential_copy.py"
     rc, out_copy, err = cli(["run", "--methods", copy, "--algorithm", "potential_copy", *common], env)
     assert rc == 0, err
-    rc, out_builtin, err = cli(["run", "--algorithm", "potential", *common], env)
+    rc, out_builtin, err = cli_here(["run", "--algorithm", "potential", *common], capsys)
     assert rc == 0, err
     a, b = json.loads(out_copy), json.loads(out_builtin)
     for key in ("lam", "fatness", "tangentness", "collisions", "min_distance", "ring_radius", "speed"):
@@ -285,8 +291,7 @@ def test_resume_after_a_kill_equals_the_uninterrupted_sweep(tmp_path, env, mixed
     assert crash.returncode == -signal.SIGKILL, crash.stderr
     partial = tiring.open_results(out)
     assert 0 < int(partial["done"].sum()) < partial["done"].size
-    rc, _, err = cli(["run", "--grid", grid, "--out", out], env)
-    assert rc == 0, err
+    assert main_here(["run", "--grid", grid, "--out", out]) == 0  # the resume, in this process
     a, b = tiring.open_results(out).load(), tiring.open_results(reference).load()
     for name in ("lam", "collisions", "near_misses", "polarisation", "done"):
         assert np.array_equal(a[name].values, b[name].values, equal_nan=True), name
@@ -356,11 +361,11 @@ def test_tune_finds_a_cautiousness_for_the_plugin(tmp_path, site, capsys):
 
 # ---------------------------------------------------------------- animate, snapshots, bench
 
-def test_animate_and_snapshots_of_the_plugin(tmp_path, env, capsys):
+def test_animate_and_snapshots_of_the_plugin(tmp_path, site, capsys):
     gif = tmp_path / "social.gif"
-    rc, _, err = cli(["animate", "--algorithm", "social", "--rule", "flock", "--n-agents", "5",
-                      "--radius", "0.05", "--sensing", "0.6", "--cautiousness", "0.3",
-                      "--t-end", "6", "--window", "3", "--frames", "4", "--out", gif], env)
+    rc, _, err = cli_here(["animate", "--algorithm", "social", "--rule", "flock", "--n-agents", "5",
+                           "--radius", "0.05", "--sensing", "0.6", "--cautiousness", "0.3",
+                           "--t-end", "6", "--window", "3", "--frames", "4", "--out", gif], capsys)
     assert rc == 0, err
     assert gif.stat().st_size > 1000
     situations = tmp_path / "situations.toml"

@@ -72,12 +72,12 @@ def grid_file(tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
-def reference(grid_file, tmp_path_factory):
-    """An uninterrupted in-process run of the tiny grid."""
-    out = str(tmp_path_factory.mktemp("ref") / "ref.zarr")
-    summary = sweep.run_grid(grid_file, out, progress=False)
-    assert summary["complete"] and summary["tasks_run"] == 6
-    return out
+def reference(grid_file, tiny_reference):
+    """An uninterrupted in-process run of the tiny grid (tests/conftest.py: tests/data/tiny.toml,
+    which is TINY, swept once for the session)."""
+    with open(os.path.join(TESTS, "data", "tiny.toml"), encoding="utf-8") as f:
+        assert f.read() == TINY
+    return tiny_reference
 
 
 def _sweep_script(grid_file, out, **kw):
