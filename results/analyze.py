@@ -4,6 +4,7 @@
     python results/analyze.py numbers results/quick.zarr results/quick-numbers.json
     python results/analyze.py tune results/quick.zarr results/quick-tune.zarr results/quick-tune-numbers.json
     python results/analyze.py table NAME results/paper-lite-numbers.json [results/quick-numbers.json]
+    python results/analyze.py table replay results/tuner-ref-replay-5.json [OLD.json]
     python results/analyze.py check results/REPORT.md
     python results/analyze.py fill results/REPORT.md
 
@@ -209,9 +210,31 @@ def t_common(n, quick) -> str:
     return out
 
 
+def _replay_row(name, s) -> str:
+    return (f"| {name} | {s['cells']} | {s['budget']:.1%} | {s['regret_mean']:.4f} | {s['regret_p95']:.3f} | "
+            f"{s['figure5_error']:.4f} ({s['figure5_error_worst_split']:.4f}) | {s['within_0_02']:.1%} |")
+
+
+def t_replay(n, old=None) -> str:
+    """The tuner's held-out yardstick from ``tiring tune --replay ... --json`` output: every cell
+    and each method (and, given a second such file, the same rows for it, e.g. an older method)."""
+    part = f"partial: {n['cells']} of {n['grid_cells']} cells" if n["partial"] else f"all {n['cells']} cells"
+    head = (f"| {n['grid']}, {part}, {n['splits']} splits, budget {n['budget_limit']:g} "
+            f"({n['store_share']:.1%} of the store's) | cells | budget | regret mean | regret p95 | "
+            f"Figure 5 error (worst split) | within 0.02 (old) |\n|---|---|---|---|---|---|---|\n")
+    rows = []
+    for s in (n,) + ((old,) if old else ()):
+        tag = f"v{s.get('method_version', 4)} "  # the method's version (recorded from version 5 on)
+        rows.append(_replay_row(f"{tag}all methods", s))
+        rows += [_replay_row(f"{tag}{a}", v) for a, v in s["per_algorithm"].items()]
+    rows += [f"| rule `{k}` | {n['cells']} | | {v['regret_mean']:.4f} | {v['regret_p95']:.3f} | "
+             f"{v['figure5_error']:.4f} | {v['within_0_02']:.1%} |" for k, v in n["references"].items()]
+    return head + "\n".join(rows) + "\n"
+
+
 TABLES = {"verdicts": t_verdicts, "best": t_best, "beat": t_beat, "falls": t_falls,
           "deadlock": t_deadlock, "stall_c": t_stall_c, "flock": t_flock, "scaling": t_scaling, "also": t_also, "compare": t_compare,
-          "common": t_common}
+          "common": t_common, "replay": t_replay}
 
 
 def _load(path):

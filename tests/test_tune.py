@@ -432,6 +432,14 @@ def test_replay_of_a_partial_store(tmp_path):
         tuning.replay(str(gpath), path, splits=1)
     s = tuning.replay(str(gpath), path, budget=0.25, splits=2, partial=True)
     assert s["partial"] and s["cells"] == 10 and s["grid_cells"] == 12
+    assert s["method_version"] == method.Setting.version
+    import importlib.util  # results/analyze.py's table of it says that it is partial
+    from pathlib import Path
+    spec = importlib.util.spec_from_file_location("analyze", Path(__file__).resolve().parents[1] / "results" / "analyze.py")
+    analyze = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(analyze)
+    table = analyze.t_replay(s, s)
+    assert "partial: 10 of 12 cells" in table and f"| v{method.Setting.version} all methods | 10 |" in table
     r = tuning.heldout.replay_cells(str(gpath), path, budget=0.25, partial=True)
     assert (0, 0, 1, 0) not in r["regret"] and len(r["regret"]) == 10
 

@@ -231,7 +231,8 @@ def replay(grid_or_path, store_path, *, budget: float = 0.1, tuning_seeds=None,
     C, Z = g.n_caut, len(g.seeds)
     runs = [_replay_split(g, lam, done, budget, k, split_order(Z, j)) for j in range(splits)]
     cells = list(runs[0]["regret"])
-    out = {"grid": g.name, "store": os.fspath(store_path), "grid_cells": len(g.cells()),
+    out = {"grid": g.name, "store": os.fspath(store_path), "method_version": method.Setting.version,
+           "grid_cells": len(g.cells()),
            "partial": len(cells) < len(g.cells()), "splits": int(splits),
            "tuning_seeds": runs[0]["seeds"][:k], "held_out_seeds": runs[0]["seeds"][k:],
            "budget_limit": budget, "exhaustive_simulations": len(cells) * C * k,
