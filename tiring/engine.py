@@ -17,7 +17,7 @@ from typing import Callable, Iterable, Sequence
 
 import numpy as np
 
-from . import runtime, registry
+from . import runtime, registry, signals
 from .errors import ConfigError, SimulationError
 from .initial import initial_state
 from .memory import (HASH_CROSSOVER, check_batch, history_slots, neighbour_list_bytes,  # noqa: F401
@@ -419,8 +419,12 @@ def _run(batch: Batch, K: int, settings: RunSettings):
     overflowed K."""
     pos0, vel0, mode = batch.pos0, batch.vel0, batch.mode
     precision, record_every, progress = settings.precision, settings.record_every, settings.progress
-    state, swarm_params, float_type, S_real = _prepare(batch, K, settings)
-    stage = _stage(swarm_params[0])(state, swarm_params, mode, precision, float_type)
+    # Taichi's kernel decorators swallow any exception (a bare except in
+    # taichi.lang.kernel_impl._inside_class), so a Ctrl-C raised while kernels are defined
+    # would be lost: hold it until they are built (tiring.signals)
+    with signals.protected():
+        state, swarm_params, float_type, S_real = _prepare(batch, K, settings)
+        stage = _stage(swarm_params[0])(state, swarm_params, mode, precision, float_type)
     total = max(p.n_steps for p in swarm_params)
     records = ([pos0.copy()[:, None]], [vel0.copy()[:, None]])
     done, chunk = 0, stage.chunk or first_chunk(S_real, state.N)
