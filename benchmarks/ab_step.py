@@ -60,7 +60,7 @@ def engine_inputs(method_name, avoid):
 
         @ti.func
         def inputs(sw: ti.template(), s):
-            cbc.pair_constraints(sw, s)  # as tiring.kernels.cbc_hold.inputs
+            cbc.pair_constraints(sw, s)  # as tiring.kernels.cbc_step.inputs
             for i in range(sw.N):
                 sw.u[s, i] = clip(cbc.avoid_paired(sw, s, i, sw.ustar[s, i]), sw.a_max[s])
     else:

@@ -346,10 +346,10 @@ def pair_constraints(state: ti.template(), s):
         p = state.pos[s, i]
         v = state.vel[s, i]
         for k in range(state.cbc_pair_next[s, i], state.nbr_count[s, i]):
+            # j > i (an overflowed list, nbr_need > K, breaks the symmetry: the chunk is redone).
+            # No assert of it here: even compiled out (no debug mode) it made the whole step
+            # 1.15x slower (its test is still built; benchmarks/README.md)
             j = state.nbr[s, i, k]
-            # (an overflowed list, nbr_need > K, breaks the symmetry: the chunk is redone)
-            assert j > i or state.nbr_need[s] > K, \
-                "cbc: neighbour lists must be symmetric and ascending"
             e = constraint(state, s, p - state.pos[s, j], v - state.vel[s, j])
             state.cbc_pair[s, i, k] = e
             slot = state.cbc_pair_next[s, j]
