@@ -146,12 +146,20 @@ def test_arch_auto_without_gpu_runs_on_the_cpu():
 
 
 @needs_no_gpu
-def test_store_that_recorded_gpu_without_done_cells_resumes_on_cpu(tmp_path):
+def test_store_that_recorded_gpu_without_done_cells_resumes_on_cpu(tmp_path, capsys, monkeypatch):
     out = str(tmp_path / "s.zarr")
     g = G.load(TINY)
     S.create(out, g, arch="gpu", precision="f64")  # as the earlier tiring left it, then crashed
-    code, err = _cli("run", "--grid", TINY, "--out", out, "--arch", "cpu")
-    assert code == 0, err
+    # the resume (the whole grid) through tiring.cli.main in this process, whose kernels are
+    # built already (a new process would pay Taichi's start and the kernels' load again)
+    for name in [k for k in os.environ if k.startswith("TIRING_")]:
+        monkeypatch.delenv(name)
+    from tiring.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["run", "--grid", TINY, "--out", out, "--arch", "cpu"])
+        raise SystemExit(0)
+    assert e.value.code == 0, capsys.readouterr().err
     assert S.read_attrs(out)["arch"] == "cpu"
     # a store with done cells keeps its arch
     code, err = _cli("run", "--grid", TINY, "--out", out, "--arch", "auto")
