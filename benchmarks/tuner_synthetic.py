@@ -13,7 +13,8 @@ Printed per kind: the tuner's mean gap to the true best c_r; its held-out regret
 exhaustive choice (mean / p95) and Figure 5 error (|mean regret| over each r's two l_r); the same
 regret and Figure 5 error for the *oracle* that picks the true best c_r (the floor that held-out
 noise alone sets); and the exhaustive choice's own gap to the truth. ``--screen`` overrides the
-screen (6 reproduces method version 4 at 100 c_r; version 5 screens half a cell's share).
+screen (6 reproduces method version 4 at 100 c_r; version 6 screens half a cell's share, at
+most 12 there).
 """
 from __future__ import annotations
 

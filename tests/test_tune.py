@@ -454,7 +454,8 @@ def test_screen_finds_a_narrow_peak_at_the_paper_resolution():
     coords = np.array([(0, 0), (0, 1), (1, 0), (1, 1)])
     x = np.linspace(0, 1, C)
     s = method.setting_for(C, Z, budget)
-    assert s.screen == 12 and method.setting_for(24, 5, 0.1).screen == 6
+    assert s.screen == 12 and method.setting_for(C, Z, 0.1).screen == 12  # at most 12 at 100 values
+    assert method.setting_for(24, 5, 0.1).screen == method.setting_for(24, 5, 0.5).screen == 6
     old = method.Setting(screen=6)  # version 4's screen, everything else the same
     gaps = {"new": [], "old": []}
     for _ in range(6):

@@ -25,7 +25,8 @@ tuning seeds. The method estimates that mean for every (cell, c) (``estimates``)
 One round, for every cell still open (``round_requests``):
 
 1. round 0, the *screen*: ``screen`` values spread evenly over the index range, on seed 0 (half
-   of a cell's share of the budget, ``setting_for``; version 5, version 4 screened at most 6); in
+   of a cell's share of the budget, at most 6 values, or 12 on a grid finer than 24 values:
+   ``setting_for``, version 6); in
    every other cell (a checkerboard over the grid) the lowest value and the midpoints between
    those, so that neighbouring cells screen different values and the surrogate sees twice as many. A cell whose screened
    values all give the same lambda is flat (c_r has no effect there, e.g. l_r = 0) and closes.
@@ -57,8 +58,8 @@ from scipy.special import ndtr
 
 @dataclass(frozen=True)
 class Setting:
-    version: int = 5  # of the method's rules: a store tuned by other rules is not resumed
-    screen: int = 6  # values spread over the index range, on seed 0 (setting_for: half a cell's share)
+    version: int = 6  # of the method's rules: a store tuned by other rules is not resumed
+    screen: int = 6  # values spread over the index range, on seed 0 (setting_for: see there)
     stagger: bool = True  # every other cell screens the midpoints (see screen_values)
     weight: float = 1.5  # pseudo-seeds of the surrogate in a value's estimate of its true mean
     kappa: float = 1.0  # standard deviations in the challenger's upper bound
@@ -75,12 +76,16 @@ class Setting:
 
 
 def setting_for(C: int, Z: int, budget: float) -> Setting:
-    """The default setting for C values and Z seeds: the screen takes half of a cell's share of
-    the budget (``budget * C * Z``, at least 2 values, at most all C) and the later rounds the
-    other half. Version 4 capped the screen at 6 values, which at the paper's 100 c_r and 5% (25
-    simulations a cell) left a narrow optimum between screened values; on 24 values the two agree
-    up to 10% of the budget (at most 12 simulations a cell)."""
-    return Setting(screen=int(min(C, max(2, budget * C * Z // 2))))
+    """The default setting for C values and Z seeds. The screen takes half of a cell's share of
+    the budget (``budget * C * Z``, at least 2 values), at most 6 values on a grid of up to
+    ``caut_reference`` (24) values and at most 12 on a finer one: there the two screens of the
+    checkerboard together cover a 24-value grid, the resolution the surrogate's bandwidths were
+    chosen on. Version 4 screened at most 6 values at any resolution, which at the paper's 100 c_r
+    left a narrow optimum between screened values; version 5 took half the share without a cap
+    (25 values at 10%), which left too little for the seeds of the leaders. On grids of up to 24
+    values every version from 4 on screens the same."""
+    cap = Setting.screen if C <= Setting.caut_reference else Setting.caut_reference // 2
+    return Setting(screen=int(min(cap, C, max(2, budget * C * Z // 2))))
 
 
 def depth(ev: np.ndarray) -> np.ndarray:
