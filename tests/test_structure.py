@@ -155,6 +155,9 @@ ONE_DEFINITION = {  # a rule's function -> the one module of tiring/ that define
     "cell_state": "tiring.storeview", "lam_sweep": "tiring.storeview",
     "best_over_cautiousness": "tiring.storeview", "method_info": "tiring.storeview",
     "status_text": "tiring.status",
+    # the validation passes: run_batch's, simulate's (and tiring run's), the seeds' rule
+    "check_run": "tiring.engine", "check_simulation": "tiring.engine",
+    "check_seeds": "tiring.engine", "validate_batch": "tiring.engine",
     "params_options": "tiring.cli",
 }
 # a rule's formula written out again (source text), outside the module that owns it
