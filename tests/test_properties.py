@@ -190,14 +190,16 @@ def monkeypatch_session():
 
     mp = pytest.MonkeyPatch()
 
-    def reached(params, seeds, precision=None, **kw):
-        # what reaches the engine fits it: step counts and the batch's memory
+    def reached(run, progress=None):
+        # what reaches the engine (a run checked by engine.check_simulation) fits it: step counts
+        # and the batch's memory
+        params, seeds, precision = run.params[0], run.seeds, run.precision
         assert isinstance(params, Params) and len(seeds) >= 1
         assert params.n_steps <= MAX_STEPS and params.delay_steps <= MAX_STEPS
         assert len(seeds) * swarm_bytes(params, precision or "f64") <= memory_limit()
         raise _Reached
 
-    mp.setattr(engine, "simulate", reached)
+    mp.setattr(engine, "simulate_checked", reached)
     yield mp
     mp.undo()
 
@@ -247,6 +249,7 @@ def _stub(mp):
     mp.setattr(tuning, "replay", _reached)
     mp.setattr(sweep, "_connect", _reached)
     mp.setattr(engine, "simulate", _reached)
+    mp.setattr(engine, "simulate_checked", _reached)  # tiring run's, after its check_simulation
 
 
 @pytest.fixture(scope="module")
