@@ -50,7 +50,7 @@ def build(algorithm, phases):
                     desired_inputs(sw, s, k)
                 if ti.static("avoid" in phases):
                     if ti.static(algorithm == "cbc"):
-                        # as tiring.kernels.cbc_hold does: each pair's constraint once
+                        # as tiring.kernels.cbc_step does: each pair's constraint once
                         cbc.pair_constraints(sw, s)
                         for i in range(sw.N):
                             sw.u[s, i] = clip(cbc.avoid_paired(sw, s, i, sw.ustar[s, i]),
