@@ -143,7 +143,8 @@ def _osqp_rate(kw, B, N, steps, precision):
 def _commit():
     try:
         return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                              timeout=5).stdout.strip() or None
+                              timeout=5, cwd=os.path.dirname(os.path.abspath(__file__))
+                              ).stdout.strip() or None
     except Exception:
         return None
 
