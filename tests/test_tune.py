@@ -209,7 +209,7 @@ def test_tune_store_resumes_after_kill(tmp_path):
     assert proc.returncode == 0, proc.stderr
     a, b = xr.open_zarr(ref), xr.open_zarr(broken)
     for name in ("best_cautiousness", "best_caut_index", "best_lam", "best_lam_std", "simulations",
-                 "lam_eval"):
+                 "lam_eval", "speed_eval", "brakes_eval", "collisions_eval"):
         np.testing.assert_array_equal(a[name].values, b[name].values)
     assert bool(a.done.all())
     assert a.attrs["tiring_kind"] == "tune" and a.attrs["created"].endswith("+00:00")
@@ -249,6 +249,16 @@ def test_replay_agrees_with_a_real_tuning_run(tmp_path):
     for cell, ev in r["evaluations"].items():
         np.testing.assert_array_equal(ev, t.lam_eval.values[cell][:, :2])
         assert r["tuner"][cell] == int(t.best_caut_index.values[cell])
+    # every metric of every simulation the tune ran is the sweep's, in the same units; NaN elsewhere
+    sw = xr.open_zarr(sweep)
+    ran = np.isfinite(t.lam_eval.values)
+    names = [m for m in sw.attrs["metrics"]]
+    assert "speed" in names and "brakes" in names and len(names) >= 9
+    for m in names:
+        tv, sv = t[m + "_eval"].values, sw[m].values[..., :2]
+        assert t[m + "_eval"].attrs["units"] == sw[m].attrs["units"]
+        np.testing.assert_array_equal(tv[..., :2][ran[..., :2]], sv[ran[..., :2]])
+        assert np.all(np.isnan(tv[~ran]))
     cmp = analysis.compare_tune(str(sweep), str(real))
     assert cmp["cells"] == 2 and cmp["tuning_seeds"] == [0, 1] and cmp["held_out_seeds"] == [2, 3]
     np.testing.assert_allclose(sorted(cmp["regret"]), sorted(r["regret"].values()))

@@ -63,6 +63,15 @@ def task_payload(g, task, arch: str, precision: str) -> dict:
     }
 
 
+def store_values(out: dict, metrics, counters, swarms: int) -> dict:
+    """The store's per-simulation values of one launch: {metric: [swarms] float64} for every name
+    in ``metrics``, from ``out`` (``engine.run_batch``'s metrics); a counter of another method
+    (in ``counters``) is 0 where the launch's method lacks it, any other metric it lacks NaN."""
+    counters = set(counters)
+    return {m: (np.asarray(out[m], dtype=np.float64) if m in out
+                else np.full(swarms, 0.0 if m in counters else np.nan)) for m in metrics}
+
+
 def run_task(payload: dict, progress=None) -> dict:
     """Simulate one task; returns metrics [cells, C, Z] (C = 1 for 'none', broadcast later): every
     metric the store has (NaN for a rule's window metric this task's rule does not have). The
@@ -84,16 +93,14 @@ def run_task(payload: dict, progress=None) -> dict:
             p = Params(algorithm=alg, n_agents=payload["n_agents"], radius=radius, sensing=sensing, **kw)
             swarm_params.extend([p] * len(seeds))
             swarm_seeds.extend(seeds)
-    counters = set(payload.get("counters", ()))  # 0 for a method without the counter
     t0 = time.perf_counter()
     out = run_batch(swarm_params, swarm_seeds, arch=payload["arch"], precision=payload["precision"], progress=progress)
     wall = time.perf_counter() - t0
     shape = (len(payload["cells"]), len(cauts), len(seeds))
+    values = store_values(out, payload.get("metrics", METRICS), payload.get("counters", ()), len(swarm_params))
     return {
         "index": payload["index"],
-        "values": {m: (np.asarray(out[m], dtype=np.float64) if m in out
-                       else np.full(len(swarm_params), 0.0 if m in counters else np.nan)).reshape(shape)
-                   for m in payload.get("metrics", METRICS)},
+        "values": {m: v.reshape(shape) for m, v in values.items()},
         "seconds": wall,
         "backend": runtime.actual_arch(),
         "provenance": runtime.provenance(payload["precision"]),

@@ -3,7 +3,9 @@
 The tune store is a tiring store of kind "tune" (``tiring.store``: built beside its path and
 renamed into place, UTC stamps). Besides the grid's coordinates it holds ``lam_eval`` [algorithm,
 n_agents, radius, sensing, caut_index, seed] (lambda of every simulation the tuner ran, NaN
-elsewhere), the per-cell answer (``best_cautiousness``, ``best_caut_index``, ``best_lam``,
+elsewhere) and beside it every other metric of a sweep store as ``<metric>_eval`` of the same
+shape and units (``per_sim``; so the figures and claims that read more than lambda at the tuned
+c_r can be drawn from a tune store), the per-cell answer (``best_cautiousness``, ``best_caut_index``, ``best_lam``,
 ``best_lam_std``, ``best_seeds``, ``simulations``) and ``done`` (the cell's answer is final;
 an algorithm's answers are written when its whole search has ended, since each depends on every
 evaluation of the algorithm). Attribute ``tuning_seeds``: the tune ran the grid's first that many
@@ -24,7 +26,19 @@ from ..errors import ConfigError, SimulationError
 from . import method
 
 KIND = "tune"
-PER_SIM = {"lam_eval": ("1", "lambda of every simulation the tuner ran (NaN: not run)")}
+LAM = "lam_eval"
+EVAL = "_eval"  # a sweep metric's name + EVAL: the tune store's array of it
+
+
+def per_sim(g) -> dict:
+    """{name: (units, long_name)} of a tune store's per-simulation arrays for grid ``g``: every
+    metric of the grid's sweep store (``store.grid_metrics``) as ``<metric>_eval``, lambda's
+    first (``lam_eval``: the tuner's input; NaN where not run)."""
+    from ..store import grid_metrics
+
+    return {m + EVAL: (units, f"{long_name}, of every simulation the tuner ran (NaN: not run)")
+            for m, (units, long_name) in grid_metrics(g).items()}
+
 CELL_ARRAYS = {
     "best_cautiousness": ("float64", np.nan, {"long_name": "best cautiousness c_r found",
                                               "units": "per algorithm"}),
@@ -101,10 +115,13 @@ class _Run:
         self.ran = 0
 
     def evaluate(self, problem: Problem, ev: np.ndarray, want: list) -> list:
+        from .. import registry
         from ..engine import run_batch
+        from ..sweep import store_values
 
         g = self.g
         values = [np.nan] * len(want)
+        other = {m: [np.nan] * len(want) for m in g.metric_names if m + EVAL != LAM}
         by_n = {}
         for i, (k, c, z) in enumerate(want):
             by_n.setdefault(problem.cells[k][1], []).append(i)
@@ -117,13 +134,24 @@ class _Run:
                                                   float(g.radius[r]), float(g.sensing[l]),
                                                   float(g.cautiousness[a, c])))
                 seeds.append(int(g.seeds[z]))
-            res = run_batch(swarm_params, seeds, arch=self.arch, precision=self.precision)
-            for i, lam in zip(idx, res["lam"]):
-                values[i] = float(lam)
+            res = store_values(run_batch(swarm_params, seeds, arch=self.arch, precision=self.precision),
+                               g.metric_names, registry.counters_of(g.algorithms), len(idx))
+            for j, i in enumerate(idx):
+                values[i] = float(res["lam"][j])
+                for m in other:
+                    other[m][i] = res[m][j]
         for (k, c, z), v in zip(want, values):
             ev[k, c, z] = v
+        Z = ev.shape[2]
         for k in sorted({q[0] for q in want}):  # one chunk per cell; this process is the only writer
-            self.grp["lam_eval"][problem.cells[k] + (slice(None), slice(0, ev.shape[2]))] = ev[k]
+            at = problem.cells[k] + (slice(None), slice(0, Z))
+            mine = [(i, q) for i, q in enumerate(want) if q[0] == k]
+            for m, v in other.items():  # lambda last: a value in lam_eval marks a simulation done
+                row = self.grp[m + EVAL][at]
+                for i, (_, c, z) in mine:
+                    row[c, z] = v[i]
+                self.grp[m + EVAL][at] = row
+            self.grp[LAM][at] = ev[k]
         self.ran += len(want)
         if self.bar is not None:
             self.bar.update(self.bar.completed + len(want))
@@ -168,7 +196,7 @@ def _open(out, g, budget, Z, *, overwrite, arch, precision):
     from .. import store
 
     plan = store.choose_action(out, g, overwrite=overwrite, arch=arch, precision=precision,
-                               kind=KIND, metrics=PER_SIM)
+                               kind=KIND, metrics=per_sim(g))
     C = g.n_caut
     settings = {a: method.setting_for(C, Z, budget).as_dict() for a in g.algorithms}
     if plan["action"] == "resume":
@@ -187,7 +215,7 @@ def _open(out, g, budget, Z, *, overwrite, arch, precision):
                               f"use --overwrite")
     else:
         store.create(out, g, arch=plan["arch"], precision=plan["precision"],
-                     replace=plan["action"] == "replace", kind=KIND, metrics=PER_SIM,
+                     replace=plan["action"] == "replace", kind=KIND, metrics=per_sim(g),
                      cell_arrays=CELL_ARRAYS, attributes={"budget": budget, "settings": settings,
                                                               "tuning_seeds": Z})
     return zarr.open_group(os.fspath(out), mode="r+"), plan["arch"], plan["precision"]
@@ -213,7 +241,7 @@ def tune(grid_or_path, out, *, budget: float = 0.1, tuning_seeds=None, overwrite
                                      precision=precision)
     C = g.n_caut
     probs = problems(g)
-    lam_eval = grp["lam_eval"][...]
+    lam_eval = grp[LAM][...]
     spent0 = int(np.sum(~np.isnan(lam_eval)))
     total = sum(cap(p, C, Z, budget) for p in probs)  # at most
     t0 = time.perf_counter()
@@ -226,7 +254,7 @@ def tune(grid_or_path, out, *, budget: float = 0.1, tuning_seeds=None, overwrite
                                cap(p, C, Z, budget))
             run.finish(p, ev, best, est)
     return {"store": os.fspath(out), "grid": g.name, "cells": len(g.cells()), "simulations_run": run.ran,
-            "simulations": int(np.sum(~np.isnan(grp["lam_eval"][...]))), "seconds": time.perf_counter() - t0,
+            "simulations": int(np.sum(~np.isnan(grp[LAM][...]))), "seconds": time.perf_counter() - t0,
             "exhaustive_simulations": len(g.cells()) * C * Z, "budget": budget, "tuning_seeds": Z}
 
 
