@@ -5,12 +5,15 @@
     python results/analyze.py tune results/quick.zarr results/quick-tune.zarr results/quick-tune-numbers.json
     python results/analyze.py table NAME results/paper-lite-numbers.json [results/quick-numbers.json]
     python results/analyze.py table replay results/tuner-ref-replay-5.json [OLD.json]
+    python results/analyze.py tuned results/paper-tuned.zarr results/paper-tuned-numbers.json
+    python results/analyze.py table tuned results/paper-tuned-numbers.json results/paper-lite-numbers.json
     python results/analyze.py check results/REPORT.md
     python results/analyze.py fill results/REPORT.md
 
 ``numbers`` writes every number the report quotes as JSON beside the report; ``tune`` the numbers
 of the tuner's section (a tune store made with ``--tuning-seeds K`` against the exhaustive sweep of
-the same grid, both scored on the held-out seeds). ``table`` prints one
+the same grid, both scored on the held-out seeds); ``tuned`` the numbers of a tune store read at
+its tuned c_r (``tiring.analysis.analyse_tuned``). ``table`` prints one
 of the report's markdown tables (TABLES) from such a JSON file; the tables that compare two run
 lengths take the quick numbers as the second file. ``check`` verifies that every table in the
 report that follows its ``table`` command is exactly what that command prints now; ``fill`` writes
@@ -232,9 +235,55 @@ def t_replay(n, old=None) -> str:
     return head + "\n".join(rows) + "\n"
 
 
+def t_tuned(n, lite) -> str:
+    """A tune store at the paper's c_r resolution (``tuned`` numbers) beside a sweep store of the
+    same cells at a coarse one (``numbers``), claim by claim: the parts read at each cell's best
+    (sweep) or tuned (tune store) c_r, then the Figure 5 curves and Figure 7's best lambda."""
+    out = (f"| claim, at the best c_r | {lite['grid']} ({lite['c_r_values']} c_r, exhaustive): verdict | numbers | "
+           f"{n['grid']} ({n['c_r_values']} c_r, tuned): verdict | numbers |\n|---|---|---|---|---|\n")
+    cl, ct = lite["claims"], n["claims"]
+    pairs = lambda c: "; ".join(f"{k.replace('>', ' - ')} {iv(v)}" for k, v in c["pairs"].items())  # noqa: E731
+    out += (f"| 1. ORCA and CBC beat Potential and Gyro | {cl['beat']['verdict']} | {pairs(cl['beat'])} | "
+            f"{ct['beat']['verdict']} | {pairs(ct['beat'])} |\n")
+    for a in _algs(n):
+        fl, ft = cl["falls_with_r"]["methods"].get(a), ct["falls_with_r"]["methods"][a]
+        if fl is None:
+            continue
+        word = lambda m: "holds" if m["holds"] else "does not hold"  # noqa: E731
+        out += (f"| 2. lambda falls with r: {n['labels'][a]} | {word(fl)} | {iv(fl['end_to_end'])} | "
+                f"{word(ft)} | {iv(ft['end_to_end'])} |\n")
+    for key, name, label in (("cbc_deadlock", "stalled_at_best_c_r", "3. CBC deadlocks at large r: share stalled"),
+                             ("orca_flock", "flock_at_best_c_r", "4. ORCA flocks at large r: share of flocks")):
+        a, b = cl[key], ct[key]
+        if f"{name}_vs_r" not in b:
+            continue
+        row = lambda c: " / ".join(f"{x['value']:.2f}" for x in c[f"{name}_vs_r"])  # noqa: E731
+        out += (f"| {label} (per r) | {a['verdict_at_best_c_r']} | {row(a)}; change "
+                f"{iv(a[f'{name}_change_largest_minus_smallest_r'])} | {b['verdict_at_best_c_r']} | {row(b)}; "
+                f"change {iv(b[f'{name}_change_largest_minus_smallest_r'])} |\n")
+    fn = ct["rise_fall_with_n"]
+    for a, m in fn["methods"].items():
+        ml = cl["rise_fall_with_n"]["methods"].get(a, {})
+        if not m.get("computed") or not ml.get("computed"):
+            continue
+        curve = lambda xs: " / ".join(f"{x['value']:.2f}" for x in xs)  # noqa: E731
+        out += (f"| 5. Figure 7, best lambda vs N = {', '.join(str(k) for k in m['N'])}: {n['labels'][a]} | | "
+                f"{curve(ml['best_lam_vs_N'])} | | {curve(m['lam_at_tuned_c_r_vs_N'])}; rise then fall "
+                f"{iv(m['rise_then_fall'])} |\n")
+    out += (f"\n| Figure 5: best lambda (mean over l_r) | r | {lite['grid']}: lambda | {n['grid']}: lambda | "
+            f"difference |\n|---|---|---|---|---|\n")
+    for a in _algs(n):
+        for k, r in enumerate(n["radius"]):
+            if r not in lite["radius"]:
+                continue
+            x, y = lite["best_lambda"]["vs_r"][a][lite["radius"].index(r)], n["best_lambda"]["vs_r"][a][k]
+            out += f"| {n['labels'][a]} | {r:g} | {iv(x)} | {iv(y)} | {y['value'] - x['value']:+.3f} |\n"
+    return out
+
+
 TABLES = {"verdicts": t_verdicts, "best": t_best, "beat": t_beat, "falls": t_falls,
           "deadlock": t_deadlock, "stall_c": t_stall_c, "flock": t_flock, "scaling": t_scaling, "also": t_also, "compare": t_compare,
-          "common": t_common, "replay": t_replay}
+          "common": t_common, "replay": t_replay, "tuned": t_tuned}
 
 
 def _load(path):
@@ -291,6 +340,9 @@ def main(argv):
     if len(argv) >= 3 and argv[0] == "numbers":
         out = analysis.analyse(argv[1])
         Path(argv[2]).write_text(json.dumps(out, indent=1) + "\n")
+        return 0
+    if len(argv) == 3 and argv[0] == "tuned":
+        Path(argv[2]).write_text(json.dumps(analysis.analyse_tuned(argv[1]), indent=1) + "\n")
         return 0
     if len(argv) == 4 and argv[0] == "tune":
         Path(argv[3]).write_text(json.dumps(analysis.compare_tune(argv[1], argv[2]), indent=1) + "\n")

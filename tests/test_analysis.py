@@ -86,16 +86,24 @@ def test_analyse_partial_store(tmp_path):
     assert 0 < sum(done.values()) < 4 * 3
 
 
-def test_report_tables_fill_and_check(tmp_path, monkeypatch):
-    """results/analyze.py writes the numbers, fills a report's tables from them, and its check
-    notices a table edited by hand."""
+def _analyze_module():
+    """results/analyze.py, imported from its file (it is a script, not part of the package)."""
     import importlib.util
-    import json
     from pathlib import Path
 
     spec = importlib.util.spec_from_file_location("analyze", Path(__file__).resolve().parents[1] / "results" / "analyze.py")
     analyze = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(analyze)
+    return analyze
+
+
+def test_report_tables_fill_and_check(tmp_path, monkeypatch):
+    """results/analyze.py writes the numbers, fills a report's tables from them, and its check
+    notices a table edited by hand."""
+    import json
+    from pathlib import Path
+
+    analyze = _analyze_module()
     store = make_store(tmp_path / "s.zarr", n_agents=(5, 20, 40), radius=(0.0, 0.1, 0.2), sensing=(0.5, 1.0),
                        C=3, seeds=4, lam=_known_lam)
     monkeypatch.chdir(tmp_path)
@@ -112,3 +120,93 @@ def test_report_tables_fill_and_check(tmp_path, monkeypatch):
     assert analyze.check(report) == 0
     report.write_text(text.replace("**supported**", "**not resolved**", 1))
     assert analyze.check(report) == 1
+
+
+TUNED = """
+name = "synth-tuned"
+algorithms = ["potential", "cbc", "orca"]
+n_agents = [10, 20, 30]
+radius = [0.05, 0.1, 0.25]
+sensing = [0.5, 1.0]
+seeds = {range = [0, 5]}
+[cautiousness]
+count = 6
+"""
+
+
+def test_analyse_tuned_reads_every_quantity_at_the_tuned_c_r(tmp_path):
+    """A made-up tune store (no simulation; each value run on a prefix of the 3 tuning seeds, the
+    answer on all of them but in one cell, one cell not done): Figure 5, the pairs, CBC's stalled
+    and ORCA's flock shares and Figure 7 equal loops over the raw arrays at the tuned c_r."""
+    import zarr
+
+    from tiring import grid as grid_mod, store
+    from tiring.tuning import driver
+
+    gpath = tmp_path / "tuned.toml"
+    gpath.write_text(TUNED)
+    g = grid_mod.load(str(gpath))
+    path = tmp_path / "tuned.zarr"
+    Zt = 3
+    store.create(path, g, arch="cpu", precision="f64", kind="tune", metrics=driver.per_sim(g),
+                 cell_arrays=driver.CELL_ARRAYS, attributes={"budget": 0.5, "settings": {}, "tuning_seeds": Zt})
+    grp = zarr.open_group(str(path), mode="r+")
+    v0 = float(g.base_params("cbc", 20, 0.1, 1.0).v0)
+    rng = np.random.default_rng(3)
+    A, M, R, L, C, Z = g.shape
+    raw = {m: np.full(g.shape, np.nan) for m in ("lam", "speed", "tangentness")}
+    best = np.zeros((A, M, R, L), int)
+    short, undone = (1, 1, 2, 0), (2, 1, 0, 1)
+    for cell in g.cells():
+        depth = rng.integers(0, Zt + 1, C)
+        best[cell] = int(rng.integers(0, C))
+        depth[best[cell]] = Zt - 1 if cell == short else Zt
+        for m, scale in (("lam", 1.0), ("speed", 1.2 * v0), ("tangentness", 1.0)):
+            vals = rng.uniform(0, scale, (C, Z))
+            vals[np.arange(Z)[None, :] >= depth[:, None]] = np.nan
+            raw[m][cell] = vals
+            grp[m + "_eval"][cell] = vals
+        if cell != undone:
+            grp["best_caut_index"][cell] = best[cell]
+            grp["simulations"][cell] = float(depth.sum())
+            grp["done"][cell] = True
+    out = analysis.analyse_tuned(path, boot=200)
+    m20 = 1  # N = 20
+    lam_at = lambda a, r, l: raw["lam"][(a, m20, r, l)][best[a, m20, r, l], :Zt]  # noqa: E731
+    kept = lambda a, r, l: (a, m20, r, l) not in (short, undone)  # noqa: E731
+    assert out["progress"]["answers_not_run_on_every_seed"] == 1 and out["progress"]["cells_done"] == A * M * R * L - 1
+    for a, alg in enumerate(g.algorithms):
+        for r in range(R):
+            vals = [lam_at(a, r, l).mean() for l in range(L) if kept(a, r, l)]
+            assert out["best_lambda"]["vs_r"][alg][r]["value"] == pytest.approx(np.mean(vals))
+    pair = out["claims"]["beat"]["pairs"]["cbc>potential"]
+    diffs = [lam_at(1, r, l).mean() - lam_at(0, r, l).mean() for r in range(R) for l in range(L)
+             if kept(0, r, l) and kept(1, r, l)]
+    assert pair["value"] == pytest.approx(np.mean(diffs)) and "pairs_held_out" not in out["claims"]["beat"]
+    at = lambda name, a, r, l: raw[name][(a, m20, r, l)][best[a, m20, r, l], :Zt]  # noqa: E731
+    stalled = out["claims"]["cbc_deadlock"]["stalled_at_best_c_r_vs_r"]
+    flock = out["claims"]["orca_flock"]["flock_at_best_c_r_vs_r"]
+    for r in range(R):
+        s = [np.mean(at("speed", 1, r, l) < analysis.STALL * v0) for l in range(L) if kept(1, r, l)]
+        assert stalled[r]["value"] == pytest.approx(np.mean(s))
+        f = [np.mean((at("speed", 2, r, l) > analysis.FLOCK["speed"] * v0)
+                     & (at("tangentness", 2, r, l) > analysis.FLOCK["tangentness"])
+                     & (at("lam", 2, r, l) < analysis.FLOCK["lam"])) for l in range(L) if kept(2, r, l)]
+        assert flock[r]["value"] == pytest.approx(np.mean(f))
+    fig7 = out["claims"]["rise_fall_with_n"]
+    assert fig7["radius"] == 0.1 and fig7["sensing"] == 1.0 and sorted(fig7["methods"]) == sorted(g.algorithms)
+    curve = [raw["lam"][(1, m, 1, 1)][best[1, m, 1, 1], :Zt].mean() for m in range(M)]
+    got = [x["value"] for x in fig7["methods"]["cbc"]["lam_at_tuned_c_r_vs_N"]]
+    np.testing.assert_allclose(got, curve)
+    assert fig7["methods"]["cbc"]["rise_then_fall"]["value"] == pytest.approx(
+        min(curve[1] - curve[0], curve[1] - curve[2]))
+    # beside a sweep of the same cells, claim by claim (results/analyze.py table tuned)
+    lite = analysis.analyse(make_store(tmp_path / "lite.zarr", algorithms=("potential", "cbc", "orca"),
+                                       n_agents=(10, 20, 30), radius=(0.05, 0.1, 0.25), sensing=(0.5, 1.0),
+                                       C=3, seeds=4), boot=100)
+    table = _analyze_module().t_tuned(out, lite)
+    for row in ("| 1. ORCA and CBC beat", "| 2. lambda falls with r: CBC", "| 3. CBC deadlocks",
+                "| 4. ORCA flocks", "| 5. Figure 7, best lambda vs N = 10, 20, 30: ORCA"):
+        assert row in table, row
+    d = out["best_lambda"]["vs_r"]["cbc"][2]["value"] - lite["best_lambda"]["vs_r"]["cbc"][2]["value"]
+    assert f"| 0.25 | " in table and f"{d:+.3f} |" in table

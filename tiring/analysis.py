@@ -109,6 +109,8 @@ class Slice:
     ``caut [A, C]``, ``v0`` (length units per second), ``cells [A, R, L]`` bool (done).
     """
 
+    suffix = ""  # a metric's array is ds[name + suffix]
+
     def __init__(self, ds, n: int):
         self.ds, self.n = ds, n
         self.algs = [str(a) for a in ds["algorithm"].values]
@@ -127,10 +129,28 @@ class Slice:
         self._m = m
 
     def metric(self, name: str) -> np.ndarray:
-        v = self.ds[name].isel(n_agents=self._m, sensing=self.li)
+        v = self.ds[name + self.suffix].isel(n_agents=self._m, sensing=self.li)
         a = np.array(v.transpose("algorithm", "radius", "sensing", "caut_index", "seed").values, float)
         a[~self.cells] = np.nan
         return a
+
+
+class TunedSlice(Slice):
+    """A tune store's Slice (``tiring.tuning.driver``): ``metric(name)`` reads ``<name>_eval``
+    over the tuning seeds only, [A, R, L, C, Zt] (NaN where the tuner did not run a simulation);
+    ``choice [A, R, L]`` int is the tuner's c_r index of each cell (0 where a cell is not done)."""
+
+    suffix = "_eval"
+
+    def __init__(self, ds, n: int):
+        super().__init__(ds, n)
+        self.tuning_seeds = int(ds.attrs.get("tuning_seeds", ds.sizes["seed"]))
+        best = ds["best_caut_index"].isel(n_agents=self._m, sensing=self.li)
+        best = np.array(best.transpose("algorithm", "radius", "sensing").values, float)
+        self.choice = np.where(self.cells & np.isfinite(best), best, 0).astype(np.int64)
+
+    def metric(self, name: str) -> np.ndarray:
+        return super().metric(name)[..., :self.tuning_seeds]
 
 
 def main_n(ds) -> int:
@@ -227,19 +247,23 @@ def claim_beat(sl: Slice, best, held, w) -> dict:
             per_r[key] = [interval(_nanmean(d_p[r], 0), _nanmean(d_b[:, r], 1)) for r in range(len(sl.radius))]
             pos = sl.radius > 0
             no_r0[key] = interval(_nanmean(d_p[pos], (0, 1)), _nanmean(d_b[:, pos], (1, 2)))
-            h = held[a] - held[b]  # [R, L, Z]
-            held_pairs[key] = interval(_nanmean(h.mean(-1), (0, 1)), _nanmean(resampled_mean(h, w), (1, 2)))
-    return {"claim": "ORCA and CBC beat Potential and Gyro at their best c_r",
-            "measure": "difference of the mean over (r, l_r > 0) cells of the best-over-c_r lambda",
-            "pairs": pairs, "per_r": per_r, "pairs_without_r0": no_r0, "pairs_held_out": held_pairs,
-            "verdict": verdict(pairs.values()),
-            "verdict_held_out": verdict(held_pairs.values()),
-            "verdict_without_r0": verdict(no_r0.values())}
+            if held is not None:
+                h = held[a] - held[b]  # [R, L, Z]
+                held_pairs[key] = interval(_nanmean(h.mean(-1), (0, 1)), _nanmean(resampled_mean(h, w), (1, 2)))
+    out = {"claim": "ORCA and CBC beat Potential and Gyro at their best c_r",
+           "measure": "difference of the mean over (r, l_r > 0) cells of the best-over-c_r lambda",
+           "pairs": pairs, "per_r": per_r, "pairs_without_r0": no_r0,
+           "verdict": verdict(pairs.values()),
+           "verdict_without_r0": verdict(no_r0.values())}
+    if held is not None:  # a tune store has no leave-one-seed-out choice
+        out.update(pairs_held_out=held_pairs, verdict_held_out=verdict(held_pairs.values()))
+    return out
 
 
-def claim_falls_with_r(sl: Slice, best, w) -> dict:
+def claim_falls_with_r(sl: Slice, best, w, every_c: bool = True) -> dict:
     """lambda falls with r for all four: the Figure 5 curve's change from the smallest to the largest
-    r and at each step; and, for every c_r, the end-to-end change of the l_r-mean lambda."""
+    r and at each step; and (``every_c``, a sweep store), for every c_r, the end-to-end change of
+    the l_r-mean lambda."""
     point, boot = best
     lam = sl.metric("lam")
     out = {"claim": "lambda falls with r for all four methods",
@@ -250,20 +274,21 @@ def claim_falls_with_r(sl: Slice, best, w) -> dict:
         c_p, c_b = _nanmean(point[a], 1), _nanmean(boot[:, a], 2)  # [R], [B, R]
         end = interval(c_p[-1] - c_p[0], c_b[:, -1] - c_b[:, 0])
         steps = [interval(c_p[k + 1] - c_p[k], c_b[:, k + 1] - c_b[:, k]) for k in range(len(c_p) - 1)]
-        per_c = lam[a].mean(-1)  # [R, L, C] seed mean
-        rs = resampled_mean(lam[a], w)  # [B, R, L, C]
-        e_p = _nanmean(per_c[-1], 0) - _nanmean(per_c[0], 0)  # [C]
-        e_b = _nanmean(rs[:, -1], 1) - _nanmean(rs[:, 0], 1)  # [B, C]
-        falls = [sign(interval(e_p[c], e_b[:, c])) for c in range(len(e_p))]
         holds = sign(end) < 0 and not any(sign(s) > 0 for s in steps)
         signs.append(None if not np.isfinite(end["lo"]) else (1 if holds else (-1 if sign(end) > 0 else 0)))
-        out["methods"][alg] = {
+        out["methods"][alg] = m = {
             "end_to_end": end, "steps": steps,
             "steps_rising_beyond_noise": int(sum(sign(s) > 0 for s in steps)),
             "steps_falling_beyond_noise": int(sum(sign(s) < 0 for s in steps)),
-            "share_of_c_r_falling_beyond_noise": float(np.mean([f < 0 for f in falls])),
-            "share_of_c_r_rising_beyond_noise": float(np.mean([f > 0 for f in falls])),
             "holds": bool(holds)}
+        if every_c:
+            per_c = lam[a].mean(-1)  # [R, L, C] seed mean
+            rs = resampled_mean(lam[a], w)  # [B, R, L, C]
+            e_p = _nanmean(per_c[-1], 0) - _nanmean(per_c[0], 0)  # [C]
+            e_b = _nanmean(rs[:, -1], 1) - _nanmean(rs[:, 0], 1)  # [B, C]
+            falls = [sign(interval(e_p[c], e_b[:, c])) for c in range(len(e_p))]
+            m["share_of_c_r_falling_beyond_noise"] = float(np.mean([f < 0 for f in falls]))
+            m["share_of_c_r_rising_beyond_noise"] = float(np.mean([f > 0 for f in falls]))
     out["verdict"] = verdict(signs)
     return out
 
@@ -274,11 +299,15 @@ def _by_r(x: np.ndarray, w: np.ndarray):
     return _nanmean(x.mean(-1), (1, 2)), _nanmean(resampled_mean(x, w), (2, 3))
 
 
+def _at(x: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """``x [..., C, Z]`` at the c_r index ``idx [...]`` of each cell: [..., Z]."""
+    return np.take_along_axis(x, idx[..., None, None], axis=-2)[..., 0, :]
+
+
 def _at_best(x: np.ndarray, lam: np.ndarray) -> np.ndarray:
     """``x [R, L, C, Z]`` at each cell's best c_r (by seed-mean lambda): [R, L, Z]."""
     mean = lam.mean(-1)
-    idx = np.argmax(np.where(np.isfinite(mean), mean, -np.inf), axis=-1)
-    return np.take_along_axis(x, idx[..., None, None], axis=2)[:, :, 0]
+    return _at(x, np.argmax(np.where(np.isfinite(mean), mean, -np.inf), axis=-1))
 
 
 def _trend(flag, w, name: str) -> dict:
@@ -498,3 +527,115 @@ def compare_tune(store, tune_store) -> dict:
             "same_seed_within_0_02": float(np.mean(same_seed <= 0.02)),
             "simulations": sims, "exhaustive_simulations": exhaustive, "budget": sims / exhaustive,
             "regret": [float(x) for x in regret], "worst": worst}
+
+
+# ----------------------------------------------------------------------------------------------
+# a tune store: every quantity at the tuned c_r
+
+def _tuned_at(sl: "TunedSlice", x: np.ndarray) -> np.ndarray:
+    """``x [A, R, L, C, Zt]`` at each cell's tuned c_r, [A, R, L, Zt]; NaN in a cell whose answer
+    was not run on every tuning seed (an answer the surrogate put above every value run)."""
+    at = _at(x, sl.choice)
+    full = np.isfinite(_at(sl.metric("lam"), sl.choice)).all(-1)
+    return np.where(full[..., None], at, np.nan)
+
+
+def claims_at_tuned(sl: "TunedSlice", best, w) -> dict:
+    """The claims' parts that read each cell only at its tuned c_r (a tune store's): ``best`` =
+    (point [A, R, L], resamples [B, A, R, L]) of lambda there. CBC's share of stalled runs and
+    ORCA's share of flocks at the tuned c_r against r, as ``analyse``'s ``..._at_best_c_r``."""
+    out = {"beat": claim_beat(sl, best, None, w),
+           "falls_with_r": claim_falls_with_r(sl, best, w, every_c=False)}
+    speed = _tuned_at(sl, sl.metric("speed"))
+    if "cbc" in sl.algs:
+        a = sl.algs.index("cbc")
+        s = speed[a]
+        stalled = np.where(np.isfinite(s), (s < STALL * sl.v0).astype(float), np.nan)
+        t = _trend(stalled[:, :, None, :], w, "stalled_at_best_c_r")
+        p, b = _by_r((s / sl.v0)[:, :, None, :], w)
+        out["cbc_deadlock"] = {**t, "speed_over_v0_at_best_c_r_vs_r": [interval(p[r], b[:, r]) for r in range(len(p))],
+                               "verdict_at_best_c_r": verdict([t["stalled_at_best_c_r_change_largest_minus_smallest_r"]])}
+    else:
+        out["cbc_deadlock"] = {"verdict_at_best_c_r": "not in this grid"}
+    if "orca" in sl.algs:
+        a = sl.algs.index("orca")
+        s, tau = speed[a], _tuned_at(sl, sl.metric("tangentness"))[a]
+        lam = _tuned_at(sl, sl.metric("lam"))[a]
+        flock = (s > FLOCK["speed"] * sl.v0) & (tau > FLOCK["tangentness"]) & (lam < FLOCK["lam"])
+        flock = np.where(np.isfinite(s), flock.astype(float), np.nan)
+        t = _trend(flock[:, :, None, :], w, "flock_at_best_c_r")
+        out["orca_flock"] = {**t, "verdict_at_best_c_r": verdict([t["flock_at_best_c_r_change_largest_minus_smallest_r"]])}
+    else:
+        out["orca_flock"] = {"verdict_at_best_c_r": "not in this grid"}
+    return out
+
+
+def tuned_vs_n(ds, w, radius=0.15, sensing=1.0) -> dict:
+    """Figure 7 from a tune store: per method with an N sweep at the (r, l_r) nearest (radius,
+    sensing), lambda at each N's tuned c_r against N, and whether it rises then falls
+    (``rise_then_fall`` of that curve, with its interval)."""
+    ri = storeview.nearest(ds["radius"].values, radius)
+    li = storeview.nearest(ds["sensing"].values, sensing)
+    Zt = int(ds.attrs.get("tuning_seeds", ds.sizes["seed"]))
+    out = {"radius": float(ds["radius"].values[ri]), "sensing": float(ds["sensing"].values[li]), "methods": {}}
+    for alg in storeview.n_sweep_algorithms(ds, ri, li):
+        missing, outside = storeview.cell_state(ds, alg, ("n_agents",), radius=ri, sensing=li)
+        keep = ~(missing | outside)
+        ns = np.asarray(ds["n_agents"].values, int)[keep]
+        if missing.any() or keep.sum() < 3:
+            out["methods"][alg] = {"N": ns.tolist(), "computed": False}
+            continue
+        lam = ds["lam_eval"].sel(algorithm=alg).isel(radius=ri, sensing=li)
+        lam = np.array(lam.transpose("n_agents", "caut_index", "seed").values, float)[keep, :, :Zt]  # [M, C, Zt]
+        idx = np.array(ds["best_caut_index"].sel(algorithm=alg).isel(radius=ri, sensing=li).values)[keep].astype(np.int64)
+        at = _at(lam, idx)  # [M, Zt]
+        p, b = at.mean(-1), resampled_mean(at, w)  # [M], [B, M]
+        caut = ds["cautiousness"].sel(algorithm=alg).values
+        out["methods"][alg] = {
+            "N": ns.tolist(), "computed": True, "tuned_c_r": [float(caut[i]) for i in idx],
+            "lam_at_tuned_c_r_vs_N": [interval(p[k], b[:, k]) for k in range(len(ns))],
+            "rise_then_fall": interval(float(rise_then_fall(p[None])[0]), rise_then_fall(b))}
+    return out
+
+
+def analyse_tuned(store, *, boot: int = 2000, seed: int = 0) -> dict:
+    """The numbers ``analyse`` gives for a sweep store that a tune store can give: every quantity
+    read at each cell's tuned c_r (the tuner's answer) on the tuning seeds, which the tuner ran
+    there (a cell whose answer it did not run on every tuning seed is left out and counted).
+
+    Left out: the claims' parts over every c_r (shares of all runs, "for many c_r"), which need
+    the exhaustive sweep, and the leave-one-seed-out values. The tuned c_r stays fixed in the
+    resamples (a sweep's analysis re-picks its best c_r in each), so an interval holds the seed
+    noise of the value at the choice, not that of the choice."""
+    from .errors import ConfigError
+
+    ds = storeview.open_store(store)
+    if storeview.store_kind(ds) != "tune":
+        raise ConfigError(f"store: {store} is not a tune store")
+    if "speed_eval" not in ds.data_vars:
+        raise ConfigError(f"store: {store} holds lambda only (a tune store made before tiring kept "
+                          "every metric of the tuner's simulations); tune it again to analyse it")
+    n = main_n(ds)
+    sl = TunedSlice(ds, n)
+    w = seed_weights(sl.tuning_seeds, boot, seed)
+    lam = _tuned_at(sl, sl.metric("lam"))  # [A, R, L, Zt]
+    point, bs = lam.mean(-1), resampled_mean(lam, w)  # NaN where not done or not run on every seed
+    curve_p, curve_b = _nanmean(point, 2), _nanmean(bs, 3)
+    avg_p, avg_b = _nanmean(point, (1, 2)), _nanmean(bs, (2, 3))
+    best = {"cells": _cell_table(sl, point, bs, sl.choice), "vs_r": {}, "average": {}}
+    for a, alg in enumerate(sl.algs):
+        best["vs_r"][alg] = [interval(curve_p[a, r], curve_b[:, a, r]) for r in range(len(sl.radius))]
+        best["average"][alg] = interval(avg_p[a], avg_b[:, a])
+    sims = np.asarray(ds["simulations"].values, float)
+    done = np.asarray(ds["done"].values, bool) & np.asarray(ds["selected"].values, bool)
+    return {"store": str(store), "grid": ds.attrs.get("grid_name"), "kind": "tune", "n_agents": n,
+            "radius": sl.radius.tolist(), "sensing": sl.sensing.tolist(), "tuning_seeds": sl.tuning_seeds,
+            "c_r_values": int(ds.sizes["caut_index"]), "budget": ds.attrs.get("budget"),
+            "bootstrap": {"resamples": boot, "seed": seed}, "run_lengths": run_lengths(ds),
+            "progress": {"cells_selected": int(np.asarray(ds["selected"].values).sum()),
+                         "cells_done": int(done.sum()), "complete": bool(done.sum() == np.asarray(ds["selected"].values).sum()),
+                         "simulations": int(np.nansum(sims[done])),
+                         "answers_not_run_on_every_seed": int(np.sum(sl.cells & ~np.isfinite(point)))},
+            "best_lambda": best, "claims": {**claims_at_tuned(sl, (point, bs), w),
+                                            "rise_fall_with_n": tuned_vs_n(ds, w)},
+            "labels": {a: storeview.label(a, ds) for a in sl.algs}}
