@@ -281,9 +281,23 @@ def t_tuned(n, lite) -> str:
     return out
 
 
+def t_replay_rules(n, _=None) -> str:
+    """Per method, the tuner beside the rules that need no tuner (``references``), from a replay's
+    JSON: regret mean / p95 / Figure 5 error of each."""
+    names = list(n["references"])
+    out = (f"| {n['grid']}, budget {n['budget_limit']:g}: regret mean / p95 / Figure 5 error | cells | tuner | "
+           + " | ".join(f"`{k}`" for k in names) + " |\n|---|---|---|" + "---|" * len(names) + "\n")
+    three = lambda v: f"{v['regret_mean']:.3f} / {v['regret_p95']:.3f} / {v['figure5_error']:.3f}"  # noqa: E731
+    for a, v in n["per_algorithm"].items():
+        out += (f"| {a} | {v['cells']} | {three(v)} | "
+                + " | ".join(three(v["references"][k]) for k in names) + " |\n")
+    return out
+
+
 TABLES = {"verdicts": t_verdicts, "best": t_best, "beat": t_beat, "falls": t_falls,
           "deadlock": t_deadlock, "stall_c": t_stall_c, "flock": t_flock, "scaling": t_scaling, "also": t_also, "compare": t_compare,
-          "common": t_common, "replay": t_replay, "tuned": t_tuned}
+          "common": t_common, "replay": t_replay, "replay_rules": t_replay_rules,
+          "tuned": t_tuned}
 
 
 def _load(path):

@@ -387,7 +387,7 @@ def test_yardstick_against_a_direct_computation(tmp_path):
     s = json.loads(proc.stdout)
     k, Z = 3, 6
     cells = [(a, 0, r, l) for a in range(2) for r in range(3) for l in range(2)]
-    all_regret, fig5, within, first_regret = [], [], [], []
+    all_regret, fig5, within, first_regret, first_orca = [], [], [], [], []
     for j in range(4):
         order = list(range(Z)) if j == 0 else [int(i) for i in np.random.default_rng(j).permutation(Z)]
         r = tuning.heldout.replay_cells(str(gpath), path, budget=0.25, split=j)
@@ -398,7 +398,9 @@ def test_yardstick_against_a_direct_computation(tmp_path):
         all_regret += [regret[c] for c in cells]
         fig5.append(f5)
         first = {c: int(np.argmax(lam[c][:, order[0]])) for c in cells}  # the first_seed reference
-        first_regret += list(_held_out_by_hand(lam, cells, first, order, k)[0].values())
+        first_by_cell = _held_out_by_hand(lam, cells, first, order, k)[0]
+        first_regret += list(first_by_cell.values())
+        first_orca += [first_by_cell[c] for c in cells if c[0] == 1]
         within.append(np.mean([regret[c] <= 0.02 for c in cells]))
     assert s["cells"] == 12 and s["splits"] == 4 and s["tuning_seeds"] == [0, 1, 2]
     assert s["regret_mean"] == pytest.approx(np.mean(all_regret), abs=1e-12)
@@ -414,6 +416,12 @@ def test_yardstick_against_a_direct_computation(tmp_path):
     assert s["store_share"] == pytest.approx(s["budget"] * k / Z)
     assert set(s["per_algorithm"]) == {"potential", "orca"}
     assert s["per_algorithm"]["orca"]["cells"] == 6
+    assert s["per_algorithm"]["orca"]["references"]["first_seed"]["regret_mean"] == pytest.approx(
+        np.mean(first_orca), abs=1e-12)
+    from test_analysis import _analyze_module  # results/analyze.py's per-method table of the rules
+
+    row = [x for x in _analyze_module().t_replay_rules(s).splitlines() if x.startswith("| orca |")]
+    assert len(row) == 1 and f"{np.mean(first_orca):.3f} / " in row[0].split("|")[-4]
     # the text form carries the same numbers
     proc = subprocess.run([sys.executable, "-m", "tiring.cli", "tune", "--grid", str(gpath), "--replay",
                            str(path), "--budget", "0.25", "--splits", "4"],

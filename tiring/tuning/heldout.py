@@ -224,7 +224,8 @@ def replay(grid_or_path, store_path, *, budget: float = 0.1, tuning_seeds=None,
     ``splits`` seed splits (``split_order``: split 0 tunes on the grid's first seeds, as a real
     tune does). With ``partial`` only the store's finished cells are replayed (each algorithm's
     surrogate then sees only those). Returns a JSON-able dict; ``per_algorithm`` and ``split0``
-    hold the same fields for one algorithm's cells and for split 0 alone."""
+    hold the same fields for one algorithm's cells (the reference rules' too) and for split 0
+    alone."""
     if isinstance(splits, bool) or not isinstance(splits, (int, np.integer)) or not 1 <= splits <= 1000:
         raise ConfigError(f"splits: must be an integer in [1, 1000], got {splits!r}")
     g, lam, done, budget, k = _load(grid_or_path, store_path, budget, tuning_seeds, partial)
@@ -254,6 +255,7 @@ def replay(grid_or_path, store_path, *, budget: float = 0.1, tuning_seeds=None,
                                                   np.array([r["exhaustive"][c] for c in mine]),
                                                   figure5_n_index(g))} for r in runs]
             per_alg[alg] = _pooled(sub, mine, C, k)
+            per_alg[alg]["references"] = {name: _reference_scores(g, runs, mine, name) for name in REFERENCES}
     out["per_algorithm"] = per_alg
     out["references"] = {name: _reference_scores(g, runs, cells, name) for name in REFERENCES}
     return out
