@@ -27,10 +27,8 @@ def _prepare(params: Params, positions, K, precision, velocities=None):
     from tiring.kernels.state import BatchShape
 
     state = engine.swarm_state(BatchShape(B, N, 1, K, 1, is64), params)
-    engine.load_swarm_data(state, [params] * B, float_type)
-    state.pos.from_numpy(pos.astype(float_type))
     vel = np.ones_like(pos) if velocities is None else np.asarray(velocities, dtype=np.float64)
-    state.vel.from_numpy(vel.astype(float_type))
+    engine.load_swarm_data(state, [params] * B, float_type, agents=(pos, vel))
     return state
 
 

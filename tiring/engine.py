@@ -110,50 +110,82 @@ def _stage(params: Params):
     return registry.get(params.algorithm).stage_class()
 
 
-def load_swarm_data(state, params_list: Sequence[Params], float_type, active: int | None = None):
-    """Per-swarm data and zeroed counters and accumulators (the method's and rule's too);
-    swarms from index ``active`` on are padding (no steps). ``float_type``: numpy's type of the
-    run's precision."""
+def swarm_values(state, params_list: Sequence[Params], float_type, active: int | None = None) -> dict:
+    """The start of every per-swarm field ``load_swarm_data`` loads, name -> [S] array:
+    the per-swarm data, zeroed counters and accumulators (the method's and rule's too), the
+    collision scan's start and the pair lists' (``tiring.kernels.pairs.values``); swarms from
+    index ``active`` on are padding (n_steps = 0: no steps)."""
     from .kernels import pairs
 
-    swarm_params = params_list
-    S = len(swarm_params)
-    floats = {
-        "radius": [p.radius for p in swarm_params],
-        "sensing": [p.sensing for p in swarm_params],
-        "caut": [p.cautiousness for p in swarm_params],
-        "dt": [p.time_step for p in swarm_params],
-        "alpha": [p.alpha for p in swarm_params],
-        "beta": [p.beta for p in swarm_params],
-        "v0": [p.v0 for p in swarm_params],
-        "a_max": [p.a_max for p in swarm_params],
-    }
-    for name, vals in floats.items():
-        getattr(state, name).from_numpy(np.asarray(vals, dtype=float_type))
-    ints = {
-        "delay_steps": [p.delay_steps for p in swarm_params],
-        "n_steps": [p.n_steps for p in swarm_params],
-        "win_first": [p.n_steps - p.window_steps + 1 for p in swarm_params],
-        "sample_every": [p.sample_every for p in swarm_params],
-        "collide": [int(p.collisions) for p in swarm_params],
+    S = len(params_list)
+    values = {
+        "radius": [p.radius for p in params_list],
+        "sensing": [p.sensing for p in params_list],
+        "caut": [p.cautiousness for p in params_list],
+        "dt": [p.time_step for p in params_list],
+        "alpha": [p.alpha for p in params_list],
+        "beta": [p.beta for p in params_list],
+        "v0": [p.v0 for p in params_list],
+        "a_max": [p.a_max for p in params_list],
+        "delay_steps": [p.delay_steps for p in params_list],
+        "n_steps": [p.n_steps for p in params_list],
+        "win_first": [p.n_steps - p.window_steps + 1 for p in params_list],
+        "sample_every": [p.sample_every for p in params_list],
+        "collide": [int(p.collisions) for p in params_list],
     }
     if active is not None:
-        ints["n_steps"][active:] = [0] * (S - active)
-    for name, vals in ints.items():
-        getattr(state, name).from_numpy(np.asarray(vals, dtype=np.int32))
-    zeros_i = np.zeros(S, dtype=np.int32)
-    for name in state.COUNTERS:
-        getattr(state, name).from_numpy(zeros_i)
-    state.nbr_need.from_numpy(zeros_i)
-    state.failed_step.from_numpy(np.full(S, -1, dtype=np.int32))
-    for name in ("sum_phi", "sum_tau", "sum_radius", "sum_speed") + state.WINDOW_METRICS:
-        getattr(state, name).from_numpy(np.zeros(S))
-    big = np.finfo(float_type).max
-    state.min_d2.from_numpy(np.full(S, big, dtype=float_type))
-    state.scan_d.from_numpy(np.zeros(S, dtype=float_type))  # 0: scan at the first step
-    state.travel.from_numpy(np.zeros(S, dtype=float_type))
-    state.nbr_tag.from_numpy(zeros_i)
-    pairs.load(state, swarm_params)  # no pair list survives from an earlier batch
+        values["n_steps"][active:] = [0] * (S - active)
+    zero = np.zeros(S)
+    for name in state.COUNTERS + ("nbr_need", "nbr_tag") + state.LOAD_F64:
+        values[name] = zero
+    values["failed_step"] = np.full(S, -1)
+    values["min_d2"] = np.full(S, np.finfo(float_type).max, dtype=float_type)
+    values["scan_d"] = zero  # 0: scan at the first step
+    values["travel"] = zero
+    values.update(pairs.values(state, params_list))  # no pair list survives from an earlier batch
+    return values
+
+
+def load_swarm_data(state, params_list: Sequence[Params], float_type, active: int | None = None,
+                    agents: Sequence[np.ndarray] = ()):
+    """Load a batch's start into ``state`` in one kernel launch (``tiring.kernels.state``'s
+    ``load``): the per-swarm fields of ``swarm_values`` and, where given, ``agents``: the
+    first of pos [S, N, 2] (length units; the delay buffer too), vel [S, N, 2] (length/s) and
+    ustar [S, N, 2] (length/s^2), float64 or the run's type. ``float_type``: numpy's type of
+    the run's precision."""
+    from .kernels import cache
+    from .kernels.state import make_load_kernel
+
+    values = swarm_values(state, params_list, float_type, active)
+    S = len(params_list)
+    tables = [np.empty((S, len(names)), dtype=dtype) for names, dtype in _groups(state, float_type)]
+    for table, (names, _) in zip(tables, _groups(state, float_type)):
+        for j, name in enumerate(names):
+            table[:, j] = np.asarray(values[name]).astype(table.dtype)
+    if agents:
+        stacked = np.ascontiguousarray(np.stack([np.asarray(a).astype(float_type) for a in agents], axis=2))
+    else:
+        stacked = np.zeros((1, 1, 1, 2), dtype=float_type)
+    cache.kernel(("load",), make_load_kernel)(state, *tables, stacked, len(agents))
+
+
+def swarm_fields(state) -> dict:
+    """Every per-swarm field of ``state`` that ``load_swarm_data`` loads, read back in one
+    kernel launch (``tiring.kernels.state``'s ``unload``): name -> [S] array (the state's float
+    type, i32 or f64, as the field)."""
+    from .kernels import cache
+    from .kernels.state import make_unload_kernel
+
+    groups = _groups(state, np.float64 if state.is64 else np.float32)
+    tables = [np.empty((state.S, len(names)), dtype=dtype) for names, dtype in groups]
+    cache.kernel(("unload",), make_unload_kernel)(state, *tables)
+    return {name: table[:, j] for (names, _), table in zip(groups, tables)
+            for j, name in enumerate(names)}
+
+
+def _groups(state, float_type):
+    """(names, numpy dtype) of the state's three groups of per-swarm fields (``LOAD_*``)."""
+    return ((state.LOAD_FLOAT, float_type), (state.LOAD_INT, np.int32), (state.LOAD_F64, np.float64))
 
 
 def validate_batch(swarm_params: Sequence[Params]):
@@ -319,10 +351,7 @@ def _prepare(batch: Batch, K: int, settings: RunSettings):
     H = history_slots(D)
     R = (CHUNK_MAX // record_every + 2) if record_every else 1
     state = swarm_state(BatchShape(S, N, H, K, R, is64), swarm_params[0])
-    load_swarm_data(state, swarm_params, float_type, active=S_real)
-    state.pos.from_numpy(pos0.astype(float_type))
-    state.vel.from_numpy(vel0.astype(float_type))
-    state.hist.from_numpy(np.broadcast_to(pos0[:, None], (S, H, N, 2)).astype(float_type))
+    load_swarm_data(state, swarm_params, float_type, active=S_real, agents=(pos0, vel0))
     return state, swarm_params, float_type, S_real
 
 
@@ -334,9 +363,10 @@ def _after_launch(state, batch: Batch, K: int, launched: range, record_every, re
     swarm_params, seeds = batch.params, batch.seeds
     done, n = launched.start, len(launched)
     N = state.N
-    if K < N - 1 and int(state.nbr_need.to_numpy().max()) > K:
+    fields = swarm_fields(state)
+    if K < N - 1 and int(fields["nbr_need"].max()) > K:
         return False
-    failed = state.failed_step.to_numpy()
+    failed = fields["failed_step"]
     if np.any(failed >= 0):
         s = int(np.argmax(failed >= 0))
         k = int(failed[s])
@@ -377,11 +407,12 @@ def _results(state, swarm_params, float_type, S_real, record_every, records, **e
     """The run_batch dict from a finished state, padding slots dropped: the SPEC 3 metrics,
     every counter of ``registry.counters_of`` for the method (0 where the method does not
     declare it) and the rule's window metrics."""
-    n_samples = np.maximum(state.n_samples.to_numpy(), 1)
-    fat = state.sum_phi.to_numpy() / n_samples
-    tan = state.sum_tau.to_numpy() / n_samples
+    fields = swarm_fields(state)
+    n_samples = np.maximum(fields["n_samples"], 1)
+    fat = fields["sum_phi"] / n_samples
+    tan = fields["sum_tau"] / n_samples
     radii = np.array([p.radius for p in swarm_params])
-    min_d2 = state.min_d2.to_numpy()
+    min_d2 = fields["min_d2"]
     min_d = np.sqrt(min_d2.astype(np.float64))
     min_d[min_d2 >= np.finfo(float_type).max] = np.inf  # hash: no pair closer than max(l_r, 2r) seen
     min_d[radii == 0] = np.nan
@@ -389,20 +420,20 @@ def _results(state, swarm_params, float_type, S_real, record_every, records, **e
         "lam": 1.0 - np.maximum(fat, tan),
         "fatness": fat,
         "tangentness": tan,
-        "collisions": state.collisions.to_numpy().astype(np.int64),
-        "collisions_window": state.collisions_window.to_numpy().astype(np.int64),
+        "collisions": fields["collisions"].astype(np.int64),
+        "collisions_window": fields["collisions_window"].astype(np.int64),
         "min_distance": min_d,
-        "ring_radius": state.sum_radius.to_numpy() / n_samples,
-        "speed": state.sum_speed.to_numpy() / n_samples,
+        "ring_radius": fields["sum_radius"] / n_samples,
+        "speed": fields["sum_speed"] / n_samples,
         "dt": np.array([p.time_step for p in swarm_params]),
         "delay_steps": np.array([p.delay_steps for p in swarm_params]),
     }
     declared = set(state.COUNTERS)
     for name in registry.counters_of([state.method]):
-        out[name] = (getattr(state, name).to_numpy().astype(np.int64) if name in declared
+        out[name] = (fields[name].astype(np.int64) if name in declared
                      else np.zeros(len(swarm_params), dtype=np.int64))
     for name in state.WINDOW_METRICS:
-        out[name] = getattr(state, name).to_numpy() / n_samples
+        out[name] = fields[name] / n_samples
     for key, value in out.items():  # drop the padding slots
         out[key] = value[:S_real]
     out.update(extra)
@@ -501,9 +532,7 @@ def control_stage(params: Params, positions, velocities, u_desired, *, dt=None, 
     from .kernels.state import BatchShape
 
     state = swarm_state(BatchShape(S, N, 1, N - 1, 1, precision == "f64"), params)
-    load_swarm_data(state, swarm_params, float_type)
-    for field, value in zip((state.pos, state.vel, state.ustar), padded):
-        field.from_numpy(value.astype(float_type))
+    load_swarm_data(state, swarm_params, float_type, agents=padded)
     stage = _stage(params)(state, swarm_params, neighbour_mode(params), precision, float_type)
     return stage, (pos, vel, ustar)
 

@@ -19,7 +19,7 @@ Fields (``tiring.kernels.state``, where ``state.pair_lists`` is True: N <= MAX_N
 [S, P]`` i32 (i * 256 + j; P = N (N - 1) / 2), ``pair_count [S]`` i32 (-1: rebuild),
 ``pair_ref [S, N]`` vec2 (positions at the build), ``pair_skin [S]`` float (length units),
 ``nbr_tag [S]`` i32 (k + 1 when ``state.nbr`` holds the lists of the state at the start of step k).
-The host loads ``pair_count = -1`` and ``skin(params)`` with every batch (``load``).
+The host loads ``pair_count = -1`` and the skin with every batch (``values``).
 """
 
 import numpy as np
@@ -30,12 +30,14 @@ REUSE = 0.45  # a list is kept while every agent is within REUSE * skin of its b
 SKIN_STEPS = 20  # skin = SKIN_STEPS * 2 v0 * dt: about 9 steps at twice the cruise speed per list
 
 
-def load(state, swarm_params):
-    """Host side, with every batch: stale lists from an earlier batch are never used."""
-    if state.pair_lists:
-        state.pair_count.from_numpy(np.full(state.S, -1, dtype=np.int32))
-        skin = np.array([SKIN_STEPS * 2.0 * p.v0 * p.time_step for p in swarm_params])
-        state.pair_skin.from_numpy(skin.astype(np.float64 if state.is64 else np.float32))
+def values(state, swarm_params) -> dict:
+    """Host side, loaded with every batch (name -> [S] array; none without pair lists):
+    ``pair_count`` -1, so stale lists from an earlier batch are never used, and the skin."""
+    if not state.pair_lists:
+        return {}
+    skin = np.array([SKIN_STEPS * 2.0 * p.v0 * p.time_step for p in swarm_params])
+    return {"pair_count": np.full(len(swarm_params), -1),
+            "pair_skin": skin.astype(np.float64 if state.is64 else np.float32)}
 
 
 @ti.func

@@ -70,6 +70,23 @@ class SwarmState:
             setattr(self, w.name, ti.field(ti.f64, shape=S))
         for f in tuple(method.scratch) + tuple(rule.scratch):
             self._scratch(f)
+        self._load_groups()
+
+    def _load_groups(self):
+        """The per-swarm fields ``load`` fills, by the dtype of the array it reads them from:
+        ``LOAD_FLOAT`` ([S] float: the parameters, min_d2, scan_d, travel, the pair skin),
+        ``LOAD_INT`` ([S] i32: the parameters, the counters, nbr_need, failed_step, nbr_tag, the
+        pair count) and ``LOAD_F64`` ([S] f64: the accumulators and the rule's window metrics);
+        ``load_fields`` holds the fields themselves in the same order."""
+        pair = self.pair_lists
+        self.LOAD_FLOAT = ("radius", "sensing", "caut", "dt", "alpha", "beta", "v0", "a_max",
+                           "min_d2", "scan_d", "travel") + (("pair_skin",) if pair else ())
+        self.LOAD_INT = (("delay_steps", "n_steps", "win_first", "sample_every", "collide")
+                         + self.COUNTERS + ("nbr_need", "failed_step", "nbr_tag")
+                         + (("pair_count",) if pair else ()))
+        self.LOAD_F64 = ("sum_phi", "sum_tau", "sum_radius", "sum_speed") + self.WINDOW_METRICS
+        self.load_fields = tuple(tuple(getattr(self, name) for name in names)
+                                 for names in (self.LOAD_FLOAT, self.LOAD_INT, self.LOAD_F64))
 
     def _scratch(self, f):
         """A declared scratch field ``state.<name>`` (``tiring.registry.Scratch``)."""
@@ -151,3 +168,56 @@ class SwarmState:
         self.pair_ref = ti.math.vec2.field(shape=(S, N if self.pair_lists else 1))
         self.pair_skin = ti.field(float, shape=S)
         self.nbr_tag = ti.field(ti.i32, shape=S)
+
+
+def make_load_kernel():
+    """Kernel ``load(state, floats, ints, f64s, agents, count)``: a batch's start in one launch
+    (one compiled kernel per state, where a ``from_numpy`` per field compiled one per field).
+
+    floats [S, len(LOAD_FLOAT)] (the state's float type), ints [S, len(LOAD_INT)] i32 and f64s
+    [S, len(LOAD_F64)] f64 hold the per-swarm fields in the order of ``SwarmState.LOAD_*``.
+    agents [S, N, count, 2] (the state's float type) holds the first ``count`` of pos (length
+    units), vel (length/s) and ustar (length/s^2); with pos, every slot of the delay buffer
+    ``hist`` gets it too. ``count`` = 0 leaves the agents alone (agents may then be any
+    [1, 1, 1, 2] array)."""
+
+    @ti.kernel
+    def load(state: ti.template(), floats: ti.types.ndarray(), ints: ti.types.ndarray(),
+             f64s: ti.types.ndarray(), agents: ti.types.ndarray(), count: ti.i32):
+        for s in range(state.S):
+            for j, f in ti.static(enumerate(state.load_fields[0])):
+                f[s] = floats[s, j]
+            for j, f in ti.static(enumerate(state.load_fields[1])):
+                f[s] = ints[s, j]
+            for j, f in ti.static(enumerate(state.load_fields[2])):
+                f[s] = f64s[s, j]
+        for s, i in ti.ndrange(state.S, state.N):
+            if count > 0:
+                p = ti.math.vec2(agents[s, i, 0, 0], agents[s, i, 0, 1])
+                state.pos[s, i] = p
+                for h in range(state.H):
+                    state.hist[s, h, i] = p
+            if count > 1:
+                state.vel[s, i] = ti.math.vec2(agents[s, i, 1, 0], agents[s, i, 1, 1])
+            if count > 2:
+                state.ustar[s, i] = ti.math.vec2(agents[s, i, 2, 0], agents[s, i, 2, 1])
+
+    return load
+
+
+def make_unload_kernel():
+    """Kernel ``unload(state, floats, ints, f64s)``: every per-swarm field that ``load`` fills,
+    read back in one launch into arrays of the shapes and order ``load`` reads them from."""
+
+    @ti.kernel
+    def unload(state: ti.template(), floats: ti.types.ndarray(), ints: ti.types.ndarray(),
+               f64s: ti.types.ndarray()):
+        for s in range(state.S):
+            for j, f in ti.static(enumerate(state.load_fields[0])):
+                floats[s, j] = f[s]
+            for j, f in ti.static(enumerate(state.load_fields[1])):
+                ints[s, j] = f[s]
+            for j, f in ti.static(enumerate(state.load_fields[2])):
+                f64s[s, j] = f[s]
+
+    return unload
