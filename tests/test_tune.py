@@ -282,6 +282,28 @@ def test_replay_agrees_with_a_real_tuning_run(tmp_path):
     assert proc.returncode == 2 and "not a sweep store" in proc.stderr
 
 
+def test_tune_in_worker_processes_is_the_tune_in_one(tmp_path):
+    """Two algorithms searched in two processes (one each) run the same simulations, see the same
+    values and write the same answers as one process searching both."""
+    import xarray as xr
+
+    small = {"name": "two-methods", "algorithms": ["potential", "gyro"], "radius": [0.05, 0.12],
+             "sensing": [0.5], "seeds": {"range": [0, 2]}, "cautiousness": {"count": 8},
+             "params": {"t_end": 40.0, "window": 20.0}}
+    one, two = tmp_path / "one.zarr", tmp_path / "two.zarr"
+    a = tuning.tune(small, one, budget=0.5, workers=1, progress=False)
+    b = tuning.tune(small, two, budget=0.5, workers=2, progress=False)
+    assert a["simulations_run"] == b["simulations_run"] > 0
+    x, y = xr.open_zarr(one), xr.open_zarr(two)
+    for name in ("best_cautiousness", "best_caut_index", "best_lam", "simulations", "done",
+                 "lam_eval", "speed_eval", "collisions_eval"):
+        np.testing.assert_array_equal(x[name].values, y[name].values)
+    assert bool(y.done.all())
+    with pytest.raises(ConfigError, match="workers: must be an integer >= 1"):
+        tuning.tune(small, tmp_path / "bad.zarr", workers=0)
+    assert not (tmp_path / "bad.zarr").exists()
+
+
 def test_tune_bad_input(tmp_path):
     small = {"algorithms": ["potential"], "radius": [0.1], "sensing": [0.5], "seeds": [0, 1],
              "cautiousness": {"count": 4}}

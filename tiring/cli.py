@@ -278,6 +278,7 @@ def tune(
     splits: Annotated[int, typer.Option(help="with --replay: score over this many seed splits")] = 16,
     partial: Annotated[bool, typer.Option(help="with --replay: replay the store's finished cells only")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="with --replay: print the summary as one JSON line")] = False,
+    workers: Annotated[Optional[int], typer.Option(help="processes, one algorithm each (default: one per core)")] = None,
     arch: Arch = None, precision: Precision = None,
     methods: Methods = None,
 ):
@@ -291,7 +292,7 @@ def tune(
         print(json.dumps(summary) if as_json else t.format_replay(summary))
         return
     summary = t.tune(grid, out, budget=budget, tuning_seeds=tuning_seeds, overwrite=overwrite,
-                     arch=arch, precision=precision, progress=True)
+                     arch=arch, precision=precision, progress=True, workers=workers)
     print(f"{summary['store']}: {summary['cells']} cells, {summary['simulations_run']} simulations run "
           f"this time (exhaustive: {summary['exhaustive_simulations']}), {summary['seconds']:.1f} s")
 

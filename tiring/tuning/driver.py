@@ -110,12 +110,13 @@ def search(problem: Problem, ev: np.ndarray, evaluate, s: method.Setting, limit:
 class _Run:
     """Simulates requests with the engine and keeps the tune store up to date."""
 
-    def __init__(self, g, grp, arch, precision, bar):
+    def __init__(self, g, grp, arch, precision, bar, report=None):
         self.g, self.grp, self.arch, self.precision, self.bar = g, grp, arch, precision, bar
+        self.report = report  # report(n) after each round of n simulations (a worker process)
         self.ran = 0
 
     def evaluate(self, problem: Problem, ev: np.ndarray, want: list) -> list:
-        from .. import registry
+        from .. import registry, signals
         from ..engine import run_batch
         from ..sweep import store_values
 
@@ -143,18 +144,21 @@ class _Run:
         for (k, c, z), v in zip(want, values):
             ev[k, c, z] = v
         Z = ev.shape[2]
-        for k in sorted({q[0] for q in want}):  # one chunk per cell; this process is the only writer
-            at = problem.cells[k] + (slice(None), slice(0, Z))
-            mine = [(i, q) for i, q in enumerate(want) if q[0] == k]
-            for m, v in other.items():  # lambda last: a value in lam_eval marks a simulation done
-                row = self.grp[m + EVAL][at]
-                for i, (_, c, z) in mine:
-                    row[c, z] = v[i]
-                self.grp[m + EVAL][at] = row
-            self.grp[LAM][at] = ev[k]
+        with signals.protected():  # a chunk is never cut in two by Ctrl-C or a terminating driver
+            for k in sorted({q[0] for q in want}):  # one chunk per cell, one writer per algorithm
+                at = problem.cells[k] + (slice(None), slice(0, Z))
+                mine = [(i, q) for i, q in enumerate(want) if q[0] == k]
+                for m, v in other.items():  # lambda last: a value in lam_eval marks a simulation done
+                    row = self.grp[m + EVAL][at]
+                    for i, (_, c, z) in mine:
+                        row[c, z] = v[i]
+                    self.grp[m + EVAL][at] = row
+                self.grp[LAM][at] = ev[k]
         self.ran += len(want)
         if self.bar is not None:
             self.bar.update(self.bar.completed + len(want))
+        if self.report is not None:
+            self.report(len(want))
         return values
 
     def finish(self, problem: Problem, ev: np.ndarray, best: np.ndarray, est: np.ndarray) -> None:
@@ -221,11 +225,118 @@ def _open(out, g, budget, Z, *, overwrite, arch, precision):
     return zarr.open_group(os.fspath(out), mode="r+"), plan["arch"], plan["precision"]
 
 
+def search_algorithm(run: "_Run", p: Problem, lam_eval: np.ndarray, C: int, Z: int, budget: float) -> None:
+    """One algorithm's whole search, from the evaluations already in the store (``lam_eval``, the
+    store's array), its answers written at the end."""
+    ev = np.stack([lam_eval[c][:, :Z] for c in p.cells])
+    best, est = search(p, ev, lambda want: run.evaluate(p, ev, want), method.setting_for(C, Z, budget),
+                       cap(p, C, Z, budget))
+    run.finish(p, ev, best, est)
+
+
+def _worker_count(g, todo: list, workers) -> int:
+    """Processes for the algorithms still to tune: one per algorithm, at most ``workers`` (default:
+    the cores); 1 (this process) when a plug-in was registered from Python here and cannot be
+    loaded by another process."""
+    from .. import plugins
+    from ..sweep import _cores
+
+    specs = plugins.payload(g.algorithms, g.rules)
+    if any(spec["kind"] == "python" for spec in specs):
+        return 1
+    return min(len(todo), workers or _cores())
+
+
+def _worker(job: dict, queue) -> None:
+    """A worker process: one algorithm's search (``search_algorithm``) on the tune store, each
+    round's simulations reported to the driver as ("ran", n); an error as ("error", text); an
+    interruption ends it quietly (the driver reports it)."""
+    import zarr
+
+    from .. import grid as grid_mod, plugins, signals
+    from ..errors import Interrupted
+
+    try:
+        with signals.raising():
+            plugins.ensure(job["plugins"])
+            g = grid_mod.load(job["grid"])
+            p = next(q for q in problems(g) if q.algorithm == job["algorithm"])
+            grp = zarr.open_group(job["out"], mode="r+")
+            run = _Run(g, grp, job["arch"], job["precision"], None, report=lambda n: queue.put(("ran", n)))
+            search_algorithm(run, p, grp[LAM][...], g.n_caut, job["Z"], job["budget"])
+    except (Interrupted, KeyboardInterrupt):
+        signals.settle()  # let zarr's background writes land before the interpreter exits
+        raise SystemExit(130)
+    except BaseException as e:  # noqa: BLE001 - the driver shows it and stops
+        queue.put(("error", f"{job['algorithm']}: {e}"))
+        raise SystemExit(1)
+
+
+def _jobs(grid_or_path, g, todo: list, common: dict) -> list[dict]:
+    """One worker's job per algorithm of ``todo``: the grid as given (or the loaded grid), the
+    algorithm, its plug-ins, and ``common`` (out, Z, budget, arch, precision)."""
+    from .. import plugins
+
+    source = grid_or_path if isinstance(grid_or_path, (str, os.PathLike, dict)) else g
+    source = os.fspath(source) if isinstance(source, os.PathLike) else source
+    return [{"grid": source, "algorithm": p.algorithm, "plugins": plugins.payload([p.algorithm], g.rules),
+             **common} for p in todo]
+
+
+def _in_workers(jobs: list, workers: int, bar) -> int:
+    """The searches of ``jobs`` (``_jobs``) in ``workers`` processes at a time, one algorithm each.
+    The algorithms are independent problems and each writes only its own cells' chunks
+    (``lam_eval`` and the metrics per cell, the answers one chunk per algorithm), so the store and
+    its answers are the ones one process would make. Returns the simulations run."""
+    import multiprocessing as mp
+    import queue as queue_mod
+
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    pending, running, ran, error = list(jobs), [], 0, None
+    try:
+        while (pending or running) and error is None:
+            while pending and len(running) < workers:
+                proc = ctx.Process(target=_worker, args=(pending.pop(0), queue), daemon=True)
+                proc.start()
+                running.append(proc)
+            try:
+                kind, value = queue.get(timeout=0.5)
+                if kind == "ran":
+                    ran += value
+                    bar.update(bar.completed + value)
+                else:
+                    error = value
+            except queue_mod.Empty:  # look at the processes
+                pass
+            for proc in [q for q in running if not q.is_alive()]:
+                running.remove(proc)
+                if proc.exitcode != 0 and error is None:
+                    error = f"a worker process ended with exit code {proc.exitcode}"
+        while not queue.empty():  # the last rounds' counts
+            kind, value = queue.get()
+            if kind == "ran":
+                ran += value
+                bar.update(bar.completed + value)
+    finally:
+        for proc in running:
+            proc.terminate()
+        for proc in running:
+            proc.join()
+    if error is not None:
+        raise SimulationError(f"tune: {error}")
+    return ran
+
+
 def tune(grid_or_path, out, *, budget: float = 0.1, tuning_seeds=None, overwrite: bool = False,
-         arch=None, precision=None, progress: bool = True) -> dict:
+         arch=None, precision=None, progress: bool = True, workers: int | None = None) -> dict:
     """Tune every cell of a grid into the tune store ``out`` (resumable) on the grid's first
     ``tuning_seeds`` seeds (all by default; the rest stay unrun, held out for judging the tune
-    against an exhaustive sweep). Returns a summary."""
+    against an exhaustive sweep). Returns a summary.
+
+    The grid's algorithms are separate problems: with several cores each is searched in its own
+    process (``workers`` at a time, default one per core; 1: all in this process), with the same
+    simulations and answers as one process."""
     from .. import grid as grid_mod
     from ..progress import Progress
 
@@ -237,6 +348,8 @@ def tune(grid_or_path, out, *, budget: float = 0.1, tuning_seeds=None, overwrite
     if out is None or not os.fspath(out):
         raise ConfigError("out: give the tune store's path (--out), or --replay STORE")
     Z = tuning_seed_count(g, tuning_seeds)
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ConfigError(f"workers: must be an integer >= 1, got {workers!r}")
     grp, arch, precision = _open(out, g, budget, Z, overwrite=overwrite, arch=arch,
                                      precision=precision)
     C = g.n_caut
@@ -245,15 +358,19 @@ def tune(grid_or_path, out, *, budget: float = 0.1, tuning_seeds=None, overwrite
     spent0 = int(np.sum(~np.isnan(lam_eval)))
     total = sum(cap(p, C, Z, budget) for p in probs)  # at most
     t0 = time.perf_counter()
+    todo = [p for p in probs if not np.asarray(grp["done"][...])[tuple(np.array(p.cells).T)].all()]
+    workers = _worker_count(g, todo, workers)
     with Progress(f"tune {g.name}", total, done=spent0, enabled=progress) as bar:
-        run = _Run(g, grp, arch, precision, bar)
-        for p in probs:
-            s = method.setting_for(C, Z, budget)
-            ev = np.stack([lam_eval[c][:, :Z] for c in p.cells])
-            best, est = search(p, ev, lambda want, p=p, ev=ev: run.evaluate(p, ev, want), s,
-                               cap(p, C, Z, budget))
-            run.finish(p, ev, best, est)
-    return {"store": os.fspath(out), "grid": g.name, "cells": len(g.cells()), "simulations_run": run.ran,
+        if workers <= 1:
+            run = _Run(g, grp, arch, precision, bar)
+            for p in todo:
+                search_algorithm(run, p, lam_eval, C, Z, budget)
+            ran = run.ran
+        else:
+            jobs = _jobs(grid_or_path, g, todo, {"out": os.fspath(out), "Z": Z, "budget": budget,
+                                                 "arch": arch, "precision": precision})
+            ran = _in_workers(jobs, workers, bar)
+    return {"store": os.fspath(out), "grid": g.name, "cells": len(g.cells()), "simulations_run": ran,
             "simulations": int(np.sum(~np.isnan(grp[LAM][...]))), "seconds": time.perf_counter() - t0,
             "exhaustive_simulations": len(g.cells()) * C * Z, "budget": budget, "tuning_seeds": Z}
 
