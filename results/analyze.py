@@ -271,13 +271,15 @@ def t_tuned(n, lite) -> str:
                 f"{curve(ml['best_lam_vs_N'])} | | {curve(m['lam_at_tuned_c_r_vs_N'])}; rise then fall "
                 f"{iv(m['rise_then_fall'])} |\n")
     out += (f"\n| Figure 5: best lambda (mean over l_r) | r | {lite['grid']}: lambda | {n['grid']}: lambda | "
-            f"difference |\n|---|---|---|---|---|\n")
+            f"{n['grid']}: l_r cells with a run answer | difference |\n|---|---|---|---|---|---|\n")
     for a in _algs(n):
         for k, r in enumerate(n["radius"]):
             if r not in lite["radius"]:
                 continue
             x, y = lite["best_lambda"]["vs_r"][a][lite["radius"].index(r)], n["best_lambda"]["vs_r"][a][k]
-            out += f"| {n['labels'][a]} | {r:g} | {iv(x)} | {iv(y)} | {y['value'] - x['value']:+.3f} |\n"
+            cells = sum(1 for c in n["best_lambda"]["cells"][a] if c["radius"] == r and c["value"] == c["value"])
+            out += (f"| {n['labels'][a]} | {r:g} | {iv(x)} | {iv(y)} | {cells} of {len(n['sensing'])} | "
+                    f"{y['value'] - x['value']:+.3f} |\n")
     return out
 
 

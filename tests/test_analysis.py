@@ -137,7 +137,8 @@ count = 6
 def test_analyse_tuned_reads_every_quantity_at_the_tuned_c_r(tmp_path):
     """A made-up tune store (no simulation; each value run on a prefix of the 3 tuning seeds, the
     answer on all of them but in one cell, one cell not done): Figure 5, the pairs, CBC's stalled
-    and ORCA's flock shares and Figure 7 equal loops over the raw arrays at the tuned c_r."""
+    and ORCA's flock shares and Figure 7 equal loops over the raw arrays at the tuned c_r, each
+    cell on the seeds run there."""
     import zarr
 
     from tiring import grid as grid_mod, store
@@ -156,7 +157,7 @@ def test_analyse_tuned_reads_every_quantity_at_the_tuned_c_r(tmp_path):
     A, M, R, L, C, Z = g.shape
     raw = {m: np.full(g.shape, np.nan) for m in ("lam", "speed", "tangentness")}
     best = np.zeros((A, M, R, L), int)
-    short, undone = (1, 1, 2, 0), (2, 1, 0, 1)
+    short, undone = (1, 1, 2, 0), (2, 1, 0, 1)  # the answer on 2 of the 3 seeds; not done
     for cell in g.cells():
         depth = rng.integers(0, Zt + 1, C)
         best[cell] = int(rng.integers(0, C))
@@ -172,26 +173,28 @@ def test_analyse_tuned_reads_every_quantity_at_the_tuned_c_r(tmp_path):
             grp["done"][cell] = True
     out = analysis.analyse_tuned(path, boot=200)
     m20 = 1  # N = 20
-    lam_at = lambda a, r, l: raw["lam"][(a, m20, r, l)][best[a, m20, r, l], :Zt]  # noqa: E731
-    kept = lambda a, r, l: (a, m20, r, l) not in (short, undone)  # noqa: E731
-    assert out["progress"]["answers_not_run_on_every_seed"] == 1 and out["progress"]["cells_done"] == A * M * R * L - 1
+    at = lambda name, a, r, l: raw[name][(a, m20, r, l)][best[a, m20, r, l], :Zt]  # noqa: E731
+    ran = lambda a, r, l: np.isfinite(at("lam", a, r, l))  # noqa: E731 - the seeds run at the answer
+    kept = lambda a, r, l: (a, m20, r, l) != undone  # noqa: E731
+    assert out["progress"]["answers_run_on_fewer_seeds"] == 1 and out["progress"]["answers_never_run"] == 0
+    assert out["progress"]["cells_done"] == A * M * R * L - 1
     for a, alg in enumerate(g.algorithms):
         for r in range(R):
-            vals = [lam_at(a, r, l).mean() for l in range(L) if kept(a, r, l)]
+            vals = [at("lam", a, r, l)[ran(a, r, l)].mean() for l in range(L) if kept(a, r, l)]
             assert out["best_lambda"]["vs_r"][alg][r]["value"] == pytest.approx(np.mean(vals))
     pair = out["claims"]["beat"]["pairs"]["cbc>potential"]
-    diffs = [lam_at(1, r, l).mean() - lam_at(0, r, l).mean() for r in range(R) for l in range(L)
-             if kept(0, r, l) and kept(1, r, l)]
+    diffs = [at("lam", 1, r, l)[ran(1, r, l)].mean() - at("lam", 0, r, l)[ran(0, r, l)].mean()
+             for r in range(R) for l in range(L) if kept(0, r, l) and kept(1, r, l)]
     assert pair["value"] == pytest.approx(np.mean(diffs)) and "pairs_held_out" not in out["claims"]["beat"]
-    at = lambda name, a, r, l: raw[name][(a, m20, r, l)][best[a, m20, r, l], :Zt]  # noqa: E731
     stalled = out["claims"]["cbc_deadlock"]["stalled_at_best_c_r_vs_r"]
     flock = out["claims"]["orca_flock"]["flock_at_best_c_r_vs_r"]
     for r in range(R):
-        s = [np.mean(at("speed", 1, r, l) < analysis.STALL * v0) for l in range(L) if kept(1, r, l)]
+        s = [np.mean((at("speed", 1, r, l) < analysis.STALL * v0)[ran(1, r, l)]) for l in range(L) if kept(1, r, l)]
         assert stalled[r]["value"] == pytest.approx(np.mean(s))
-        f = [np.mean((at("speed", 2, r, l) > analysis.FLOCK["speed"] * v0)
-                     & (at("tangentness", 2, r, l) > analysis.FLOCK["tangentness"])
-                     & (at("lam", 2, r, l) < analysis.FLOCK["lam"])) for l in range(L) if kept(2, r, l)]
+        f = [np.mean(((at("speed", 2, r, l) > analysis.FLOCK["speed"] * v0)
+                      & (at("tangentness", 2, r, l) > analysis.FLOCK["tangentness"])
+                      & (at("lam", 2, r, l) < analysis.FLOCK["lam"]))[ran(2, r, l)])
+             for l in range(L) if kept(2, r, l)]
         assert flock[r]["value"] == pytest.approx(np.mean(f))
     fig7 = out["claims"]["rise_fall_with_n"]
     assert fig7["radius"] == 0.1 and fig7["sensing"] == 1.0 and sorted(fig7["methods"]) == sorted(g.algorithms)

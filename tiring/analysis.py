@@ -533,11 +533,31 @@ def compare_tune(store, tune_store) -> dict:
 # a tune store: every quantity at the tuned c_r
 
 def _tuned_at(sl: "TunedSlice", x: np.ndarray) -> np.ndarray:
-    """``x [A, R, L, C, Zt]`` at each cell's tuned c_r, [A, R, L, Zt]; NaN in a cell whose answer
-    was not run on every tuning seed (an answer the surrogate put above every value run)."""
-    at = _at(x, sl.choice)
-    full = np.isfinite(_at(sl.metric("lam"), sl.choice)).all(-1)
-    return np.where(full[..., None], at, np.nan)
+    """``x [A, R, L, C, Zt]`` at each cell's tuned c_r, [A, R, L, Zt]: NaN at the seeds the tuner
+    did not run there (an answer is often a value run on fewer than every tuning seed: the
+    surrogate's estimate put it first)."""
+    return _at(x, sl.choice)
+
+
+def _seed_mean(x: np.ndarray, w: np.ndarray):
+    """Mean over the seeds run of ``x [..., Zt]`` (NaN: not run) and its resamples under ``w [B,
+    Zt]``, each a weighted mean over the seeds run ([...], [B, ...]); NaN where none was run."""
+    run = np.isfinite(x)
+    point = _nanmean(x, -1)
+    num = np.einsum("...z,bz->b...", np.where(run, x, 0.0), w)
+    den = np.einsum("...z,bz->b...", run.astype(float), w)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return point, np.where(den > 0, num / np.where(den > 0, den, 1), np.nan)
+
+
+def _share_by_r(flag: np.ndarray, w: np.ndarray, name: str) -> dict:
+    """``_trend`` for one method's per-run flag at the tuned c_r, ``flag [R, L, Zt]`` (NaN: not
+    run): per r the share over the l_r cells (each cell its seeds' mean) and its change from the
+    smallest to the largest r."""
+    p, b = _seed_mean(flag, w)  # [R, L], [B, R, L]
+    p, b = _nanmean(p, 1), _nanmean(b, 2)
+    return {f"{name}_vs_r": [interval(p[r], b[:, r]) for r in range(len(p))],
+            f"{name}_change_largest_minus_smallest_r": interval(p[-1] - p[0], b[:, -1] - b[:, 0])}
 
 
 def claims_at_tuned(sl: "TunedSlice", best, w) -> dict:
@@ -551,9 +571,9 @@ def claims_at_tuned(sl: "TunedSlice", best, w) -> dict:
         a = sl.algs.index("cbc")
         s = speed[a]
         stalled = np.where(np.isfinite(s), (s < STALL * sl.v0).astype(float), np.nan)
-        t = _trend(stalled[:, :, None, :], w, "stalled_at_best_c_r")
-        p, b = _by_r((s / sl.v0)[:, :, None, :], w)
-        out["cbc_deadlock"] = {**t, "speed_over_v0_at_best_c_r_vs_r": [interval(p[r], b[:, r]) for r in range(len(p))],
+        t = _share_by_r(stalled, w, "stalled_at_best_c_r")
+        speed_r = _share_by_r(s / sl.v0, w, "speed")["speed_vs_r"]
+        out["cbc_deadlock"] = {**t, "speed_over_v0_at_best_c_r_vs_r": speed_r,
                                "verdict_at_best_c_r": verdict([t["stalled_at_best_c_r_change_largest_minus_smallest_r"]])}
     else:
         out["cbc_deadlock"] = {"verdict_at_best_c_r": "not in this grid"}
@@ -563,7 +583,7 @@ def claims_at_tuned(sl: "TunedSlice", best, w) -> dict:
         lam = _tuned_at(sl, sl.metric("lam"))[a]
         flock = (s > FLOCK["speed"] * sl.v0) & (tau > FLOCK["tangentness"]) & (lam < FLOCK["lam"])
         flock = np.where(np.isfinite(s), flock.astype(float), np.nan)
-        t = _trend(flock[:, :, None, :], w, "flock_at_best_c_r")
+        t = _share_by_r(flock, w, "flock_at_best_c_r")
         out["orca_flock"] = {**t, "verdict_at_best_c_r": verdict([t["flock_at_best_c_r_change_largest_minus_smallest_r"]])}
     else:
         out["orca_flock"] = {"verdict_at_best_c_r": "not in this grid"}
@@ -588,8 +608,7 @@ def tuned_vs_n(ds, w, radius=0.15, sensing=1.0) -> dict:
         lam = ds["lam_eval"].sel(algorithm=alg).isel(radius=ri, sensing=li)
         lam = np.array(lam.transpose("n_agents", "caut_index", "seed").values, float)[keep, :, :Zt]  # [M, C, Zt]
         idx = np.array(ds["best_caut_index"].sel(algorithm=alg).isel(radius=ri, sensing=li).values)[keep].astype(np.int64)
-        at = _at(lam, idx)  # [M, Zt]
-        p, b = at.mean(-1), resampled_mean(at, w)  # [M], [B, M]
+        p, b = _seed_mean(_at(lam, idx), w)  # [M], [B, M]
         caut = ds["cautiousness"].sel(algorithm=alg).values
         out["methods"][alg] = {
             "N": ns.tolist(), "computed": True, "tuned_c_r": [float(caut[i]) for i in idx],
@@ -600,8 +619,8 @@ def tuned_vs_n(ds, w, radius=0.15, sensing=1.0) -> dict:
 
 def analyse_tuned(store, *, boot: int = 2000, seed: int = 0) -> dict:
     """The numbers ``analyse`` gives for a sweep store that a tune store can give: every quantity
-    read at each cell's tuned c_r (the tuner's answer) on the tuning seeds, which the tuner ran
-    there (a cell whose answer it did not run on every tuning seed is left out and counted).
+    read at each cell's tuned c_r (the tuner's answer) on the tuning seeds the tuner ran there (an
+    answer run on fewer seeds counts with those; one never run is left out; both are counted).
 
     Left out: the claims' parts over every c_r (shares of all runs, "for many c_r"), which need
     the exhaustive sweep, and the leave-one-seed-out values. The tuned c_r stays fixed in the
@@ -619,7 +638,7 @@ def analyse_tuned(store, *, boot: int = 2000, seed: int = 0) -> dict:
     sl = TunedSlice(ds, n)
     w = seed_weights(sl.tuning_seeds, boot, seed)
     lam = _tuned_at(sl, sl.metric("lam"))  # [A, R, L, Zt]
-    point, bs = lam.mean(-1), resampled_mean(lam, w)  # NaN where not done or not run on every seed
+    point, bs = _seed_mean(lam, w)  # NaN where not done or the answer never run
     curve_p, curve_b = _nanmean(point, 2), _nanmean(bs, 3)
     avg_p, avg_b = _nanmean(point, (1, 2)), _nanmean(bs, (2, 3))
     best = {"cells": _cell_table(sl, point, bs, sl.choice), "vs_r": {}, "average": {}}
@@ -635,7 +654,8 @@ def analyse_tuned(store, *, boot: int = 2000, seed: int = 0) -> dict:
             "progress": {"cells_selected": int(np.asarray(ds["selected"].values).sum()),
                          "cells_done": int(done.sum()), "complete": bool(done.sum() == np.asarray(ds["selected"].values).sum()),
                          "simulations": int(np.nansum(sims[done])),
-                         "answers_not_run_on_every_seed": int(np.sum(sl.cells & ~np.isfinite(point)))},
+                         "answers_run_on_fewer_seeds": int(np.sum(sl.cells & ~np.isfinite(lam).all(-1))),
+                         "answers_never_run": int(np.sum(sl.cells & ~np.isfinite(point)))},
             "best_lambda": best, "claims": {**claims_at_tuned(sl, (point, bs), w),
                                             "rise_fall_with_n": tuned_vs_n(ds, w)},
             "labels": {a: storeview.label(a, ds) for a in sl.algs}}
