@@ -304,6 +304,16 @@ def test_tune_in_worker_processes_is_the_tune_in_one(tmp_path):
     assert not (tmp_path / "bad.zarr").exists()
 
 
+def test_a_failing_tune_worker_is_reported_with_its_message(tmp_path):
+    """A worker process that fails reports its own error, not only its exit code."""
+    job = {"grid": {"algorithms": ["potential"], "radius": [0.1], "sensing": [0.5], "seeds": [0],
+                    "cautiousness": {"count": 2}},
+           "algorithm": "no-such-method", "plugins": [], "out": str(tmp_path / "x.zarr"), "Z": 1,
+           "budget": 0.5, "arch": "cpu", "precision": "f64"}
+    with pytest.raises(SimulationError, match="tune: no-such-method: "):
+        driver._in_workers([job], 1, None)
+
+
 def test_tune_bad_input(tmp_path):
     small = {"algorithms": ["potential"], "radius": [0.1], "sensing": [0.5], "seeds": [0, 1],
              "cautiousness": {"count": 4}}

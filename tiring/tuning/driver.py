@@ -313,11 +313,13 @@ def _in_workers(jobs: list, workers: int, bar) -> int:
                 running.remove(proc)
                 if proc.exitcode != 0 and error is None:
                     error = f"a worker process ended with exit code {proc.exitcode}"
-        while not queue.empty():  # the last rounds' counts
+        while not queue.empty():  # the last rounds' counts, and a worker's own error message
             kind, value = queue.get()
             if kind == "ran":
                 ran += value
                 bar.update(bar.completed + value)
+            elif error is None or error.startswith("a worker process ended"):
+                error = value
     finally:
         for proc in running:
             proc.terminate()
