@@ -265,7 +265,6 @@ def claim_falls_with_r(sl: Slice, best, w, every_c: bool = True) -> dict:
     r and at each step; and (``every_c``, a sweep store), for every c_r, the end-to-end change of
     the l_r-mean lambda."""
     point, boot = best
-    lam = sl.metric("lam")
     out = {"claim": "lambda falls with r for all four methods",
            "measure": "best-over-c_r lambda averaged over l_r (Figure 5): change from the smallest to "
                       "the largest r, and at each step of r", "methods": {}}
@@ -282,8 +281,9 @@ def claim_falls_with_r(sl: Slice, best, w, every_c: bool = True) -> dict:
             "steps_falling_beyond_noise": int(sum(sign(s) < 0 for s in steps)),
             "holds": bool(holds)}
         if every_c:
-            per_c = lam[a].mean(-1)  # [R, L, C] seed mean
-            rs = resampled_mean(lam[a], w)  # [B, R, L, C]
+            lam = sl.metric("lam")[a]  # [R, L, C, Z]
+            per_c = lam.mean(-1)  # [R, L, C] seed mean
+            rs = resampled_mean(lam, w)  # [B, R, L, C]
             e_p = _nanmean(per_c[-1], 0) - _nanmean(per_c[0], 0)  # [C]
             e_b = _nanmean(rs[:, -1], 1) - _nanmean(rs[:, 0], 1)  # [B, C]
             falls = [sign(interval(e_p[c], e_b[:, c])) for c in range(len(e_p))]
@@ -532,13 +532,6 @@ def compare_tune(store, tune_store) -> dict:
 # ----------------------------------------------------------------------------------------------
 # a tune store: every quantity at the tuned c_r
 
-def _tuned_at(sl: "TunedSlice", x: np.ndarray) -> np.ndarray:
-    """``x [A, R, L, C, Zt]`` at each cell's tuned c_r, [A, R, L, Zt]: NaN at the seeds the tuner
-    did not run there (an answer is often a value run on fewer than every tuning seed: the
-    surrogate's estimate put it first)."""
-    return _at(x, sl.choice)
-
-
 def _seed_mean(x: np.ndarray, w: np.ndarray):
     """Mean over the seeds run of ``x [..., Zt]`` (NaN: not run) and its resamples under ``w [B,
     Zt]``, each a weighted mean over the seeds run ([...], [B, ...]); NaN where none was run."""
@@ -566,7 +559,7 @@ def claims_at_tuned(sl: "TunedSlice", best, w) -> dict:
     ORCA's share of flocks at the tuned c_r against r, as ``analyse``'s ``..._at_best_c_r``."""
     out = {"beat": claim_beat(sl, best, None, w),
            "falls_with_r": claim_falls_with_r(sl, best, w, every_c=False)}
-    speed = _tuned_at(sl, sl.metric("speed"))
+    speed = _at(sl.metric("speed"), sl.choice)
     if "cbc" in sl.algs:
         a = sl.algs.index("cbc")
         s = speed[a]
@@ -579,8 +572,8 @@ def claims_at_tuned(sl: "TunedSlice", best, w) -> dict:
         out["cbc_deadlock"] = {"verdict_at_best_c_r": "not in this grid"}
     if "orca" in sl.algs:
         a = sl.algs.index("orca")
-        s, tau = speed[a], _tuned_at(sl, sl.metric("tangentness"))[a]
-        lam = _tuned_at(sl, sl.metric("lam"))[a]
+        s, tau = speed[a], _at(sl.metric("tangentness"), sl.choice)[a]
+        lam = _at(sl.metric("lam"), sl.choice)[a]
         flock = (s > FLOCK["speed"] * sl.v0) & (tau > FLOCK["tangentness"]) & (lam < FLOCK["lam"])
         flock = np.where(np.isfinite(s), flock.astype(float), np.nan)
         t = _share_by_r(flock, w, "flock_at_best_c_r")
@@ -637,7 +630,8 @@ def analyse_tuned(store, *, boot: int = 2000, seed: int = 0) -> dict:
     n = main_n(ds)
     sl = TunedSlice(ds, n)
     w = seed_weights(sl.tuning_seeds, boot, seed)
-    lam = _tuned_at(sl, sl.metric("lam"))  # [A, R, L, Zt]
+    lam = _at(sl.metric("lam"), sl.choice)  # [A, R, L, Zt]: NaN at the seeds not run there (an
+    # answer is often a value run on fewer than every tuning seed: the surrogate put it first)
     point, bs = _seed_mean(lam, w)  # NaN where not done or the answer never run
     curve_p, curve_b = _nanmean(point, 2), _nanmean(bs, 3)
     avg_p, avg_b = _nanmean(point, (1, 2)), _nanmean(bs, (2, 3))
@@ -646,13 +640,14 @@ def analyse_tuned(store, *, boot: int = 2000, seed: int = 0) -> dict:
         best["vs_r"][alg] = [interval(curve_p[a, r], curve_b[:, a, r]) for r in range(len(sl.radius))]
         best["average"][alg] = interval(avg_p[a], avg_b[:, a])
     sims = np.asarray(ds["simulations"].values, float)
-    done = np.asarray(ds["done"].values, bool) & np.asarray(ds["selected"].values, bool)
+    selected = np.asarray(ds["selected"].values, bool)
+    done = np.asarray(ds["done"].values, bool) & selected
     return {"store": str(store), "grid": ds.attrs.get("grid_name"), "kind": "tune", "n_agents": n,
             "radius": sl.radius.tolist(), "sensing": sl.sensing.tolist(), "tuning_seeds": sl.tuning_seeds,
             "c_r_values": int(ds.sizes["caut_index"]), "budget": ds.attrs.get("budget"),
             "bootstrap": {"resamples": boot, "seed": seed}, "run_lengths": run_lengths(ds),
-            "progress": {"cells_selected": int(np.asarray(ds["selected"].values).sum()),
-                         "cells_done": int(done.sum()), "complete": bool(done.sum() == np.asarray(ds["selected"].values).sum()),
+            "progress": {"cells_selected": int(selected.sum()),
+                         "cells_done": int(done.sum()), "complete": bool(done.sum() == selected.sum()),
                          "simulations": int(np.nansum(sims[done])),
                          "answers_run_on_fewer_seeds": int(np.sum(sl.cells & ~np.isfinite(lam).all(-1))),
                          "answers_never_run": int(np.sum(sl.cells & ~np.isfinite(point)))},
