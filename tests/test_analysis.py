@@ -171,6 +171,8 @@ def test_analyse_tuned_reads_every_quantity_at_the_tuned_c_r(tmp_path):
             grp["best_caut_index"][cell] = best[cell]
             grp["simulations"][cell] = float(depth.sum())
             grp["done"][cell] = True
+    confirmed = (0, 0, 0, 0)  # as if 2 of its simulations had been a confirmation's (tune --confirm)
+    grp["simulations"][confirmed] = grp["simulations"][confirmed] - 2
     out = analysis.analyse_tuned(path, boot=200)
     m20 = 1  # N = 20
     at = lambda name, a, r, l: raw[name][(a, m20, r, l)][best[a, m20, r, l], :Zt]  # noqa: E731
@@ -178,6 +180,7 @@ def test_analyse_tuned_reads_every_quantity_at_the_tuned_c_r(tmp_path):
     kept = lambda a, r, l: (a, m20, r, l) != undone  # noqa: E731
     assert out["progress"]["answers_run_on_fewer_seeds"] == 1 and out["progress"]["answers_never_run"] == 0
     assert out["progress"]["cells_done"] == A * M * R * L - 1
+    assert out["progress"]["confirmation_simulations"] == 2
     for a, alg in enumerate(g.algorithms):
         for r in range(R):
             vals = [at("lam", a, r, l)[ran(a, r, l)].mean() for l in range(L) if kept(a, r, l)]

@@ -304,12 +304,51 @@ def test_tune_in_worker_processes_is_the_tune_in_one(tmp_path):
     assert not (tmp_path / "bad.zarr").exists()
 
 
+def test_confirm_runs_every_answer_on_every_tuning_seed(tmp_path):
+    """--confirm runs each answer on the tuning seeds it lacks: the answers and the search's
+    simulations stay, every answer's lambda is then its measured mean over all tuning seeds. A
+    store tuned without it and resumed with it (in two worker processes) equals one tuned with it
+    from the start (in one)."""
+    import xarray as xr
+
+    small = {"name": "two-methods", "algorithms": ["potential", "gyro"], "radius": [0.05, 0.12],
+             "sensing": [0.5], "seeds": {"range": [0, 3]}, "cautiousness": {"count": 16},
+             "params": {"t_end": 40.0, "window": 20.0}}
+    late, once = tmp_path / "late.zarr", tmp_path / "once.zarr"
+    tuning.tune(small, late, budget=0.2, workers=1, progress=False)
+    before = xr.open_zarr(late).load()
+    assert (before.best_seeds.values < 3).any()  # the case confirmation is for
+    r = tuning.tune(small, late, budget=0.2, workers=2, progress=False, confirm=True)
+    tuning.tune(small, once, budget=0.2, workers=1, progress=False, confirm=True)
+    after, one = xr.open_zarr(late).load(), xr.open_zarr(once).load()
+    lack = int(np.sum(3 - before.best_seeds.values))
+    assert r["simulations_run"] == lack
+    for name in ("best_caut_index", "best_cautiousness", "simulations", "done"):
+        np.testing.assert_array_equal(after[name].values, before[name].values)
+    ran = np.isfinite(before.lam_eval.values)
+    np.testing.assert_array_equal(after.lam_eval.values[ran], before.lam_eval.values[ran])
+    lam = after.lam_eval.values
+    for a in range(2):
+        for rr in range(2):
+            cell = (a, 0, rr, 0)
+            at = lam[cell][int(after.best_caut_index.values[cell])]
+            assert np.isfinite(at).all() and after.best_seeds.values[cell] == 3
+            assert after.best_lam.values[cell] == pytest.approx(np.mean(at), abs=1e-12)
+            assert after.best_lam_std.values[cell] == pytest.approx(np.std(at), abs=1e-12)
+    assert int(np.sum(np.isfinite(lam))) == int(before.simulations.values.sum()) + lack
+    for name in ("best_caut_index", "best_lam", "best_lam_std", "best_seeds", "simulations",
+                 "lam_eval", "speed_eval"):
+        np.testing.assert_array_equal(after[name].values, one[name].values)
+    again = tuning.tune(small, late, budget=0.2, workers=1, progress=False, confirm=True)
+    assert again["simulations_run"] == 0
+
+
 def test_a_failing_tune_worker_is_reported_with_its_message(tmp_path):
     """A worker process that fails reports its own error, not only its exit code."""
     job = {"grid": {"algorithms": ["potential"], "radius": [0.1], "sensing": [0.5], "seeds": [0],
                     "cautiousness": {"count": 2}},
            "algorithm": "no-such-method", "plugins": [], "out": str(tmp_path / "x.zarr"), "Z": 1,
-           "budget": 0.5, "arch": "cpu", "precision": "f64"}
+           "budget": 0.5, "arch": "cpu", "precision": "f64", "confirm": False}
     with pytest.raises(SimulationError, match="tune: no-such-method: "):
         driver._in_workers([job], 1, None)
 

@@ -648,7 +648,9 @@ def analyse_tuned(store, *, boot: int = 2000, seed: int = 0) -> dict:
             "bootstrap": {"resamples": boot, "seed": seed}, "run_lengths": run_lengths(ds),
             "progress": {"cells_selected": int(selected.sum()),
                          "cells_done": int(done.sum()), "complete": bool(done.sum() == selected.sum()),
-                         "simulations": int(np.nansum(sims[done])),
+                         "simulations": int(np.nansum(sims[done])),  # the search's
+                         "confirmation_simulations": int(np.isfinite(ds["lam_eval"].values[done]).sum()
+                                                         - np.nansum(sims[done])),
                          "answers_run_on_fewer_seeds": int(np.sum(sl.cells & ~np.isfinite(lam).all(-1))),
                          "answers_never_run": int(np.sum(sl.cells & ~np.isfinite(point)))},
             "best_lambda": best, "claims": {**claims_at_tuned(sl, (point, bs), w),

@@ -279,6 +279,7 @@ def tune(
     partial: Annotated[bool, typer.Option(help="with --replay: replay the store's finished cells only")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="with --replay: print the summary as one JSON line")] = False,
     workers: Annotated[Optional[int], typer.Option(help="processes, one algorithm each (default: one per core)")] = None,
+    confirm: Annotated[bool, typer.Option(help="then run every answer on the tuning seeds it was not run on (beyond the budget; answers unchanged), so its lambda is measured")] = False,
     arch: Arch = None, precision: Precision = None,
     methods: Methods = None,
 ):
@@ -292,7 +293,7 @@ def tune(
         print(json.dumps(summary) if as_json else t.format_replay(summary))
         return
     summary = t.tune(grid, out, budget=budget, tuning_seeds=tuning_seeds, overwrite=overwrite,
-                     arch=arch, precision=precision, progress=True, workers=workers)
+                     arch=arch, precision=precision, progress=True, workers=workers, confirm=confirm)
     print(f"{summary['store']}: {summary['cells']} cells, {summary['simulations_run']} simulations run "
           f"this time (exhaustive: {summary['exhaustive_simulations']}), {summary['seconds']:.1f} s")
 

@@ -225,13 +225,45 @@ def _open(out, g, budget, Z, *, overwrite, arch, precision):
     return zarr.open_group(os.fspath(out), mode="r+"), plan["arch"], plan["precision"]
 
 
-def search_algorithm(run: "_Run", p: Problem, lam_eval: np.ndarray, C: int, Z: int, budget: float) -> None:
+def search_algorithm(run: "_Run", p: Problem, lam_eval: np.ndarray, C: int, Z: int, budget: float, *,
+                     confirm: bool = False) -> None:
     """One algorithm's whole search, from the evaluations already in the store (``lam_eval``, the
-    store's array), its answers written at the end."""
+    store's array), its answers written at the end; with ``confirm``, then ``confirm_answers``."""
     ev = np.stack([lam_eval[c][:, :Z] for c in p.cells])
     best, est = search(p, ev, lambda want: run.evaluate(p, ev, want), method.setting_for(C, Z, budget),
                        cap(p, C, Z, budget))
     run.finish(p, ev, best, est)
+    if confirm:
+        confirm_answers(run, p, ev)
+
+
+def confirm_answers(run: "_Run", p: Problem, ev: np.ndarray) -> int:
+    """Run every answered cell's answer on the tuning seeds it was not run on, beyond the budget
+    (at most Z - 1 simulations a cell), so that its ``best_lam`` is its measured mean over every
+    tuning seed, not an estimate: an answer is often a value run on a few seeds or none (the
+    surrogate put it first). The answers do not change; ``simulations`` keeps counting the
+    search's simulations only (a cell's confirmation is its ``lam_eval`` count minus that).
+    ``ev [K, C, Z]``: the algorithm's evaluations, filled in place. Idempotent: a cell is
+    confirmed once its ``best_seeds`` is Z, which is written after its simulations. Returns the
+    simulations run."""
+    Z = ev.shape[2]
+    grp = run.grp
+    done, seeds = np.asarray(grp["done"][...], bool), np.asarray(grp["best_seeds"][...])
+    best = np.asarray(grp["best_caut_index"][...])
+    todo = [(k, int(best[cell])) for k, cell in enumerate(p.cells) if done[cell] and seeds[cell] < Z]
+    want = [(k, c, z) for k, c in todo for z in range(Z) if np.isnan(ev[k, c, z])]
+    if want:
+        run.evaluate(p, ev, want)
+    from .. import signals
+
+    with signals.protected():
+        for k, c in todo:
+            lam = ev[k, c]
+            cell = p.cells[k]
+            grp["best_lam"][cell] = float(np.mean(lam))
+            grp["best_lam_std"][cell] = float(np.std(lam))
+            grp["best_seeds"][cell] = Z
+    return len(want)
 
 
 def _worker_count(g, todo: list, workers) -> int:
@@ -263,7 +295,8 @@ def _worker(job: dict, queue) -> None:
             p = next(q for q in problems(g) if q.algorithm == job["algorithm"])
             grp = zarr.open_group(job["out"], mode="r+")
             run = _Run(g, grp, job["arch"], job["precision"], None, report=lambda n: queue.put(("ran", n)))
-            search_algorithm(run, p, grp[LAM][...], g.n_caut, job["Z"], job["budget"])
+            search_algorithm(run, p, grp[LAM][...], g.n_caut, job["Z"], job["budget"],
+                             confirm=job["confirm"])
     except (Interrupted, KeyboardInterrupt):
         signals.settle()  # let zarr's background writes land before the interpreter exits
         raise SystemExit(130)
@@ -274,7 +307,7 @@ def _worker(job: dict, queue) -> None:
 
 def _jobs(grid_or_path, g, todo: list, common: dict) -> list[dict]:
     """One worker's job per algorithm of ``todo``: the grid as given (or the loaded grid), the
-    algorithm, its plug-ins, and ``common`` (out, Z, budget, arch, precision)."""
+    algorithm, its plug-ins, and ``common`` (out, Z, budget, arch, precision, confirm)."""
     from .. import plugins
 
     source = grid_or_path if isinstance(grid_or_path, (str, os.PathLike, dict)) else g
@@ -331,10 +364,13 @@ def _in_workers(jobs: list, workers: int, bar) -> int:
 
 
 def tune(grid_or_path, out, *, budget: float = 0.1, tuning_seeds=None, overwrite: bool = False,
-         arch=None, precision=None, progress: bool = True, workers: int | None = None) -> dict:
+         arch=None, precision=None, progress: bool = True, workers: int | None = None,
+         confirm: bool = False) -> dict:
     """Tune every cell of a grid into the tune store ``out`` (resumable) on the grid's first
     ``tuning_seeds`` seeds (all by default; the rest stay unrun, held out for judging the tune
-    against an exhaustive sweep). Returns a summary.
+    against an exhaustive sweep). Returns a summary. With ``confirm``, every answer is then run on
+    the tuning seeds it lacks (``confirm_answers``: beyond the budget, answers unchanged), also in
+    a store tuned before without it.
 
     The grid's algorithms are separate problems: with several cores each is searched in its own
     process (``workers`` at a time, default one per core; 1: all in this process), with the same
@@ -360,17 +396,23 @@ def tune(grid_or_path, out, *, budget: float = 0.1, tuning_seeds=None, overwrite
     spent0 = int(np.sum(~np.isnan(lam_eval)))
     total = sum(cap(p, C, Z, budget) for p in probs)  # at most
     t0 = time.perf_counter()
-    todo = [p for p in probs if not np.asarray(grp["done"][...])[tuple(np.array(p.cells).T)].all()]
+    done = np.asarray(grp["done"][...], bool)
+    unconfirmed = done & (np.asarray(grp["best_seeds"][...]) < Z) if confirm else np.zeros_like(done)
+    todo = [p for p in probs if not done[tuple(np.array(p.cells).T)].all()
+            or unconfirmed[tuple(np.array(p.cells).T)].any()]
+    if confirm:
+        total += sum(len(p.cells) * (Z - 1) for p in probs)  # at most
     workers = _worker_count(g, todo, workers)
     with Progress(f"tune {g.name}", total, done=spent0, enabled=progress) as bar:
         if workers <= 1:
             run = _Run(g, grp, arch, precision, bar)
             for p in todo:
-                search_algorithm(run, p, lam_eval, C, Z, budget)
+                search_algorithm(run, p, lam_eval, C, Z, budget, confirm=confirm)
             ran = run.ran
         else:
             jobs = _jobs(grid_or_path, g, todo, {"out": os.fspath(out), "Z": Z, "budget": budget,
-                                                 "arch": arch, "precision": precision})
+                                                 "arch": arch, "precision": precision,
+                                                 "confirm": confirm})
             ran = _in_workers(jobs, workers, bar)
     return {"store": os.fspath(out), "grid": g.name, "cells": len(g.cells()), "simulations_run": ran,
             "simulations": int(np.sum(~np.isnan(grp[LAM][...]))), "seconds": time.perf_counter() - t0,
