@@ -103,6 +103,15 @@ def ensure(arch: str | None = None, precision: str | None = None):
     return ti
 
 
+def cores() -> int:
+    """The CPU cores this process may run on (its affinity; the machine's count where that is
+    unknown): the default number of worker processes of a sweep or a tune."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:
+        return os.cpu_count() or 1
+
+
 def cpu_threads() -> int | None:
     """The thread count asked for with TIRING_CPU_THREADS (None: Taichi's default, every core)."""
     from . import env

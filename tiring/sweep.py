@@ -33,7 +33,7 @@ import uuid
 import numpy as np
 
 from . import grid as grid_mod
-from . import store as store_mod
+from . import runtime, store as store_mod
 from .errors import ConfigError, SimulationError, interruption_name
 from .progress import Progress
 from .result import METRICS
@@ -128,13 +128,6 @@ def _check_options(workers, scheduler):
             raise ConfigError("workers: Dask is not installed (pip install 'tiring[cluster]')") from None
 
 
-def _cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:
-        return os.cpu_count() or 1
-
-
 def _connect(workers, scheduler):
     """(client, cluster) for the Dask executors; (None, None) in-process."""
     if workers is None and scheduler is None:
@@ -150,7 +143,7 @@ def _connect(workers, scheduler):
         except (OSError, TimeoutError) as e:
             raise ConfigError(f"scheduler: cannot connect to {scheduler!r}: {e}") from None
         return client, None
-    threads = max(1, _cores() // workers)
+    threads = max(1, runtime.cores() // workers)
     with dask.config.set({"distributed.worker.multiprocessing-method": "spawn",
                           "distributed.scheduler.allowed-failures": 3}):
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
@@ -289,7 +282,7 @@ def launch_swarms() -> int:
     only for part of its last swarm."""
     from . import runtime
 
-    return LAUNCH_SWARMS_PER_THREAD * (runtime.cpu_threads() or _cores())
+    return LAUNCH_SWARMS_PER_THREAD * (runtime.cpu_threads() or runtime.cores())
 
 
 def _fits(g, t, swarms: int) -> bool:

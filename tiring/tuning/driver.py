@@ -270,13 +270,12 @@ def _worker_count(g, todo: list, workers) -> int:
     """Processes for the algorithms still to tune: one per algorithm, at most ``workers`` (default:
     the cores); 1 (this process) when a plug-in was registered from Python here and cannot be
     loaded by another process."""
-    from .. import plugins
-    from ..sweep import _cores
+    from .. import plugins, runtime
 
     specs = plugins.payload(g.algorithms, g.rules)
     if any(spec["kind"] == "python" for spec in specs):
         return 1
-    return min(len(todo), workers or _cores())
+    return min(len(todo), workers or runtime.cores())
 
 
 def _worker(job: dict, queue) -> None:
