@@ -139,7 +139,7 @@ def _labels(fig):
     return " | ".join(out)
 
 
-@pytest.mark.parametrize("name", ["cloud", "best", "lines", "tuning"])
+@pytest.mark.parametrize("name", ["cloud", "best", "lines", "tuning", "curves"])
 def test_each_figure_from_sweep_store(stores, tmp_path, name):
     written = plots.plot(stores["full"], name, tmp_path / f"{name}.png", dpi=60)
     assert written == [str(tmp_path / f"{name}.png")]
@@ -175,6 +175,28 @@ def test_figure_axes_and_colour_scales(stores):
     assert ax.get_ylim() == (0, 1.02)
 
 
+def test_curves_are_the_seed_means_with_their_standard_errors(stores):
+    """The curves figure's lines are each l_r's seed mean of lambda against c_r at the radius
+    nearest 0.08, its band +- the seed std / sqrt(seeds); a cell not done has no line."""
+    for which in ("full", "partial"):
+        ds = plots.open_store(stores[which])
+        fig = plots.fig_curves(ds)
+        ri = int(np.argmin(np.abs(ds["radius"].values - 0.08)))
+        for ax, alg in zip(fig.axes, plots.algorithms(ds)):
+            lam = ds["lam"].sel(algorithm=alg, n_agents=20).isel(radius=ri).values  # [L, C, Z]
+            done = ds["done"].sel(algorithm=alg, n_agents=20).isel(radius=ri).values.astype(bool)
+            assert len(ax.lines) == int(done.sum())
+            for line, band, li in zip(ax.lines, ax.collections, np.nonzero(done)[0]):
+                mean = lam[li].mean(axis=-1)
+                np.testing.assert_allclose(line.get_ydata(), mean)
+                np.testing.assert_allclose(line.get_xdata(), plots.caut_values(ds, alg))
+                top = band.get_paths()[0].vertices[:, 1].max()
+                err = lam[li].std(axis=-1) / np.sqrt(lam.shape[-1])
+                assert top == pytest.approx(float(np.max(mean + err)))
+        if which == "partial":
+            assert "not computed" in fig.get_suptitle()
+
+
 def test_best_over_cautiousness_matches_numpy(stores):
     ds = plots.open_store(stores["full"])
     b = plots.best_over_cautiousness(ds)
@@ -188,8 +210,9 @@ def test_best_over_cautiousness_matches_numpy(stores):
 
 def test_scaling_figure(stores, tmp_path):
     written = plots.plot(stores["scaling"], "all", tmp_path / "figs", dpi=60)
-    assert [Path(p).name for p in written] == ["scaling.png"]  # the only one this store supports
-    _png_ok(written[0])
+    # the only ones this store supports (one r, one l_r): lambda against c_r, and against N and c_r
+    assert [Path(p).name for p in written] == ["curves.png", "scaling.png"]
+    _png_ok(written[1])
     fig = plots.fig_scaling(plots.open_store(stores["scaling"]))
     assert "number of agents $N$" in _labels(fig)
     mesh = fig.axes[0].collections[0]
@@ -219,8 +242,8 @@ def test_scaling_draws_only_methods_with_an_n_sweep(stores, tmp_path):
     with pytest.raises(plots.ConfigError, match="N sweep"):
         plots.plot(stores["selected"], "scaling", tmp_path / "s.png", radius=0.0)
     written = plots.plot(stores["selected"], "all", tmp_path / "all", dpi=60)
-    assert sorted(Path(p).name for p in written) == ["best.png", "cloud.png", "lines.png", "scaling.png",
-                                                     "tuning.png"]
+    assert sorted(Path(p).name for p in written) == ["best.png", "cloud.png", "curves.png", "lines.png",
+                                                     "scaling.png", "tuning.png"]
 
 
 def test_cells_outside_the_selection_say_not_in_this_grid(stores):

@@ -210,9 +210,9 @@ def status(store: str,
 
 @app.command()
 def plot(store: str,
-         figure: Annotated[str, typer.Option(help="cloud, best, lines, tuning, scaling or all")] = "all",
+         figure: Annotated[str, typer.Option(help="cloud, best, lines, tuning, curves, scaling or all")] = "all",
          out: Annotated[str, typer.Option(help="output file (a directory for 'all')")] = "results/figures",
-         radius: Annotated[Optional[float], typer.Option(help="radius for the tuning figure (default: grid value nearest 0.08) and the scaling figure (nearest 0.15)")] = None,
+         radius: Annotated[Optional[float], typer.Option(help="radius for the tuning and curves figures (default: grid value nearest 0.08) and the scaling figure (nearest 0.15)")] = None,
          sensing: Annotated[Optional[float], typer.Option(help="sensing radius for the scaling figure (default: nearest 1.0)")] = None,
          n_agents: Annotated[Optional[int], typer.Option("--n-agents", help="N for the cloud/best/lines/tuning figures (default 20)")] = None):
     """Draw the paper's figures from a sweep (or tune) store. Never starts Taichi."""

@@ -13,6 +13,9 @@ Figures (``FIGURES``):
               band is +- the seed standard deviation at the best c_r, averaged over l_r.
 - ``tuning``  Figure 6: mean lambda against c_r and l_r at one radius (the grid radius nearest 0.08
               unless ``radius=`` says otherwise).
+- ``curves``  lambda against c_r at one radius as lines, one per l_r: the seed mean and a band of
+              +- one standard error of it (seed std / sqrt(seeds run)), so that a jagged curve can
+              be told from seed noise (at the paper's 100 c_r: preset ``tuner-ref``).
 - ``scaling`` Figure 7: mean lambda against N and c_r at one (r, l_r) (nearest 0.15 and 1.0 unless
               ``radius=`` / ``sensing=`` say otherwise).
 
@@ -303,18 +306,25 @@ def fig_lines(ds, *, n_agents=None, **_):
     return fig
 
 
-def fig_tuning(ds, *, radius=None, n_agents=None, **_):
-    """Figure 6: lambda against c_r and l_r at the grid radius nearest ``radius`` (default 0.08)."""
-    _need(ds, "tuning")
+def _panels_at_radius(ds, name, radius, n_agents, margin):
+    """The setting of a figure drawn at the grid radius nearest ``radius`` (default 0.08), one
+    panel per algorithm: (N, radii, target, radius index, sensing values, algorithms, figure,
+    axes [A])."""
+    _need(ds, name)
     n = pick_n(ds, n_agents)
     radii = np.asarray(ds["radius"].values, float)
     target = 0.08 if radius is None else float(radius)
-    ri = nearest(radii, target)
-    sensing = np.asarray(ds["sensing"].values, float)
     algs = algorithms(ds)
-    fig = _figure(3.4 * len(algs) + 0.8, 3.4)
+    fig = _figure(3.4 * len(algs) + margin, 3.4)
     fig.dpi = 110
     axes = fig.subplots(1, len(algs), squeeze=False, sharey=True)[0]
+    return (n, radii, target, nearest(radii, target), np.asarray(ds["sensing"].values, float), algs,
+            fig, axes)
+
+
+def fig_tuning(ds, *, radius=None, n_agents=None, **_):
+    """Figure 6: lambda against c_r and l_r at the grid radius nearest ``radius`` (default 0.08)."""
+    n, radii, target, ri, sensing, algs, fig, axes = _panels_at_radius(ds, "tuning", radius, n_agents, 0.8)
     m = None
     missing = outside = total = 0
     for k, alg in enumerate(algs):
@@ -331,6 +341,46 @@ def fig_tuning(ds, *, radius=None, n_agents=None, **_):
     fig.suptitle(rf"How $c_r$ and $\ell_r$ affect $\lambda$ at $r = {radii[ri]:.4g}$ "
                  rf"(grid radius nearest {target:g}; N = {n}; mean over seeds)"
                  + _missing_note(missing, outside, total), fontsize=10)
+    return fig
+
+
+def fig_curves(ds, *, radius=None, n_agents=None, **_):
+    """lambda against c_r at the grid radius nearest ``radius`` (default 0.08), one panel per
+    algorithm and one line per l_r: the seed mean [C] and +- its standard error (seed std [C] /
+    sqrt(seeds run)); cells not done are left out and named in the title."""
+    n, radii, target, ri, sensing, algs, fig, axes = _panels_at_radius(ds, "curves", radius, n_agents, 0.4)
+    missing = outside = total = 0
+    ctx = quiet()
+    try:
+        for k, alg in enumerate(algs):
+            lam = lam_sweep(ds, alg, n)[ri]  # [L, C, Z], NaN where not done or not in the grid
+            miss, out = cell_state(ds, alg, ("sensing",), n_agents=n_index(ds, n), radius=ri)
+            missing, outside, total = missing + int(miss.sum()), outside + int(out.sum()), total + miss.size
+            caut, log, xlabel = _caut_axis(ds, alg)
+            ax = axes[k]
+            for li, l_r in enumerate(sensing):
+                if miss[li] or out[li]:
+                    continue
+                runs = np.sum(np.isfinite(lam[li]), axis=-1)  # [C]
+                mean = np.nanmean(lam[li], axis=-1)
+                err = np.nanstd(lam[li], axis=-1) / np.sqrt(np.maximum(runs, 1))
+                line, = ax.plot(caut, mean, lw=1.0, label=rf"$\ell_r = {l_r:g}$")
+                ax.fill_between(caut, mean - err, mean + err, color=line.get_color(), alpha=0.25, lw=0)
+            if log:
+                ax.set_xscale("log")
+            ax.set_xlim(caut.min(), caut.max())
+            ax.set_xlabel(xlabel)
+            ax.set_ylim(0, 1.02)
+            ax.grid(alpha=0.3)
+            ax.set_title(label(alg, ds), fontsize=10)
+            if ax.lines:
+                ax.legend(frameon=False, fontsize=8)
+    finally:
+        ctx.__exit__(None, None, None)
+    axes[0].set_ylabel(LAM_LABEL)
+    fig.suptitle(rf"$\lambda$ against $c_r$ at $r = {radii[ri]:.4g}$ (grid radius nearest {target:g}; "
+                 rf"N = {n}; {ds.sizes['caut_index']} $c_r$ values; line: seed mean, band: $\pm$ its "
+                 r"standard error)" + _missing_note(missing, outside, total), fontsize=10)
     return fig
 
 
@@ -376,6 +426,7 @@ FIGURES = {
     "best": fig_best,
     "lines": fig_lines,
     "tuning": fig_tuning,
+    "curves": fig_curves,
     "scaling": fig_scaling,
 }
 
@@ -391,6 +442,7 @@ def supports(store, name: str, *, radius=None, sensing=None) -> tuple[bool, str]
         "best": (None, ("radius", "sensing")),
         "lines": (None, ("radius",)),
         "tuning": ("sweep", ("sensing", "caut_index")),
+        "curves": ("sweep", ("caut_index",)),
         "scaling": ("sweep", ("n_agents", "caut_index")),
     }
     if name not in need:
@@ -424,7 +476,7 @@ def plot(store_path, figure: str, out, **opts) -> list[str]:
 
     ``out`` is a file (its suffix picks the format: .png, .pdf, .svg) or, for ``all`` or an ``out``
     with no suffix, a directory that receives ``<name>.png``. ``all`` writes every figure the store
-    supports. Options: ``radius`` (tuning, scaling), ``sensing`` (scaling), ``n_agents``,
+    supports. Options: ``radius`` (tuning, curves, scaling), ``sensing`` (scaling), ``n_agents``,
     ``threshold`` (cloud), ``argmax`` (best), ``dpi`` (default 110). None values are ignored.
     Returns the paths written.
     """
