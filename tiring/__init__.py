@@ -1,11 +1,11 @@
 """tiring: thousands of delayed-attraction ring swarms with collisions and collision avoidance.
 
 Importing tiring never starts Taichi; the first simulation does (``tiring.runtime.ensure``).
+``Result`` and ``open_results`` (numpy, zarr) are imported when first used, so a command-line
+run that stops at a bad option does not pay for them.
 """
 from .errors import ConfigError, SimulationError
 from .params import Params, cbc_safety_bound
-from .result import Result
-from .store import open_results
 from .registry import Method, Rule, Scratch, Counter, WindowMetric
 
 __version__ = "0.1.0"
@@ -14,6 +14,20 @@ __all__ = ["Params", "ConfigError", "SimulationError", "Result", "simulate", "co
            "open_results", "cbc_safety_bound", "run_batch", "tune", "__version__", "Method",
            "Rule", "Scratch", "Counter", "WindowMetric", "register_method", "register_rule",
            "load_plugin"]
+
+
+_LAZY = {"Result": ("result", "Result"), "open_results": ("store", "open_results")}
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+
+        module, attr = _LAZY[name]
+        value = getattr(importlib.import_module(f".{module}", __name__), attr)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def register_method(method, *, replace: bool = False):

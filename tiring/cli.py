@@ -174,12 +174,12 @@ def run(
         sweep.run_grid(grid, out, workers=workers, scheduler=scheduler, overwrite=overwrite,
                        arch=arch, precision=precision, progress=True)
         return
-    from . import runtime
-    from .engine import check_plugins, check_simulation, simulate_checked
-
     # the run's one validation pass, before the progress bar starts (what reaches the engine fits)
     params = _params(given)
     seed_list = seeds_from_text(DEFAULT_SEEDS if seeds is None else seeds)
+    from . import runtime  # (numpy and the engine: only for a run that gets this far)
+    from .engine import check_plugins, check_simulation, simulate_checked
+
     checked = check_simulation(params, seed_list, arch=arch, precision=precision)
     # a plug-in that does not compile or writes agent state: refused before the run's progress
     runtime.ensure(checked.arch, checked.precision)
