@@ -242,9 +242,8 @@ def animate(
     params = _params(given)
     if seed < 0:
         raise ConfigError(f"seed: must be >= 0, got {seed}")
-    from . import animate as anim
-
     checks.animate_options(frames, fps, every, trail, out)
+    from . import animate as anim  # (numpy: only for options that passed)
 
     for path in anim.animate(params, seed, out, frames=frames, fps=fps, every=every, trail=trail,
                              arch=arch):
