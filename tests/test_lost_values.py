@@ -5,10 +5,10 @@ those cells, giving the values of an uninterrupted run.
 """
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import shutil
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -19,8 +19,6 @@ from tiring.result import METRICS
 
 HERE = os.path.dirname(__file__)
 GRID = os.path.join(HERE, "data", "tiny.toml")
-ENV = {**os.environ, "ENABLE_TAICHI_HEADER_PRINT": "0",
-       "PYTHONPATH": os.path.dirname(HERE) + os.pathsep + os.environ.get("PYTHONPATH", "")}
 
 
 @pytest.fixture(scope="module")
@@ -40,11 +38,16 @@ def _values(path):
     return {m: ds[m].values for m in METRICS}, ds["done"].values
 
 
-def _status(path):
-    proc = subprocess.run([sys.executable, "-m", "tiring.cli", "status", path], env=ENV,
-                          capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stderr
-    return proc.stdout
+def _status(*args):
+    """`tiring status ARGS` through tiring.cli.main in this process (zarr and the package are
+    imported already; a new process paid about 2 CPU-s a call); main returns where the command's
+    exit code is 0 and raises SystemExit otherwise. What it printed on stdout."""
+    from tiring.cli import main
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        main(["status", *args])
+    return out.getvalue()
 
 
 def _rerun_equals_reference(path, reference, cells):
@@ -86,10 +89,9 @@ def test_done_without_finished_at_is_damage(reference, tmp_path):
     fin[0, 1, 1] = np.nan  # marked done by hand: done True, no finished_at
     g["finished_at"][1] = fin
     for verify in ("--verify", "--no-verify"):
-        proc = subprocess.run([sys.executable, "-m", "tiring.cli", "status", out, verify], env=ENV,
-                              capture_output=True, text=True)
-        assert "marked done without finished_at" in proc.stdout, (verify, proc.stdout)
-        assert proc.stdout.splitlines()[-1] != "complete"
+        text = _status(out, verify)
+        assert "marked done without finished_at" in text, (verify, text)
+        assert text.splitlines()[-1] != "complete"
     _rerun_equals_reference(out, reference, 1)
 
 
