@@ -165,7 +165,8 @@ def test_time_step_and_delay_rule():
 
 
 @pytest.mark.parametrize("n_agents,history,capacity,records,precision,algorithm", [
-    (20, 192, 19, 1, "f64", "orca"), (2, 64, 1, 3, "f32", "cbc"), (70, 128, 32, 1, "f64", "none"),
+    # the f64 cases first: each change of precision restarts Taichi (tiring.runtime.ensure)
+    (20, 192, 19, 1, "f64", "orca"), (70, 128, 32, 1, "f64", "none"), (2, 64, 1, 3, "f32", "cbc"),
     (300, 64, 32, 5, "f32", "orca"), (20, 64, 19, 1, "f32", "cbc"),
 ])
 def test_memory_model_counts_the_allocated_fields(n_agents, history, capacity, records, precision,
