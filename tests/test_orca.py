@@ -374,11 +374,16 @@ def test_clip_active(compared):
     assert np.abs(u - expect).max() < 1e-9
 
 
+# the whole run records every RECORD_EVERY steps like test_repeatable_after_other_runs, so the two
+# share one allocated state and its compiled kernels (ORCA's step kernel: about 16 CPU-s to build)
+RECORD_EVERY = 2000
+
+
 def _whole_run(t_end, window):
     p = tiring.Params(algorithm="orca", radius=0.05, sensing=0.5, cautiousness=2.0, t_end=t_end,
                       window=window)
     t0 = time.perf_counter()
-    res = tiring.simulate(p, range(4))
+    res = tiring.simulate(p, range(4), record_every=RECORD_EVERY)
     wall = time.perf_counter() - t0
     print(f"\norca r=0.05 l_r=0.5 c_r=2, t_end={t_end}, 4 seeds: {wall:.1f} s wall")
     print(f"  lambda     {np.round(res.lam, 4).tolist()}")
@@ -403,8 +408,8 @@ def test_repeatable_after_other_runs():
     whatever ran before it in the same state (here: itself, and a run from other seeds)."""
     p = tiring.Params(algorithm="orca", radius=0.05, sensing=0.5, cautiousness=2.0, t_end=300.0,
                       window=100.0)
-    first = tiring.simulate(p, range(4), record_every=2000)
-    tiring.simulate(p, range(10, 14), record_every=2000)  # the same cached state
-    again = tiring.simulate(p, range(4), record_every=2000)
+    first = tiring.simulate(p, range(4), record_every=RECORD_EVERY)
+    tiring.simulate(p, range(10, 14), record_every=RECORD_EVERY)  # the same cached state
+    again = tiring.simulate(p, range(4), record_every=RECORD_EVERY)
     assert np.array_equal(first.positions, again.positions)
     assert np.array_equal(first.lp3, again.lp3)
