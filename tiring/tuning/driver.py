@@ -246,16 +246,15 @@ def confirm_answers(run: "_Run", p: Problem, ev: np.ndarray) -> int:
     ``ev [K, C, Z]``: the algorithm's evaluations, filled in place. Idempotent: a cell is
     confirmed once its ``best_seeds`` is Z, which is written after its simulations. Returns the
     simulations run."""
+    from .. import signals
+
     Z = ev.shape[2]
     grp = run.grp
-    done, seeds = np.asarray(grp["done"][...], bool), np.asarray(grp["best_seeds"][...])
-    best = np.asarray(grp["best_caut_index"][...])
-    todo = [(k, int(best[cell])) for k, cell in enumerate(p.cells) if done[cell] and seeds[cell] < Z]
+    left, best = unconfirmed(grp, Z), np.asarray(grp["best_caut_index"][...])
+    todo = [(k, int(best[cell])) for k, cell in enumerate(p.cells) if left[cell]]
     want = [(k, c, z) for k, c in todo for z in range(Z) if np.isnan(ev[k, c, z])]
     if want:
         run.evaluate(p, ev, want)
-    from .. import signals
-
     with signals.protected():
         for k, c in todo:
             lam = ev[k, c]
@@ -264,6 +263,12 @@ def confirm_answers(run: "_Run", p: Problem, ev: np.ndarray) -> int:
             grp["best_lam_std"][cell] = float(np.std(lam))
             grp["best_seeds"][cell] = Z
     return len(want)
+
+
+def unconfirmed(grp, Z: int) -> np.ndarray:
+    """Cells answered but not yet confirmed on all Z tuning seeds (``confirm_answers``): [A, M, R, L]
+    bool."""
+    return np.asarray(grp["done"][...], bool) & (np.asarray(grp["best_seeds"][...]) < Z)
 
 
 def _worker_count(g, todo: list, workers) -> int:
@@ -396,9 +401,9 @@ def tune(grid_or_path, out, *, budget: float = 0.1, tuning_seeds=None, overwrite
     total = sum(cap(p, C, Z, budget) for p in probs)  # at most
     t0 = time.perf_counter()
     done = np.asarray(grp["done"][...], bool)
-    unconfirmed = done & (np.asarray(grp["best_seeds"][...]) < Z) if confirm else np.zeros_like(done)
-    todo = [p for p in probs if not done[tuple(np.array(p.cells).T)].all()
-            or unconfirmed[tuple(np.array(p.cells).T)].any()]
+    left = unconfirmed(grp, Z) if confirm else np.zeros_like(done)
+    todo = [p for p in probs for idx in [tuple(np.array(p.cells).T)]
+            if not done[idx].all() or left[idx].any()]
     if confirm:
         total += sum(len(p.cells) * (Z - 1) for p in probs)  # at most
     workers = _worker_count(g, todo, workers)
