@@ -94,6 +94,8 @@ CLI_BAD = [
     (["run", "--grid", "demo", "--out", "never.zarr", "--json"], "--json"),
     (["run", "--out", "never.zarr"], "out: --out is for sweeps; it needs --grid"),
     (["run", "--workers", "2"], "workers"),
+    (["tune", "--grid", "demo", "--replay", "never.zarr", "--confirm"], "confirm: --confirm/--no-confirm runs or stores"),
+    (["tune", "--grid", "demo", "--out", "never.zarr", "--splits", "4"], "splits: --splits needs --replay"),
     (["status", "/no/such/store.zarr"], "store"),
     (["plot", os.path.join(os.path.dirname(__file__), "data", "tiny-20f709a.zarr"), "--out", "/proc/x.png"], "out: cannot create '/proc/x.png'"),
     (["snapshots", "--out", "/proc/snaps"], "out: cannot create '/proc/snaps'"),

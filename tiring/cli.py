@@ -127,25 +127,33 @@ def _table(res) -> str:
 GRID_ONLY = ("out", "workers", "scheduler", "overwrite")  # `tiring run` options for --grid alone
 
 
+def _flag(name: str, value) -> str:
+    """The command-line spelling of option ``name`` (a flag shows both of its forms)."""
+    if name == "as_json":
+        return "--json"
+    flag = "--" + name.replace("_", "-")
+    return f"{flag}/--no-{flag[2:]}" if isinstance(value, bool) else flag
+
+
+def _first_given(options: dict):
+    """The first name in ``options`` (name -> value) that was given: not None or False."""
+    return next((k for k, v in options.items() if v not in (None, False)), None)
+
+
 def _refuse_mixed(grid, given: dict, single: dict, sweep: dict) -> None:
     """ConfigError naming the first option that does not belong with (or without) --grid:
     ``given`` the Params options given, ``single`` and ``sweep`` the other options of each mode
     (name -> value, None or False when not given)."""
-    def dashed(name):
-        if name == "as_json":
-            return "--json"
-        flag = "--" + name.replace("_", "-")
-        return f"{flag}/--no-{flag[2:]}" if isinstance(given.get(name), bool) else flag
-
     if grid is not None:
-        wrong = list(given) + [k for k, v in single.items() if v not in (None, False)]
+        wrong = next(iter(given), None) or _first_given(single)
         if wrong:
-            raise ConfigError(f"{wrong[0]}: {dashed(wrong[0])} is a single-run option: a sweep "
-                              f"(--grid) takes its parameters and seeds from the grid")
+            raise ConfigError(f"{wrong}: {_flag(wrong, given.get(wrong, single.get(wrong)))} is a "
+                              f"single-run option: a sweep (--grid) takes its parameters and seeds "
+                              f"from the grid")
     else:
-        wrong = [k for k, v in sweep.items() if v not in (None, False)]
+        wrong = _first_given(sweep)
         if wrong:
-            raise ConfigError(f"{wrong[0]}: {dashed(wrong[0])} is for sweeps; it needs --grid")
+            raise ConfigError(f"{wrong}: {_flag(wrong, sweep[wrong])} is for sweeps; it needs --grid")
 
 
 @app.command()
@@ -274,7 +282,7 @@ def tune(
     overwrite: Annotated[bool, typer.Option(help="replace a store made from another grid")] = False,
     replay: Annotated[Optional[str], typer.Option(help="judge the tuner against this complete sweep store of the grid instead (lookups, no simulation)")] = None,
     tuning_seeds: Annotated[Optional[int], typer.Option("--tuning-seeds", help="the grid's first K seeds tune (default: all; with --replay: half), the rest are held out")] = None,
-    splits: Annotated[int, typer.Option(help="with --replay: score over this many seed splits")] = 16,
+    splits: Annotated[Optional[int], typer.Option(help="with --replay: score over this many seed splits (default 16)")] = None,
     partial: Annotated[bool, typer.Option(help="with --replay: replay the store's finished cells only")] = False,
     as_json: Annotated[bool, typer.Option("--json", help="with --replay: print the summary as one JSON line")] = False,
     workers: Annotated[Optional[int], typer.Option(help="processes, one algorithm each (default: one per core)")] = None,
@@ -286,9 +294,18 @@ def tune(
     from . import tuning as t
 
     load_methods(methods)
+    replay_only = {"splits": splits, "partial": partial, "as_json": as_json}
+    tune_only = {"out": out, "overwrite": overwrite, "workers": workers, "confirm": confirm,
+                 "arch": arch, "precision": precision}
+    given, why = ((tune_only, "runs or stores simulations; --replay only looks them up in a "
+                              "complete sweep store") if replay is not None
+                  else (replay_only, "needs --replay STORE"))
+    wrong = _first_given(given)
+    if wrong is not None:
+        raise ConfigError(f"{wrong}: {_flag(wrong, given[wrong])} {why}")
     if replay is not None:
-        summary = t.replay(grid, replay, budget=budget, tuning_seeds=tuning_seeds, splits=splits,
-                           partial=partial)
+        summary = t.replay(grid, replay, budget=budget, tuning_seeds=tuning_seeds,
+                           partial=partial, **({} if splits is None else {"splits": splits}))
         print(json.dumps(summary) if as_json else t.format_replay(summary))
         return
     summary = t.tune(grid, out, budget=budget, tuning_seeds=tuning_seeds, overwrite=overwrite,
