@@ -70,6 +70,11 @@ def t_beat(n, _=None) -> str:
     return out
 
 
+def _falls_computed(m) -> bool:
+    """Whether a method's "lambda falls with r" entry has a value (NaN while no cell is)."""
+    return m["end_to_end"]["lo"] == m["end_to_end"]["lo"]
+
+
 def t_falls(n, _=None) -> str:
     c = n["claims"]["falls_with_r"]["methods"]
     steps = len(n["radius"]) - 1
@@ -78,7 +83,7 @@ def t_falls(n, _=None) -> str:
            f"to {n['radius'][-1]:g} | holds |\n|---|---|---|---|---|\n")
     for a in _algs(n):
         m = c[a]
-        if m["end_to_end"]["lo"] != m["end_to_end"]["lo"]:  # NaN: no cell computed yet
+        if not _falls_computed(m):
             out += f"| {n['labels'][a]} | not computed yet | | | |\n"
             continue
         out += (f"| {n['labels'][a]} | {iv(m['end_to_end'])} | {m['steps_rising_beyond_noise']} / "
@@ -249,7 +254,7 @@ def t_tuned(n, lite) -> str:
         fl, ft = cl["falls_with_r"]["methods"].get(a), ct["falls_with_r"]["methods"][a]
         if fl is None:
             continue
-        word = lambda m: "holds" if m["holds"] else "does not hold"  # noqa: E731
+        word = lambda m: ("holds" if m["holds"] else "does not hold") if _falls_computed(m) else "not computed yet"  # noqa: E731
         out += (f"| 2. lambda falls with r: {n['labels'][a]} | {word(fl)} | {iv(fl['end_to_end'])} | "
                 f"{word(ft)} | {iv(ft['end_to_end'])} |\n")
     for key, name, label in (("cbc_deadlock", "stalled_at_best_c_r", "3. CBC deadlocks at large r: share stalled"),
