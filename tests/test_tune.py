@@ -212,6 +212,8 @@ def test_tune_store_resumes_after_kill(tmp_path):
                  "lam_eval", "speed_eval", "brakes_eval", "collisions_eval"):
         np.testing.assert_array_equal(a[name].values, b[name].values)
     assert bool(a.done.all())
+    # every cell records the engine time of its simulations, the killed run's lost batch aside
+    assert (a.task_seconds.values > 0).all() and (b.task_seconds.values > 0).all()
     assert a.attrs["tiring_kind"] == "tune" and a.attrs["created"].endswith("+00:00")
     assert float(a.simulations.sum()) <= 0.5 * 2 * 12 * 2
     # a finished store is not recomputed; another budget would change its answers

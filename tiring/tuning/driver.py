@@ -124,6 +124,7 @@ class _Run:
         values = [np.nan] * len(want)
         other = {m: [np.nan] * len(want) for m in g.metric_names if m + EVAL != LAM}
         by_n = {}
+        seconds = {}  # cell index k -> engine wall seconds of its simulations (a launch's share)
         for i, (k, c, z) in enumerate(want):
             by_n.setdefault(problem.cells[k][1], []).append(i)
         for m, idx in by_n.items():
@@ -135,8 +136,11 @@ class _Run:
                                                   float(g.radius[r]), float(g.sensing[l]),
                                                   float(g.cautiousness[a, c])))
                 seeds.append(int(g.seeds[z]))
-            res = store_values(run_batch(swarm_params, seeds, arch=self.arch, precision=self.precision),
-                               g.metric_names, registry.counters_of(g.algorithms), len(idx))
+            out = run_batch(swarm_params, seeds, arch=self.arch, precision=self.precision)
+            res = store_values(out, g.metric_names, registry.counters_of(g.algorithms), len(idx))
+            for i in idx:
+                k = want[i][0]
+                seconds[k] = seconds.get(k, 0.0) + float(out["wall_seconds"]) / len(idx)
             for j, i in enumerate(idx):
                 values[i] = float(res["lam"][j])
                 for m in other:
@@ -154,6 +158,8 @@ class _Run:
                         row[c, z] = v[i]
                     self.grp[m + EVAL][at] = row
                 self.grp[LAM][at] = ev[k]
+                spent = self.grp["task_seconds"][problem.cells[k]]
+                self.grp["task_seconds"][problem.cells[k]] = (0.0 if np.isnan(spent) else spent) + seconds[k]
         self.ran += len(want)
         if self.bar is not None:
             self.bar.update(self.bar.completed + len(want))
