@@ -205,8 +205,19 @@ def test_tune_store_resumes_after_kill(tmp_path):
     proc = _cli(tmp_path, "tune", "--out", str(broken), "--budget", "0.5",
                 crash="round:2")
     assert proc.returncode == -9
+    from tiring import status
+
+    cut = status.status(broken)  # a tune store killed mid-search: not complete, nothing damaged
+    assert cut["kind"] == "tune" and not cut["complete"] and not cut["damaged"]
+    assert cut["cells_answered"] < cut["cells"] == 2 and "remaining: " in status.status_text(broken)
     proc = _cli(tmp_path, "tune", "--out", str(broken), "--budget", "0.5")
     assert proc.returncode == 0, proc.stderr
+    s = status.status(broken)
+    assert s["complete"] and status.status_text(broken).endswith("\ncomplete")
+    for alg, v in s["algorithms"].items():  # the search within the cap; its count is the store's
+        assert v["cells_answered"] == v["cells"] and v["simulations"] <= v["cap"] == int(0.5 * v["cells"] * 12 * 2)
+        assert v["simulations"] == np.isfinite(xr.open_zarr(broken).lam_eval.sel(algorithm=alg).values).sum()
+        assert v["seconds"] > 0
     a, b = xr.open_zarr(ref), xr.open_zarr(broken)
     for name in ("best_cautiousness", "best_caut_index", "best_lam", "best_lam_std", "simulations",
                  "lam_eval", "speed_eval", "brakes_eval", "collisions_eval"):

@@ -210,7 +210,7 @@ def run(
 @app.command()
 def status(store: str,
            verify: Annotated[bool, typer.Option("--verify/--no-verify", help="read every chunk back and name the damaged cells (about 1 s per 4 000 chunks, 11 per cell)")] = True):
-    """Completion per algorithm of a sweep store, its measured rate and any damaged cells."""
+    """Completion per algorithm of a sweep store (its measured rate, any damaged cells) or of a tune store."""
     from .status import status_text
 
     print(status_text(store, verify=verify))

@@ -1,5 +1,7 @@
 """``tiring status STORE``: completion per algorithm of a sweep store, its measured rates, the
-writers active now and (reading every chunk back) its damaged cells. Never starts Taichi.
+writers active now and (reading every chunk back) its damaged cells; of a tune store
+(``tune_status``), its answered cells, simulations against the budget and confirmed answers.
+Never starts Taichi.
 
 ``status`` returns the report as a dict, ``status_text`` as the text the command prints.
 """
@@ -37,6 +39,8 @@ def status(store, *, verify: bool = True) -> dict:
     from .claims import active_writers
 
     attrs = store_mod.check_store(store)
+    if attrs.get("tiring_kind") == "tune":
+        return tune_status(store, attrs, verify=verify)
     if attrs.get("tiring_kind", store_mod.KIND) != store_mod.KIND:
         raise ConfigError(f"store: {os.fspath(store)!r} is a tiring {attrs.get('tiring_kind')} store, "
                           f"not a sweep")
@@ -135,10 +139,80 @@ def _eta(per_alg, remaining, rate_compute, rate_wall):
     return need / max(parallel, 1e-9)
 
 
+def tune_status(store, attrs: dict, *, verify: bool = True) -> dict:
+    """A tune store's state per algorithm: cells answered (its search ended) of those selected,
+    simulations run against the budget's cap (``tuning.driver.cap``) and, beyond it, the
+    confirming ones (``tiring tune --confirm``), answers measured on every tuning seed, and the
+    engine seconds recorded (``task_seconds``; NaN in stores tuned before it was written).
+    ``verify`` reads every array back; an array a damaged chunk stops is named in ``damaged``."""
+    import zarr
+
+    from .tuning.driver import cap_for
+
+    zg = zarr.open_group(os.fspath(store), mode="r")
+    damaged = []
+    def read(name, dtype, fill):  # noqa: E306
+        values, bad = _read_cell_array(zg, name, dtype, fill)
+        damaged.extend(f"{name}: algorithm {a}" for a in bad)
+        return values
+    sel, done = read("selected", bool, True), read("done", bool, False)
+    best_seeds, searched = read("best_seeds", np.float64, np.nan), read("simulations", np.float64, np.nan)
+    secs = read("task_seconds", np.float64, np.nan)
+    C, Zt = int(zg["caut_index"].shape[0]), int(attrs.get("tuning_seeds", zg["seed"].shape[0]))
+    budget = float(attrs.get("budget", np.nan))
+    if verify:
+        for name in sorted(n for n in zg.array_keys() if n.endswith("_eval") and n != "lam_eval"):
+            read(name, np.float64, np.nan)
+    run = np.isfinite(read("lam_eval", np.float64, np.nan)).sum(axis=(-2, -1))  # [A, M, R, L]
+    done &= sel
+    algs = list(attrs["grid"]["algorithms"])
+    per_alg = {}
+    for a, alg in enumerate(algs):
+        cells = int(sel[a].sum())
+        search = int(np.nansum(np.where(done[a], searched[a], np.nan)))  # the answered cells' search
+        per_alg[alg] = {"cells": cells, "cells_answered": int(done[a].sum()),
+                        "answers_confirmed": int((done[a] & (best_seeds[a] >= Zt)).sum()),
+                        "simulations": int(run[a][sel[a]].sum()),
+                        "cap": cap_for(cells, C, Zt, budget) if np.isfinite(budget) else None,
+                        "confirming_simulations": int(run[a][done[a]].sum()) - search,
+                        "seconds": float(np.nansum(secs[a][sel[a]])) if np.isfinite(secs[a][sel[a]]).any()
+                        else None}
+    return {"kind": "tune", "store": os.fspath(store), "grid": attrs.get("grid_name"),
+            "fingerprint": attrs.get("fingerprint"), "tiring_version": attrs.get("tiring_version"),
+            "precision": attrs.get("precision"), "arch": attrs.get("arch"),
+            "budget": budget, "tuning_seeds": Zt, "c_r_values": C, "algorithms": per_alg,
+            "cells": int(sel.sum()), "cells_answered": int(done.sum()),
+            "complete": bool(done.sum() == sel.sum()), "verified": verify, "damaged": damaged}
+
+
+def _tune_status_text(s: dict) -> str:
+    lines = [f"{s['store']}: tune store of grid {s['grid']!r} (fingerprint {str(s['fingerprint'])[:12]}), "
+             f"{s['precision']}, arch {s['arch']}, tiring {s['tiring_version']}; budget {s['budget']:g} "
+             f"of {s['c_r_values']} c_r on the first {s['tuning_seeds']} seeds",
+             f"{'algorithm':<12}{'answered':>12}{'simulations / cap':>22}{'confirming':>12}"
+             f"{'confirmed':>12}{'engine':>10}"]
+    for alg, v in s["algorithms"].items():
+        lines.append(f"{alg:<12}{v['cells_answered']:>5,}/{v['cells']:<6,}{v['simulations'] - v['confirming_simulations']:>11,}"
+                     f"/{format(v['cap'], ',') if v['cap'] is not None else '?':<10}{v['confirming_simulations']:>12,}"
+                     f"{v['answers_confirmed']:>6,}/{v['cells_answered']:<5,}"
+                     f"{hms(v['seconds']) if v['seconds'] is not None else 'not kept':>10}")
+    if s["damaged"]:
+        lines.append("DAMAGED (rerun the tune with --overwrite to recompute):")
+        lines.extend(f"  {d}" for d in s["damaged"])
+    elif s["verified"]:
+        lines.append("every array read back intact")
+    left = s["cells"] - s["cells_answered"]
+    lines.append("complete" if s["complete"] else
+                 f"remaining: {left:,} cells to answer; the same `tiring tune` command resumes it")
+    return "\n".join(lines)
+
+
 def status_text(store, *, verify: bool = True) -> str:
     """``tiring status STORE``: completion per algorithm, the measured rate and any damaged
     cells, as text."""
     s = status(store, verify=verify)
+    if s.get("kind") == "tune":
+        return _tune_status_text(s)
     lines = [f"{s['store']}: grid {s['grid']!r} (fingerprint {str(s['fingerprint'])[:12]}), "
              f"{s['precision']}, arch {s['arch']}"
              + (f" ({s['backend']})" if s.get("backend") else "") + f", tiring {s['tiring_version']}",

@@ -81,7 +81,12 @@ def check_budget(budget) -> float:
 
 def cap(problem: Problem, C: int, Z: int, budget: float) -> int:
     """Simulations the method may spend on one algorithm: ``budget`` of its exhaustive count."""
-    return int(budget * len(problem.cells) * C * Z + 1e-9)
+    return cap_for(len(problem.cells), C, Z, budget)
+
+
+def cap_for(cells: int, C: int, Z: int, budget: float) -> int:
+    """``cap`` for an algorithm of ``cells`` cells."""
+    return int(budget * cells * C * Z + 1e-9)
 
 
 def search(problem: Problem, ev: np.ndarray, evaluate, s: method.Setting, limit: int) -> tuple:
