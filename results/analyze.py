@@ -7,6 +7,8 @@
     python results/analyze.py table replay results/tuner-ref-replay-5.json [OLD.json]
     python results/analyze.py tuned results/paper-tuned.zarr results/paper-tuned-numbers.json
     python results/analyze.py table tuned results/paper-tuned-numbers.json results/paper-lite-numbers.json
+    python results/analyze.py table tuned_fig5 results/paper-tuned-numbers.json results/paper-lite-numbers.json
+    python results/analyze.py table heldout results/paper-tuned-heldout.json results/paper-tuned-heldout-cells.json
     python results/analyze.py check results/REPORT.md
     python results/analyze.py fill results/REPORT.md
 
@@ -243,7 +245,7 @@ def t_replay(n, old=None) -> str:
 def t_tuned(n, lite) -> str:
     """A tune store at the paper's c_r resolution (``tuned`` numbers) beside a sweep store of the
     same cells at a coarse one (``numbers``), claim by claim: the parts read at each cell's best
-    (sweep) or tuned (tune store) c_r, then the Figure 5 curves and Figure 7's best lambda."""
+    (sweep) or tuned (tune store) c_r, with Figure 7's best lambda (Figure 5: ``t_tuned_fig5``)."""
     out = (f"| claim, at the best c_r | {lite['grid']} ({lite['c_r_values']} c_r, exhaustive): verdict | numbers | "
            f"{n['grid']} ({n['c_r_values']} c_r, tuned): verdict | numbers |\n|---|---|---|---|---|\n")
     cl, ct = lite["claims"], n["claims"]
@@ -275,8 +277,14 @@ def t_tuned(n, lite) -> str:
         out += (f"| 5. Figure 7, best lambda vs N = {', '.join(str(k) for k in m['N'])}: {n['labels'][a]} | | "
                 f"{curve(ml['best_lam_vs_N'])} | | {curve(m['lam_at_tuned_c_r_vs_N'])}; rise then fall "
                 f"{iv(m['rise_then_fall'])} |\n")
-    out += (f"\n| Figure 5: best lambda (mean over l_r) | r | {lite['grid']}: lambda | {n['grid']}: lambda | "
-            f"{n['grid']}: l_r cells with a run answer | difference |\n|---|---|---|---|---|---|\n")
+    return out
+
+
+def t_tuned_fig5(n, lite) -> str:
+    """Figure 5 of a tune store (``tuned`` numbers) beside a sweep store's (``numbers``): per method
+    and r the best lambda averaged over l_r, with how many l_r cells have a run answer."""
+    out = (f"| Figure 5: best lambda (mean over l_r) | r | {lite['grid']}: lambda | {n['grid']}: lambda | "
+           f"{n['grid']}: l_r cells with a run answer | difference |\n|---|---|---|---|---|---|\n")
     for a in _algs(n):
         for k, r in enumerate(n["radius"]):
             if r not in lite["radius"]:
@@ -301,10 +309,30 @@ def t_replay_rules(n, _=None) -> str:
     return out
 
 
+def t_heldout(n, cells=None) -> str:
+    """results/heldout_check.py's runs: Figure 7's cells (and with a second file single cells) at
+    the tuned and at the sweep's best c_r, both on seeds neither store ran."""
+    seeds = f"{n['held_out_seeds'][0]}-{n['held_out_seeds'][-1]}"
+    out = (f"| method | N | tuned c_r | sweep's best c_r | held-out lambda (seeds {seeds}), tuned | "
+           f"sweep's best | tuned - sweep (paired) |\n|---|---|---|---|---|---|---|\n")
+    for alg, m in n["methods"].items():
+        for k, N in enumerate(m["N"]):
+            out += (f"| {alg} | {N} | {m['tuned']['c_r'][k]:.4g} | {m['sweep']['c_r'][k]:.4g} | "
+                    f"{iv(m['tuned']['lam_vs_N'][k])} | {iv(m['sweep']['lam_vs_N'][k])} | "
+                    f"{iv(m['tuned_minus_sweep'][k])} |\n")
+        out += (f"| {alg} | rise then fall | | | {iv(m['tuned']['rise_then_fall'])} | "
+                f"{iv(m['sweep']['rise_then_fall'])} | |\n")
+    for c in (cells or {}).get("cells", []):
+        out += (f"| {c['algorithm']} (r = {c['radius']:g}, l_r = {c['sensing']:g}) | {c['n_agents']} | "
+                f"{c['tuned']['c_r']:.4g} | {c['sweep']['c_r']:.4g} | {iv(c['tuned']['lam'])} | "
+                f"{iv(c['sweep']['lam'])} | {iv(c['tuned_minus_sweep'])} |\n")
+    return out
+
+
 TABLES = {"verdicts": t_verdicts, "best": t_best, "beat": t_beat, "falls": t_falls,
           "deadlock": t_deadlock, "stall_c": t_stall_c, "flock": t_flock, "scaling": t_scaling, "also": t_also, "compare": t_compare,
           "common": t_common, "replay": t_replay, "replay_rules": t_replay_rules,
-          "tuned": t_tuned}
+          "tuned": t_tuned, "tuned_fig5": t_tuned_fig5, "heldout": t_heldout}
 
 
 def _load(path):

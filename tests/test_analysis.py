@@ -210,7 +210,7 @@ def test_analyse_tuned_reads_every_quantity_at_the_tuned_c_r(tmp_path):
     lite = analysis.analyse(make_store(tmp_path / "lite.zarr", algorithms=("potential", "cbc", "orca"),
                                        n_agents=(10, 20, 30), radius=(0.05, 0.1, 0.25), sensing=(0.5, 1.0),
                                        C=3, seeds=4), boot=100)
-    table = _analyze_module().t_tuned(out, lite)
+    table = _analyze_module().t_tuned(out, lite) + _analyze_module().t_tuned_fig5(out, lite)
     for row in ("| 1. ORCA and CBC beat", "| 2. lambda falls with r: CBC", "| 3. CBC deadlocks",
                 "| 4. ORCA flocks", "| 5. Figure 7, best lambda vs N = 10, 20, 30: ORCA"):
         assert row in table, row
