@@ -63,7 +63,11 @@ def engine_inputs(method_name, avoid):
             cbc.pair_constraints(sw, s)  # as tiring.kernels.cbc_step.inputs
             for i in range(sw.N):
                 sw.u[s, i] = clip(cbc.avoid_paired(sw, s, i, sw.ustar[s, i]), sw.a_max[s])
+    elif registry.get(method_name).listed_inputs is not None and avoid is None:
+        inputs = registry.get(method_name).listed_inputs_func()  # as tiring.kernels.step (all pairs)
     else:
+        avoid = avoid or registry.get(method_name).avoid_func()
+
         @ti.func
         def inputs(sw: ti.template(), s):
             for i in range(sw.N):
@@ -78,7 +82,7 @@ def build(method_name, variant=None):
 
     method = registry.get(method_name)
     rule = registry.get_rule("ring")
-    avoid = getattr(variant, "avoid", None) or method.avoid_func()
+    avoid = getattr(variant, "avoid", None)
     inputs = getattr(variant, "inputs", None) or engine_inputs(method_name, avoid)
     advance = getattr(variant, "advance", None) or step.make_advance("all_pairs", True, rule)
     build_neighbours = neighbours.for_mode("all_pairs")

@@ -303,6 +303,9 @@ def check_source(obj) -> None:
     """ConfigError when a plug-in's ``avoid`` (or a rule's ``desired`` or ``sample``) writes the
     agents' state in its own source: file and line named."""
     if isinstance(obj, registry.Method):
+        if obj.listed_inputs is not None:  # it writes state.u itself: no check covers it
+            raise ConfigError(f"method {obj.name!r}: listed_inputs is for the built-in methods; "
+                              f"a plug-in gives avoid only")
         funcs = [("avoid", obj.avoid_func(), ())]
     else:
         funcs = [("desired", obj.desired_func(), ("ustar",)), ("sample", obj.sample_func(), ())]

@@ -94,11 +94,22 @@ class Method:
     scratch: tuple = ()  # Scratch fields
     counters: tuple = ()  # Counter declarations
     stage: object = "tiring.stage:KernelStage"  # class of the stage that runs the method
+    # built-ins only (tiring.plugins refuses it): ti.func listed_inputs(state, s), every agent's
+    # clipped F into state.u, avoid's bit for bit, for neighbour lists built by the pair pass
+    # (tiring.kernels.pairs: the all-pairs mode with pair lists), which also lists their pairs
+    # flat in the scratch fields close_pairs and close_count where a method declares them
+    listed_inputs: object = None
     origin: str = "builtin"  # set by tiring.plugins: "package NAME VERSION" or "file PATH sha256 H"
 
     def avoid_func(self):
         """The ``avoid`` Taichi function."""
         return resolve(self.avoid, f"method {self.name!r}: avoid")
+
+    def listed_inputs_func(self):
+        """The ``listed_inputs`` Taichi function, or None."""
+        if self.listed_inputs is None:
+            return None
+        return resolve(self.listed_inputs, f"method {self.name!r}: listed_inputs")
 
     def stage_class(self):
         """The class named by ``stage`` (``tiring.stage`` says what a stage does)."""
@@ -232,6 +243,7 @@ def check_method(m) -> None:
     if not isinstance(m.needs_neighbours, bool):
         raise _error(f"{where}: needs_neighbours", f"expected True or False, got {m.needs_neighbours!r}")
     _check_func(f"{where}: avoid", m.avoid)
+    _check_func(f"{where}: listed_inputs", m.listed_inputs, optional=True)
     _check_ref(f"{where}: stage", m.stage)
     taken = _check_scratch(f"{where}: scratch", m.scratch)
     if not isinstance(m.counters, (tuple, list)):
@@ -494,6 +506,11 @@ def _builtins():
     avoid = "tiring.kernels.avoid"
     lines = Scratch("lines", "vec4", ("S", "L"),
                     "half-planes (point, direction) of the agent being solved")
+    close_pairs = (  # filled by the pair pass (tiring.kernels.pairs) where a method declares them
+        Scratch("close_pairs", "i32", ("S", "N", "K"),
+                "the neighbour pairs of the pair lists, flat (tiring.kernels.pairs.close_pair)"),
+        Scratch("close_count", "i32", ("S",), "how many close_pairs entries are valid"),
+    )
     orca_scratch = (
         lines,
         Scratch("proj_lines", "vec4", ("S", "L"), "linear program 3's projected half-planes"),
@@ -503,7 +520,9 @@ def _builtins():
         Scratch("orca_dist2", "float", ("S", "K"), "squared distances of the sorted neighbours"),
         Scratch("orca_sorted", "i32", ("S", "K"), "the sorted neighbours of the agent being solved"),
         Scratch("orca_mark", "i32", ("S", "N"), "marks of the agent's neighbours (0 between agents)"),
-    )
+        Scratch("orca_pair", "vec4", ("S", "N", "K"),
+                "(u, direction) of agent i's half-plane for its k-th neighbour (listed_inputs)"),
+    ) + close_pairs
     cbc_scratch = (
         lines,
         Scratch("cbc_flag", "i32", ("S", "N"),
@@ -537,6 +556,7 @@ def _builtins():
                caut_min=0.1, caut_max=10.0, caut_scale="log", t_end=12000.0,
                caut_meaning="time horizon, seconds", label="ORCA", caut_short="time horizon, s",
                needs_neighbours=True, scratch=orca_scratch,
+               listed_inputs=f"{avoid}.orca:listed_inputs",
                counters=(Counter("lp3", "ORCA agent-steps that needed linear program 3"),)),
     ]
     rules = [Rule(name=DEFAULT_RULE, desired="tiring.kernels.common:desired_inputs",

@@ -42,11 +42,38 @@ def values(state, swarm_params) -> dict:
 
 @ti.func
 def _add(state: ti.template(), s, i, j):
-    """Append j to agent i's list (counting past the capacity K: the host grows it)."""
+    """Append j to agent i's list (counting past the capacity K: the host grows it); returns
+    j's slot in it."""
     c = state.nbr_count[s, i]
     if c < ti.static(state.K):
         state.nbr[s, i, c] = j
     state.nbr_count[s, i] = c + 1
+    return c
+
+
+@ti.func
+def _add_pair(state: ti.template(), s, i, j, m):
+    """Neighbours i < j: each into the other's list and, where the state has ``close_pairs``
+    (a method's scratch, e.g. CBC's), the pair as entry m of the swarm's flat list of neighbour
+    pairs (``close_pair`` unpacks it). Returns the number of entries after it."""
+    ci = _add(state, s, i, j)
+    cj = _add(state, s, j, i)
+    out = m
+    if ti.static(hasattr(state, "close_pairs")):
+        K = ti.static(state.K)
+        if ci < K and cj < K:  # otherwise the lists overflowed: the host redoes the chunk
+            state.close_pairs[s, m // K, m % K] = i | (j << 8) | (ci << 16) | (cj << 24)
+            out = m + 1
+    return out
+
+
+@ti.func
+def close_pair(state: ti.template(), s, m):
+    """Entry m of ``close_pairs``: (i, j, ci, cj), i < j neighbours, j = nbr[s, i, ci] and
+    i = nbr[s, j, cj]. Entries come in (i, j) order, as the lists are appended."""
+    K = ti.static(state.K)
+    e = state.close_pairs[s, m // K, m % K]
+    return e & 255, (e >> 8) & 255, (e >> 16) & 255, (e >> 24) & 255
 
 
 @ti.func
@@ -74,6 +101,7 @@ def pass_pairs(state: ti.template(), s, lists: ti.template()):
     if l_r <= 0:
         l_r2 = -1.0  # l_r = 0: no neighbours at all (as all_pairs)
     closest = state.min_d2[s] * 0.0 + (1e300 if ti.static(state.is64) else 1e38)
+    n_close = 0
     if ti.static(lists):
         for i in range(N):
             state.nbr_count[s, i] = 0
@@ -86,8 +114,7 @@ def pass_pairs(state: ti.template(), s, lists: ti.template()):
             d2 = dp.dot(dp)
             if ti.static(lists):
                 if d2 <= l_r2:
-                    _add(state, s, i, j)
-                    _add(state, s, j, i)
+                    n_close = _add_pair(state, s, i, j, n_close)
             closest = ti.min(closest, d2)
     else:
         r = state.radius[s]
@@ -109,8 +136,7 @@ def pass_pairs(state: ti.template(), s, lists: ti.template()):
                     m += 1
                 if ti.static(lists):
                     if d2 <= l_r2:
-                        _add(state, s, i, j)
-                        _add(state, s, j, i)
+                        n_close = _add_pair(state, s, i, j, n_close)
                 closest = ti.min(closest, d2)
         state.pair_count[s] = m
     if ti.static(lists):
@@ -120,6 +146,8 @@ def pass_pairs(state: ti.template(), s, lists: ti.template()):
             need = ti.max(need, c)
             state.nbr_count[s, i] = ti.min(c, ti.static(state.K))
         state.nbr_need[s] = need
+        if ti.static(hasattr(state, "close_pairs")):
+            state.close_count[s] = n_close
     return closest
 
 

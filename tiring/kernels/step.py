@@ -5,7 +5,8 @@ from ``neighbours``, desired input from the swarming rule, avoidance from the me
 agent moves (``integrate``); then the collision pass (``collisions``), the delay buffer and the
 metrics. The method's ``avoid`` and the rule's ``desired`` (``tiring.registry``, plug-ins
 included) are compiled into the same kernel. One thread advances one swarm through many steps
-inside a single kernel launch.
+inside a single kernel launch. A method's ``listed_inputs`` (``tiring.registry.Method``, ORCA's)
+replaces the per-agent ``avoid`` loop where the pair pass built the lists.
 """
 
 import taichi as ti
@@ -144,6 +145,9 @@ def make_run_kernel(method, mode: str, rule):
     ``record_every > 0`` store the state after every step whose number is a multiple of it in
     ``rec_*[s, (k+1)//record_every - record_base]``."""
     avoid = method.avoid_func()
+    # the method's own loop over the agents for the pair pass's lists (registry.Method)
+    listed = method.listed_inputs_func() if mode != "hash" else None
+    has_listed = listed is not None
     desired = rule.desired_func()
     needs_neighbours = method.needs_neighbours or rule.needs_neighbours
     build_neighbours = neighbours.for_mode(mode)
@@ -159,8 +163,12 @@ def make_run_kernel(method, mode: str, rule):
                     if ti.static(needs_neighbours):
                         build_neighbours(state, s)
                     desired(state, s, k)
-                    for i in range(state.N):
-                        state.u[s, i] = clip(avoid(state, s, i, state.ustar[s, i]), state.a_max[s])
+                    if ti.static(has_listed and state.pair_lists):
+                        listed(state, s)
+                    else:
+                        for i in range(state.N):
+                            state.u[s, i] = clip(avoid(state, s, i, state.ustar[s, i]),
+                                                 state.a_max[s])
                     # pass 2: move, then collisions, delay buffer, metrics
                     advance(state, s, k, record_every, record_base)
 

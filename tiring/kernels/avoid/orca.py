@@ -21,6 +21,12 @@ in the neighbour list's order and insertion-sorted with their keys (`sorted_line
 the neighbours instead of a sort and a second pass (measured 1.30x on the whole step of the SPEC
 start, benchmarks/README.md); the lines are the same numbers in the same order.
 
+With the pair pass's lists (the all-pairs mode with pair lists) the engine calls `listed_inputs`
+instead of `avoid` per agent: each neighbour pair's (u, direction) once, in one loop over the
+pass's flat list of pairs (`close_pairs`), the higher agent's the exact negation (`orca_u`), kept
+in `state.orca_pair[s, i, k]` ([S, N, K] vec4); the swarm's 1/dt and 1/c_r once per step. The same
+F bit for bit (measured 1.08x on the SPEC start's whole step, benchmarks/README.md).
+
 One deviation: where RVO2 divides by zero (two overlapping agents whose relative velocity equals
 relative_position / dt exactly, which includes coincident agents at equal velocity), unit_w is
 taken pointing from j to i, or along +x for the lower index (-x for the higher) when they coincide,
@@ -28,9 +34,10 @@ as the `potential` method does; RVO2 would return NaN.
 """
 import taichi as ti
 
-from ..common import vec2, safety_distance
+from ..common import vec2, clip, safety_distance
 from ..halfplane import (det, check_capacity, make_line, store_line, linear_program2,
                          linear_program3)
+from ..pairs import close_pair
 
 NEEDS_NEIGHBOURS = True
 SMALL_SORT = 8  # up to this many neighbours the sort ignores the last step's order
@@ -138,6 +145,23 @@ def sorted_lines(state: ti.template(), s, i, count, agent):
 @ti.func
 def orca_line(state: ti.template(), s, i, j, agent):
     """Agent i's (`agent`, an Agent) ORCA half-plane for neighbour j: (point, direction)."""
+    e = orca_u(state, s, i, j, agent)
+    return agent.velocity + 0.5 * e.xy, e.zw
+
+
+@ti.func
+def orca_u(state: ti.template(), s, i, j, agent):
+    """Agent i's (`agent`, an Agent) ORCA half-plane for neighbour j as vec4(u, direction): the
+    half-plane's point is v_i + u / 2 (orca_line).
+
+    Odd in the pair: j's (u, direction) for i is exactly -(u, direction), bit for bit, so a pair
+    needs it once (``listed_inputs``). Every operation below takes relative_position and
+    relative_velocity, which change sign exactly (fl(a - b) = -fl(b - a)), to an exactly negated
+    result or, for dist_sq, w_length_sq, dot_product, det(relative_position, w), leg,
+    inv_dist_sq and w_length, to the same one (products of two negated terms, sums of such,
+    and functions of those): every branch goes the same way, and round-to-nearest is symmetric
+    under negation (fused or not); the coincident case takes +x for the lower index, -x for
+    the higher."""
     position = agent.position
     velocity = agent.velocity
     combined_radius = agent.combined_radius
@@ -188,7 +212,7 @@ def orca_line(state: ti.template(), s, i, j, agent):
             unit_w = vec2(1.0 if i < j else -1.0, 0.0)
         direction = vec2(unit_w[1], -unit_w[0])
         u = (combined_radius * inv_time_step - w_length) * unit_w
-    return velocity + 0.5 * u, direction
+    return ti.math.vec4(u[0], u[1], direction[0], direction[1])
 
 
 @ti.func
@@ -212,10 +236,67 @@ def avoid(state: ti.template(), s, i, u_star):
         for k in range(count):
             point, direction = orca_line(state, s, i, state.orca_order[s, i, k], agent)
             store_line(state.lines, s, k, point, direction)
+    return solve(state, s, i, count, agent, pref_velocity, max_speed)
+
+
+@ti.func
+def solve(state: ti.template(), s, i, count, agent, pref_velocity, max_speed):
+    """Linear programs 2 and, when it fails, 3 over agent i's `count` lines in
+    `state.lines[s, :]` (RVO2's order): F = (v_safe - v_i) / dt."""
     new_velocity, line_fail = linear_program2(state.lines, s, count, max_speed, pref_velocity,
                                               False)
     if line_fail < count:
         # linear program 2 is infeasible: minimise the largest violation
         new_velocity = linear_program3(state, s, count, line_fail, max_speed, new_velocity)
         state.lp3[s] += 1
-    return (new_velocity - velocity) * inv_time_step
+    return (new_velocity - agent.velocity) * agent.inv_time_step
+
+
+@ti.func
+def listed_inputs(state: ti.template(), s):
+    """Every agent's clipped F (``avoid``'s, bit for bit) into state.u, for neighbour lists
+    built by the pair pass (tiring.kernels.pairs: the all-pairs mode with pair lists), which also
+    lists their pairs flat (``close_pairs``).
+
+    Each pair's (u, direction) is computed once, in one loop over the pairs, by its lower agent
+    i: orca_u's doc shows that the higher agent's is exactly its negation. They go to
+    `state.orca_pair[s, m, c]` at each agent's slot of the other (pairs.close_pair), and each
+    agent with at most SMALL_SORT neighbours makes its lines from them as sorted_lines does (the
+    same point v_i + u / 2, direction and key); more neighbours take avoid's seeded sort."""
+    check_capacity(state.lines, state.K)
+    check_capacity(state.proj_lines, state.K)
+    dt = state.dt[s]
+    max_speed = state.v0[s]
+    a_max = state.a_max[s]
+    combined_radius = safety_distance(state, s)
+    inv_time_horizon = 1.0 / state.caut[s]
+    inv_time_step = 1.0 / dt
+    for m in range(state.close_count[s]):
+        i, j, ci, cj = close_pair(state, s, m)
+        agent = Agent(position=state.pos[s, i], velocity=state.vel[s, i],
+                      combined_radius=combined_radius, inv_time_horizon=inv_time_horizon,
+                      inv_time_step=inv_time_step)
+        e = orca_u(state, s, i, j, agent)
+        state.orca_pair[s, i, ci] = e
+        state.orca_pair[s, j, cj] = -e
+    for i in range(state.N):
+        count = state.nbr_count[s, i]
+        position = state.pos[s, i]
+        velocity = state.vel[s, i]
+        agent = Agent(position=position, velocity=velocity, combined_radius=combined_radius,
+                      inv_time_horizon=inv_time_horizon, inv_time_step=inv_time_step)
+        if count <= SMALL_SORT:
+            check_capacity(state.lines, SMALL_SORT)
+            for k in range(count):
+                j = state.nbr[s, i, k]
+                dp = position - state.pos[s, j]
+                e = state.orca_pair[s, i, k]
+                insert_line(state, s, k, dp.dot(dp), j, make_line(velocity + 0.5 * e.xy, e.zw))
+            state.orca_count[s, i] = 0
+        else:
+            sort_neighbours(state, s, i, count)
+            for k in range(count):
+                point, direction = orca_line(state, s, i, state.orca_order[s, i, k], agent)
+                store_line(state.lines, s, k, point, direction)
+        pref_velocity = velocity + dt * state.ustar[s, i]
+        state.u[s, i] = clip(solve(state, s, i, count, agent, pref_velocity, max_speed), a_max)
