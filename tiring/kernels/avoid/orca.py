@@ -236,12 +236,12 @@ def avoid(state: ti.template(), s, i, u_star):
         for k in range(count):
             point, direction = orca_line(state, s, i, state.orca_order[s, i, k], agent)
             store_line(state.lines, s, k, point, direction)
-    return solve(state, s, i, count, agent, pref_velocity, max_speed)
+    return solve(state, s, count, agent, pref_velocity, max_speed)
 
 
 @ti.func
-def solve(state: ti.template(), s, i, count, agent, pref_velocity, max_speed):
-    """Linear programs 2 and, when it fails, 3 over agent i's `count` lines in
+def solve(state: ti.template(), s, count, agent, pref_velocity, max_speed):
+    """Linear programs 2 and, when it fails, 3 over the agent's `count` lines in
     `state.lines[s, :]` (RVO2's order): F = (v_safe - v_i) / dt."""
     new_velocity, line_fail = linear_program2(state.lines, s, count, max_speed, pref_velocity,
                                               False)
@@ -299,4 +299,4 @@ def listed_inputs(state: ti.template(), s):
                 point, direction = orca_line(state, s, i, state.orca_order[s, i, k], agent)
                 store_line(state.lines, s, k, point, direction)
         pref_velocity = velocity + dt * state.ustar[s, i]
-        state.u[s, i] = clip(solve(state, s, i, count, agent, pref_velocity, max_speed), a_max)
+        state.u[s, i] = clip(solve(state, s, count, agent, pref_velocity, max_speed), a_max)
