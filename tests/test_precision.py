@@ -31,3 +31,32 @@ def test_f32_close_to_f64(algorithm):
 # build is off by up to 0.35 in crowded states, tests/test_orca.py). Measured here: 0.027 at 600 s
 # and 0.024 at 1000 s. One reason the default precision is f64 (README "Precision").
 TOLERANCE = {"orca": 0.05}
+
+
+def test_kernel_structs_follow_the_run_precision():
+    """Every ti.dataclass in tiring.kernels has the run's float type whenever its module was
+    imported: here before ti.init (as a registry check or a plug-in's import does), then under
+    f64, then under f32. A member annotated with Python's float stayed f32 in f64 runs (ORCA's
+    Agent: tests/test_orca.py's RVO2-f64 comparison failed after tests/test_registry.py)."""
+    import subprocess
+    import sys
+
+    code = """if True:
+        import importlib, pkgutil
+        import taichi as ti
+        import tiring.kernels as k
+        from tiring import runtime
+        mods = [importlib.import_module(m.name) for m in pkgutil.walk_packages(k.__path__, 'tiring.kernels.')]
+        structs = [v for m in mods for v in vars(m).values() if isinstance(v, ti.lang.struct.StructType)]
+        assert len(structs) >= 2, structs
+        for precision in ('f64', 'f32', 'f64'):
+            runtime.ensure('cpu', precision)
+            for st in structs:
+                for name, t in st.members.items():
+                    t = getattr(t, 'dtype', t)
+                    if ti.types.is_real(t):
+                        assert str(t) == precision, (precision, name, str(t))
+        print('ok', len(structs))
+    """
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0 and "ok" in out.stdout, out.stderr[-2000:]

@@ -5,6 +5,11 @@ import taichi as ti
 from ..params import SAFETY_FACTOR
 
 vec2 = ti.math.vec2
+# The run's float type for ``ti.dataclass`` members: Taichi's own config value, which every ti.init
+# overwrites in place (ti.math.vec2 follows it the same way). A member annotated with Python's
+# ``float`` is fixed when its class is made: in a module imported before ti.init (a registry check,
+# a plug-in's import) or under the other precision it stays f32 in an f64 run.
+real = ti.lang.impl.default_cfg().default_fp
 
 
 @ti.func

@@ -34,7 +34,7 @@ as the `potential` method does; RVO2 would return NaN.
 """
 import taichi as ti
 
-from ..common import vec2, clip, safety_distance
+from ..common import vec2, real, clip, safety_distance
 from ..halfplane import (det, check_capacity, make_line, store_line, linear_program2,
                          linear_program3)
 from ..pairs import close_pair
@@ -50,9 +50,9 @@ class Agent:
     inv_time_horizon = 1/c_r and inv_time_step = 1/dt (1/s)."""
     position: vec2
     velocity: vec2
-    combined_radius: float
-    inv_time_horizon: float
-    inv_time_step: float
+    combined_radius: real
+    inv_time_horizon: real
+    inv_time_step: real
 
 
 @ti.func
