@@ -15,7 +15,8 @@ seeds (paired: the same initial states), with the grid's own parameters and run 
 writes, per method: each N's two c_r, their held-out lambda (mean with a 95% seed-bootstrap
 interval, ``tiring.analysis``'s bootstrap: 2000 resamples, seed 0), the paired difference
 tuned - sweep, and ``rise_then_fall`` of each held-out curve (> 0: some interior N beats both
-ends) with its interval. ``--cells ALG:N:R:L_R,...`` runs single cells the same way (key
+ends) with its interval. Each finished run is kept in ``OUT.runs.json`` (the same command
+resumes an interrupted check and skips them). ``--cells ALG:N:R:L_R,...`` runs single cells the same way (key
 ``cells``), ``--no-figure7`` only those. Both grids must share their parameters (paper-tuned is paper-lite at
 100 c_r); a grid whose parameters differ is refused.
 """
@@ -77,9 +78,19 @@ def main(argv=None) -> int:
                                .isel(radius=ri, sensing=li).values),
                 "sweep": sweep_best_c_r(sweep, alg, n, ri, li)}
 
+    done_path = a.out + ".runs.json"  # every finished run, so an interrupted check resumes
+    done = json.load(open(done_path)) if os.path.exists(done_path) else {}
+
     def held_out(alg: str, n: int, r: float, l_r: float, c: float, name: str) -> np.ndarray:
         """[Z] held-out lambda of one cell at c_r ``c``."""
-        lam = np.asarray(tiring.simulate(g_tune.base_params(alg, n, r, l_r, cautiousness=c), seeds).lam, float)
+        key = repr((alg, n, r, l_r, c, seeds))
+        if key not in done:
+            res = tiring.simulate(g_tune.base_params(alg, n, r, l_r, cautiousness=c), seeds)
+            done[key] = np.asarray(res.lam, float).tolist()
+            with open(done_path + ".tmp", "w") as f:
+                json.dump(done, f)
+            os.replace(done_path + ".tmp", done_path)
+        lam = np.array(done[key], float)
         print(f"{alg} N={n} r={r:g} l_r={l_r:g} {name} c_r={c:.6g}: lambda {lam.mean():.3f}", flush=True)
         return lam
 
