@@ -28,8 +28,8 @@ def test_f32_close_to_f64(algorithm):
 
 
 # ORCA is the exception: its linear programs are round-off sensitive in f32 (pyrvo's own float32
-# build is off by up to 0.35 in crowded states, tests/test_orca.py). Measured here: 0.027 at 600 s
-# and 0.024 at 1000 s. One reason the default precision is f64 (README "Precision").
+# build is off by up to 0.35 in crowded states, tests/test_orca.py). Measured here: 0.030 at 600 s
+# and at 1000 s (0.027 and 0.024 while ORCA's struct stayed f64 in f32 runs, before a7e5d19). One reason the default precision is f64 (README "Precision").
 TOLERANCE = {"orca": 0.05}
 
 
