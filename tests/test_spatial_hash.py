@@ -114,6 +114,10 @@ def run_both(params, seeds, **kw):
     return a, b
 
 
+# The potential tests first, gyro's after them: the engine keeps the four states it made last
+# (each with its compiled kernels), so potential's two N = 200 states (hash K = 32, all pairs
+# K = 199) serve the overflow tests too instead of being built again after gyro's two.
+
 def test_whole_run_identical_potential():
     """N = 200 from the SPEC 5 lattice (pairs exactly l_r apart at the start), low cautiousness so
     that agents collide and respawn (the grid follows them to the lower left)."""
@@ -122,14 +126,6 @@ def test_whole_run_identical_potential():
     a, _ = run_both(p, [0, 1], record_every=400)
     assert np.all(a.collisions > 0)
     assert np.all(a.min_distance < 0.25)  # below max(l_r, 2r): the hash's value is exact
-
-
-def test_whole_run_identical_gyro_ties():
-    """gyro picks the first nearest neighbour in index order: on the start lattice every agent has
-    up to four nearest neighbours at exactly the same distance."""
-    p = tiring.Params(algorithm="gyro", n_agents=200, radius=0.02, sensing=0.3,
-                      cautiousness=0.5, t_end=15, window=5)
-    run_both(p, [3], record_every=400)
 
 
 def test_overflow_grows_and_redoes():
@@ -162,6 +158,14 @@ def test_overflow_past_the_cap_stops_with_an_error(monkeypatch, algorithm):
     with pytest.raises(tiring.SimulationError, match="TIRING_MAX_NEIGHBOUR_MB"):
         tiring.simulate(p, [5], initial_positions=pos[None], initial_velocities=vel[None],
                         record_every=400)
+
+
+def test_whole_run_identical_gyro_ties():
+    """gyro picks the first nearest neighbour in index order: on the start lattice every agent has
+    up to four nearest neighbours at exactly the same distance."""
+    p = tiring.Params(algorithm="gyro", n_agents=200, radius=0.02, sensing=0.3,
+                      cautiousness=0.5, t_end=15, window=5)
+    run_both(p, [3], record_every=400)
 
 
 def test_auto_mode_uses_crossover():
