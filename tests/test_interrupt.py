@@ -124,7 +124,8 @@ def test_tune_interrupted(tmp_path):
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_single_run_interrupted(sig):
-    # the first progress line comes when the run starts, before Taichi does
+    # the first progress line comes when the run starts, before its first launch imports and builds
+    # its kernels (a signal there met Taichi's catch-all: signals.check)
     code, lines = _signal_when(["run", "--algorithm", "none", "--n-agents", "5", "--t-end", "100000",
                                 "--window", "10", "--seeds", "0:2"],
                                lambda p, e: any(line.startswith("tiring: none") for line in e), sig)
@@ -146,3 +147,22 @@ def test_env_table_in_readme_matches_the_module():
 
     text = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
     assert env.markdown_table() in text
+
+
+def test_a_signal_whose_exception_a_library_swallowed_is_raised_again():
+    """Taichi's decorators catch everything (a bare except) while a kernel module is imported: a
+    signal raised there is raised again at the next progress update and when the command returns
+    (a run interrupted during its first launch used to finish and exit 0)."""
+    from tiring import progress, signals
+    from tiring.errors import Interrupted
+
+    with signals.raising():
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(1)  # the handler raises in here
+        except BaseException:  # noqa: BLE001 - what the library does
+            pass
+        with pytest.raises(Interrupted) as caught:
+            progress.Progress("x", 10, enabled=False).update(1)
+        assert caught.value.exit_code == 143
+    signals.check()  # outside the command line nothing is raised

@@ -366,6 +366,7 @@ def main(argv=None):
         with signals.raising():
             env.check_all()
             code = app(args=argv, standalone_mode=False, prog_name="tiring")
+            signals.check()  # a signal whose exception a library swallowed (signals.check)
     except ConfigError as e:
         print(f"tiring: error: {e}", file=sys.stderr)
         sys.exit(2)

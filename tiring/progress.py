@@ -91,7 +91,11 @@ class Progress:
 
     # ---- updates
     def update(self, completed: float, description: str | None = None) -> None:
-        """Set the amount done so far (clipped to the total) and, optionally, the label."""
+        """Set the amount done so far (clipped to the total) and, optionally, the label. A signal
+        whose exception a library swallowed is raised again here (``signals.check``)."""
+        from . import signals
+
+        signals.check()
         if not self.enabled:
             return
         with self._lock:

@@ -19,10 +19,27 @@ import threading
 from .errors import Interrupted
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
-_state = {"depth": 0, "pending": None}
+_state = {"depth": 0, "pending": None, "raised": None}
 
 
 def _handler(signum, frame):
+    if _state["depth"] > 0:
+        if _state["pending"] is None:
+            _state["pending"] = signum
+        return
+    _state["raised"] = signum
+    raise Interrupted(signum)
+
+
+def check() -> None:
+    """Raise ``Interrupted`` again for a signal already raised inside ``raising()`` whose exception
+    a library swallowed: Taichi's ``ti.func`` and ``ti.kernel`` decorators catch everything (a bare
+    ``except``) while a kernel module is imported, and a run whose first launch imported its
+    kernels then went on to its end and exited 0. Called between launches (``Progress.update``)
+    and when a command returns; does nothing outside the main thread or without such a signal."""
+    signum = _state["raised"]
+    if signum is None or threading.current_thread() is not threading.main_thread():
+        return
     if _state["depth"] > 0:
         if _state["pending"] is None:
             _state["pending"] = signum
@@ -37,10 +54,12 @@ def raising():
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    _state["raised"] = None
     previous = {s: signal.signal(s, _handler) for s in SIGNALS}
     try:
         yield
     finally:
+        _state["raised"] = None
         for s, handler in previous.items():
             signal.signal(s, handler)
 
