@@ -241,6 +241,9 @@ def ticket_kernel(method_name, threads, blocks):
 
     @ti.kernel
     def run(state: ti.template(), n_steps: ti.i32):
+        # one iteration per thread: Taichi's CPU backend otherwise hands a small range-for out in
+        # blocks (every iteration of this 2-iteration loop to one thread: the second never ran)
+        ti.loop_config(block_dim=1)
         for t in range(threads):
             s = 0
             total_tickets = n_steps * per_step
