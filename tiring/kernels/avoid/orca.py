@@ -25,7 +25,7 @@ With the pair pass's lists (the all-pairs mode with pair lists) the engine calls
 instead of `avoid` per agent: each neighbour pair's (u, direction) once, in one loop over the
 pass's flat list of pairs (`close_pairs`), the higher agent's the exact negation (`orca_u`), kept
 in `state.orca_pair[s, i, k]` ([S, N, K] vec4); the swarm's 1/dt and 1/c_r once per step. The same
-F bit for bit (measured 1.08x on the SPEC start's whole step, benchmarks/README.md).
+F bit for bit (measured 1.14x paired median on the SPEC start's whole step, benchmarks/README.md).
 
 One deviation: where RVO2 divides by zero (two overlapping agents whose relative velocity equals
 relative_position / dt exactly, which includes coincident agents at equal velocity), unit_w is
@@ -126,20 +126,41 @@ def insert_line(state: ti.template(), s, m, dist_sq, j, line):
 
 
 @ti.func
-def sorted_lines(state: ti.template(), s, i, count, agent):
+def sorted_lines(state: ti.template(), s, i, count, agent, listed: ti.template()):
     """Agent i's (`agent`) ORCA lines of its `count` neighbours (at most SMALL_SORT) in RVO2's
     order into `state.lines[s, :count]`: each line is made as its neighbour comes in the list and
     insertion-sorted at once with its key (``insert_line``; the order of ``sort_neighbours``).
-    `orca_count[s, i]` = 0: the next step's seeded sort, if any, starts from nothing (any
-    starting order gives the same order)."""
+    With ``listed`` the half-plane of list slot k is the pair pass's `orca_pair[s, i, k]`
+    (``listed_inputs``), else ``orca_line``'s: the same numbers. `orca_count[s, i]` = 0: the next
+    step's seeded sort, if any, starts from nothing (any starting order gives the same order)."""
     check_capacity(state.lines, SMALL_SORT)
     p = agent.position
     for k in range(count):
         j = state.nbr[s, i, k]
         dp = p - state.pos[s, j]
-        point, direction = orca_line(state, s, i, j, agent)
-        insert_line(state, s, k, dp.dot(dp), j, make_line(point, direction))
+        line = ti.math.vec4(0.0)
+        if ti.static(listed):
+            e = state.orca_pair[s, i, k]
+            line = make_line(agent.velocity + 0.5 * e.xy, e.zw)
+        else:
+            point, direction = orca_line(state, s, i, j, agent)
+            line = make_line(point, direction)
+        insert_line(state, s, k, dp.dot(dp), j, line)
     state.orca_count[s, i] = 0
+
+
+@ti.func
+def agent_lines(state: ti.template(), s, i, count, agent, listed: ti.template()):
+    """Agent i's ORCA lines of its `count` neighbours in RVO2's order into `state.lines[s, :]`:
+    up to SMALL_SORT made and insertion-sorted as they come (``sorted_lines``), more after the
+    seeded sort (``sort_neighbours``)."""
+    if count <= SMALL_SORT:
+        sorted_lines(state, s, i, count, agent, listed)
+    else:
+        sort_neighbours(state, s, i, count)
+        for k in range(count):
+            point, direction = orca_line(state, s, i, state.orca_order[s, i, k], agent)
+            store_line(state.lines, s, k, point, direction)
 
 
 @ti.func
@@ -229,13 +250,7 @@ def avoid(state: ti.template(), s, i, u_star):
     inv_time_step = 1.0 / dt
     agent = Agent(position=position, velocity=velocity, combined_radius=safety_distance(state, s),
                   inv_time_horizon=1.0 / state.caut[s], inv_time_step=inv_time_step)
-    if count <= SMALL_SORT:
-        sorted_lines(state, s, i, count, agent)
-    else:
-        sort_neighbours(state, s, i, count)
-        for k in range(count):
-            point, direction = orca_line(state, s, i, state.orca_order[s, i, k], agent)
-            store_line(state.lines, s, k, point, direction)
+    agent_lines(state, s, i, count, agent, False)
     return solve(state, s, count, agent, pref_velocity, max_speed)
 
 
@@ -281,22 +296,9 @@ def listed_inputs(state: ti.template(), s):
         state.orca_pair[s, j, cj] = -e
     for i in range(state.N):
         count = state.nbr_count[s, i]
-        position = state.pos[s, i]
         velocity = state.vel[s, i]
-        agent = Agent(position=position, velocity=velocity, combined_radius=combined_radius,
+        agent = Agent(position=state.pos[s, i], velocity=velocity, combined_radius=combined_radius,
                       inv_time_horizon=inv_time_horizon, inv_time_step=inv_time_step)
-        if count <= SMALL_SORT:
-            check_capacity(state.lines, SMALL_SORT)
-            for k in range(count):
-                j = state.nbr[s, i, k]
-                dp = position - state.pos[s, j]
-                e = state.orca_pair[s, i, k]
-                insert_line(state, s, k, dp.dot(dp), j, make_line(velocity + 0.5 * e.xy, e.zw))
-            state.orca_count[s, i] = 0
-        else:
-            sort_neighbours(state, s, i, count)
-            for k in range(count):
-                point, direction = orca_line(state, s, i, state.orca_order[s, i, k], agent)
-                store_line(state.lines, s, k, point, direction)
+        agent_lines(state, s, i, count, agent, True)
         pref_velocity = velocity + dt * state.ustar[s, i]
         state.u[s, i] = clip(solve(state, s, count, agent, pref_velocity, max_speed), a_max)
