@@ -7,7 +7,7 @@ N = 20, t_end the method's default (32000 s potential and gyro, 12000 s cbc and 
 Each method runs in a fresh process (PYTHONPATH = the checkout; its own Taichi cache directory);
 compile time is excluded (a 2-step warm-up of the same batch). Prints seconds per simulation,
 agent-steps per wall and per CPU second, CPU seconds per wall second, and the implied wall time of
-the `quick` grid at the paper's run lengths: every quick simulation costed at its method's
+the `quick-paper` preset (the `quick` grid at the paper's run lengths): every quick simulation costed at its method's
 measured rate (N = 5 .. 40 costed per agent-step like N = 20: an estimate), at the wall rates as
 measured and at the per-CPU-second rates times the core count (an idle machine).
 """
@@ -53,19 +53,17 @@ print(json.dumps({"method": method, "simulations": len(plist), "wall_s": wall, "
 def quick_hours(rates: dict) -> float:
     """Wall hours of the quick grid at paper run lengths, from agent-steps/s per method."""
     sys.path.insert(0, MINE)
-    from tiring import grid as g, registry
+    from tiring import grid as g
 
-    grid = g.load("quick")
+    grid = g.load("quick-paper")  # quick's axes at the paper's run lengths
     total = 0.0
     for task in grid.tasks():
         if task.algorithm not in rates:
             continue
         N = int(grid.n_agents[task.m])
-        t_end = registry.get(task.algorithm).t_end
         for r, l in task.cells:
             p = grid.base_params(task.algorithm, N, float(grid.radius[r]), float(grid.sensing[l]))
-            n_steps = round(t_end / p.time_step)
-            total += grid.cell_simulations(task.a) * N * n_steps / rates[task.algorithm]
+            total += grid.cell_simulations(task.a) * N * p.n_steps / rates[task.algorithm]
     return total / 3600
 
 
@@ -94,7 +92,7 @@ def main():
               f"{row['simulations']})", flush=True)
     if set(rates) == {"potential", "gyro", "cbc", "orca"}:
         cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-        print(f"quick at paper run lengths: {quick_hours(rates):.2f} h at the measured wall rates; "
+        print(f"quick-paper (quick at paper run lengths): {quick_hours(rates):.2f} h at the measured wall rates; "
               f"{quick_hours({m: r * cores for m, r in cpu_rates.items()}):.2f} h on {cores} idle "
               f"cores (per-CPU-second rates x {cores})", flush=True)
 
