@@ -1,26 +1,34 @@
-"""One big swarm, every thread against one: the engine as it is (issue 23 item 3's figures).
+"""One big swarm: the split step (every thread) against the one-thread-per-swarm kernel.
 
-    python benchmarks/one_big_swarm.py [--agents 5000,10000] [--methods potential,orca]
-        [--steps 300] [--repeats 3] [--rounds 2]
+    python benchmarks/one_big_swarm.py [--agents 5000,10000] [--methods potential,gyro]
+        [--steps 300] [--rounds 3]
 
-Per N and method, ``tiring.bench.large_spec`` (one swarm from the SPEC start, the paper's c_r,
-r = 0.15, l_r = 1, the spatial hash, f64) in a fresh process with TIRING_CPU_THREADS=2 and one
-with 1, alternating ``--rounds`` times (the fastest of ``--repeats`` runs inside each process,
-the fastest process of each thread count reported). Prints agent-steps per wall and per CPU
-second, CPU seconds per wall second, the 2 / 1 thread ratio of wall rates, and whether the two
-thread counts gave the same results. The load average is printed: on a shared machine the wall
-figures are what the load left.
+Per N and method, ``tiring.bench.large_spec``'s workload (one swarm from the SPEC start, the
+paper's c_r, r = 0.15, l_r = 1, the spatial hash, f64) in this process, run with
+TIRING_SPLIT_STEP=off (the engine's kernel: one thread works, whatever the thread count) and
+auto (the split step over every thread, ``tiring.stage.split_path``), alternating ``--rounds``
+times after a warm-up of each (compiles excluded), the fastest run of each reported; ``--paths
+off,on,auto`` adds the split step without its fallback. Prints agent-steps per wall and per CPU
+second, CPU seconds per wall second, each path's ratio of wall rates to the first's and whether
+they gave identical results (every metric, bit for bit).
+The CPU, the thread count and the load average are printed: on a shared machine the wall
+figures are what the load left. A method the split step does not serve (ORCA, CBC) runs the
+engine's kernel both times.
 """
 
 import argparse
 import os
+import resource
 import subprocess
 import sys
 import time
 
+import numpy as np
+
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from tiring import bench  # noqa: E402
+import tiring  # noqa: E402
+from tiring import bench, runtime  # noqa: E402
 
 
 def cpu_name():
@@ -31,37 +39,64 @@ def cpu_name():
         return "unknown"
 
 
+def cpu_seconds():
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def timed(p, setting):
+    """One run of ``p`` with TIRING_SPLIT_STEP=setting: (wall s, CPU s, metrics)."""
+    os.environ["TIRING_SPLIT_STEP"] = setting
+    w0, c0 = time.perf_counter(), cpu_seconds()
+    res = tiring.simulate(p, [0], precision="f64")
+    wall, cpu = time.perf_counter() - w0, cpu_seconds() - c0
+    metrics = {k: np.asarray(getattr(res, k)) for k in ("lam", "collisions", "min_distance",
+                                                          "ring_radius", "speed")}
+    return wall, cpu, metrics
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--agents", default="5000,10000")
-    ap.add_argument("--methods", default="potential,orca")
+    ap.add_argument("--methods", default="potential,gyro")
     ap.add_argument("--steps", type=int, default=300)
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--paths", default="off,auto",
+                    help="TIRING_SPLIT_STEP values to compare, the first the reference "
+                         "(on: the split step always, no fallback)")
     a = ap.parse_args()
+    runtime.ensure("cpu", "f64")
     print(f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}  CPU {cpu_name()!r}, "
-          f"{os.cpu_count()} CPUs, {a.steps} steps, fastest of {a.repeats} x {a.rounds} processes")
-    print(f"{'N':>6} {'method':<10}{'threads':>8}{'agent-steps/s':>15}{'per CPU-s':>11}"
+          f"{runtime.cpu_thread_count()} threads, {a.steps} steps, fastest of {a.rounds}, "
+          f"paths alternating in one process")
+    print(f"{'N':>6} {'method':<10}{'path':>7}{'agent-steps/s':>15}{'per CPU-s':>11}"
           f"{'CPU-s/s':>8}{'load':>6}")
     for n in (int(x) for x in a.agents.split(",")):
         for method in a.methods.split(","):
-            spec = bench.large_spec(method, a.steps, n_agents=n, repeats=a.repeats)
-            best, loads, results = {}, {}, set()
+            p = tiring.Params(**bench.large_spec(method, a.steps, n_agents=n)["params"])
+            paths = a.paths.split(",")
+            for setting in paths:  # warm-up: compile and allocate
+                os.environ["TIRING_SPLIT_STEP"] = setting
+                tiring.simulate(p.replace(t_end=2 * p.time_step, window=p.time_step), [0],
+                                precision="f64")
+            best, metrics = {}, {}
             for r in range(a.rounds):
-                for threads in ((2, 1) if r % 2 == 0 else (1, 2)):
-                    x = bench.run_worker(spec, threads=threads)
-                    results.add((x["lam_mean"], x["collisions"]))
-                    if threads not in best or x["wall_s"] < best[threads]["wall_s"]:
-                        best[threads] = x
-                        loads[threads] = os.getloadavg()[0]
-            for threads in (2, 1):
-                x = best[threads]
-                print(f"{n:>6} {method:<10}{threads:>8}{x['agent_steps_per_s']:>15.3g}"
-                      f"{x['agent_steps_per_cpu_s']:>11.3g}{x['cpu_per_wall']:>8.2f}"
-                      f"{loads[threads]:>6.1f}")
-            ratio = best[2]["agent_steps_per_s"] / best[1]["agent_steps_per_s"]
-            print(f"{'':>6} {method:<10}2 threads / 1: {ratio:.2f}x wall; same results: "
-                  f"{len(results) == 1}")
+                for setting in (paths if r % 2 == 0 else paths[::-1]):
+                    wall, cpu, m = timed(p, setting)
+                    metrics[setting] = m
+                    if setting not in best or wall < best[setting][0]:
+                        best[setting] = (wall, cpu, os.getloadavg()[0])
+            steps = n * p.n_steps
+            for setting in paths:
+                wall, cpu, load = best[setting]
+                print(f"{n:>6} {method:<10}{setting:>7}{steps / wall:>15.3g}{steps / cpu:>11.3g}"
+                      f"{cpu / wall:>8.2f}{load:>6.1f}")
+            ref = paths[0]
+            for setting in paths[1:]:
+                same = all(np.array_equal(metrics[ref][k], metrics[setting][k], equal_nan=True)
+                           for k in metrics[ref])
+                print(f"{'':>6} {method:<10}{setting} / {ref}: {best[ref][0] / best[setting][0]:.2f}x "
+                      f"wall; identical results: {same}")
 
 
 if __name__ == "__main__":

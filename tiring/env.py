@@ -57,6 +57,9 @@ class Variable:
 VARIABLES = {v.name: v for v in (
     Variable("TIRING_CPU_THREADS", _positive_int, None, "an integer >= 1",
              "Taichi CPU threads (default: every core); --workers sets it per worker"),
+    Variable("TIRING_SPLIT_STEP", _choice("auto", "on", "off"), "auto", "auto, on or off",
+             "one swarm's step over every thread (auto: for fewer swarms than threads, "
+             "large N; on: wherever the method allows; off: never)"),
     Variable("TIRING_MAX_MEMORY_MB", _positive_float, None, "a number > 0 (MiB)",
              "memory a batch may take (default: this machine's memory)"),
     Variable("TIRING_MAX_NEIGHBOUR_MB", _positive_float, 4096.0, "a number > 0 (MiB)",

@@ -83,8 +83,8 @@ def _group_bytes(shape: StateShape) -> dict[str, int]:
         "common": (4 * N * vec2 + H * N * vec2 + neighbour_list_bytes(N, K) + 2 * 4 * N + 1 * 4
                    + 2 * R * N * vec2 + 11 * f + 10 * 4 + 4 * 8),
         # grid_start [T + 1], grid_sorted/_key/_bucket [N], grid_pos [N] vec2, grid_corner vec2,
-        # grid_inv, 4 i32, grid_pairs [HASH_PAIRS] 2 i32, grid_nbr_want/_tag
-        "hash": 4 * (T + 1) + 3 * 4 * N + N * vec2 + vec2 + f + 4 * 4 + HASH_PAIRS * 8 + 2 * 4,
+        # grid_inv, 4 i32, grid_pairs [HASH_PAIRS] 2 i32, grid_nbr_want/_tag, grid_pair_count
+        "hash": 4 * (T + 1) + 3 * 4 * N + N * vec2 + vec2 + f + 4 * 4 + HASH_PAIRS * 8 + 3 * 4,
         # pair_list [P], pair_count, pair_ref [N or 1] vec2, pair_skin, nbr_tag
         "pairs": 4 * max(P, 1) + 4 + (N if pair_lists else 1) * vec2 + f + 4,
     }

@@ -31,7 +31,7 @@ rec_vel radius sensing caut dt alpha beta v0 a_max min_d2 scan_d travel delay_st
 win_first sample_every collide step collisions collisions_window failed_step n_samples sum_phi
 sum_tau sum_radius sum_speed pair_lists pair_list pair_count pair_ref pair_skin nbr_tag
 grid_start grid_sorted grid_key grid_bucket grid_pos grid_corner grid_inv grid_gx grid_gy
-grid_direct grid_tag grid_pairs_cap grid_pairs grid_nbr_want grid_nbr_tag lam fatness
+grid_direct grid_tag grid_pairs_cap grid_pairs grid_pair_count grid_nbr_want grid_nbr_tag lam fatness
 tangentness min_distance ring_radius speed seed seeds algorithm cautiousness
 """.split())
 

@@ -12,7 +12,9 @@ state and has:
                              B swarms loaded first (pos, vel, ustar: those, float64)
 
 ``KernelStage`` (the default: every built-in but CBC) runs ``tiring.kernels.step.make_run_kernel``:
-many steps per launch, nothing on the host in between. CBC's stage is ``tiring.cbc_stage.CBCStage``.
+many steps per launch, nothing on the host in between, one thread per swarm; for a batch of fewer
+swarms than CPU threads it runs ``tiring.kernels.split_step`` instead, one swarm at a time over
+every thread (``split_path`` is the rule). CBC's stage is ``tiring.cbc_stage.CBCStage``.
 """
 from __future__ import annotations
 
@@ -29,8 +31,103 @@ def kernel(kind: str, method, mode: str, rule):
     return cache.kernel(key, lambda: build(method, mode, rule))
 
 
+SPLIT_MIN_AGENTS = 1000  # the split step's smallest swarm under TIRING_SPLIT_STEP=auto
+BLOCKS_PER_THREAD = 4  # the split step's blocks of agents per thread
+
+
+def split_path(method, rule, mode: str, n_agents: int, swarms: int) -> int:
+    """The one rule for the split step (``tiring.kernels.split_step``): the threads it runs on,
+    or 0 for the one-thread-per-swarm kernel. It serves the spatial hash's mode on the CPU
+    backend, for a method without scratch fields there (``hash_scratch``) and a rule without
+    any (potential, gyro, none and such plug-ins; ORCA's and CBC's scratch is one per swarm,
+    and CBC has a stage of its own).
+    TIRING_SPLIT_STEP=auto (the default) takes it for batches of ``swarms`` < threads (real
+    swarms, padding not counted) of at least SPLIT_MIN_AGENTS agents when there are 2 threads or
+    more: one swarm at a time gets every thread (a batch of several such swarms runs them one
+    after another, each on every thread), and ``SplitRunner`` falls back to the one-thread
+    kernel while that is faster; ``on`` takes it wherever it serves, always (any thread count,
+    batch size and N: for tests and measurements), ``off`` never."""
+    from . import env, runtime
+
+    setting = env.value("TIRING_SPLIT_STEP")
+    threads = runtime.cpu_thread_count()
+    if setting == "off" or mode != "hash" or not threads or hash_scratch(method) or rule.scratch:
+        return 0
+    if setting == "on":
+        return threads
+    return threads if threads > 1 and swarms < threads and n_agents >= SPLIT_MIN_AGENTS else 0
+
+
+PAIR_PASS_SCRATCH = ("close_pairs", "close_count")  # the pair pass's (tiring.kernels.pairs)
+
+
+def hash_scratch(method) -> tuple:
+    """The scratch fields ``method`` may use in the spatial hash's mode: every one it declares
+    but, for a built-in, the pair pass's flat pairs, which only the all-pairs mode's pair lists
+    fill and only its ``listed_inputs`` reads (potential's, ORCA's)."""
+    skip = PAIR_PASS_SCRATCH if method.origin == "builtin" else ()
+    return tuple(f for f in method.scratch if f.name not in skip)
+
+
+def split_kernel(method, rule, threads: int):
+    """The compiled split step (``tiring.kernels.split_step``) for ``threads`` threads."""
+    from .kernels import cache, split_step
+
+    blocks = BLOCKS_PER_THREAD * threads
+    key = ("split", method.name, method.origin, rule.name, rule.origin, threads, blocks)
+    return cache.kernel(key, lambda: split_step.make_split_kernel(method, rule, threads, blocks))
+
+
+PROBE_EVERY = 8  # under TIRING_SPLIT_STEP=auto, every 8th launch times the other path too
+PROBE_PART = 16  # on 1/16 of its steps
+
+
+class SplitRunner:
+    """The split step on ``swarms`` (indices, one after another) over ``threads`` threads, or,
+    with ``adaptive``, whichever of it and the one-thread-per-swarm kernel is faster now.
+
+    Both leave the state bit for bit the same after every step (``tiring.kernels.split_step``),
+    so any launch may take either. The split step's threads spin while they wait for each
+    other: where other processes hold the cores, a descheduled thread stalls the rest, and the
+    one-thread kernel can be many times faster. So the first two launches and every
+    PROBE_EVERY-th run 1/PROBE_PART of their steps on the other path, and each launch takes the
+    path of the smaller wall time per step last measured. A first call's compile makes its path
+    look slow until its next probe: the cost of that is a few launches of the other path, where
+    staying on a stalled split step would cost many times more."""
+
+    def __init__(self, stage, swarms, threads: int, adaptive: bool):
+        self.stage, self.swarms, self.adaptive = stage, swarms, adaptive
+        self.run_split = split_kernel(stage.method, stage.rule, threads)
+        self.seconds = {"split": None, "swarm": None}  # wall seconds per step, last measured
+        self.current = "split"
+        self.launches = 0
+
+    def _launch(self, path: str, n: int, record_every: int, record_base: int):
+        import time
+
+        t0 = time.perf_counter()
+        if path == "split":
+            for s in self.swarms:
+                self.run_split(self.stage.state, s, n, record_every, record_base)
+        else:
+            self.stage.run_kernel()(self.stage.state, n, record_every, record_base)
+        self.seconds[path] = (time.perf_counter() - t0) / n
+
+    def advance(self, n: int, record_every: int, record_base: int):
+        other = "swarm" if self.current == "split" else "split"
+        probe = self.adaptive and n >= 2 and (self.launches < 2 or self.launches % PROBE_EVERY == 0)
+        self.launches += 1
+        m = max(1, n // PROBE_PART) if probe else 0
+        if m:
+            self._launch(other, m, record_every, record_base)
+        self._launch(self.current, n - m, record_every, record_base)
+        if None not in self.seconds.values():
+            self.current = min(self.seconds, key=self.seconds.get)
+
+
 class KernelStage:
-    """The default stage: the method's ``avoid`` inside ``step.make_run_kernel``."""
+    """The default stage: the method's ``avoid`` inside ``step.make_run_kernel``, or the split
+    step (``split_path``, ``SplitRunner``)."""
 
     chunk = None
 
@@ -41,9 +138,31 @@ class KernelStage:
         self.method = registry.get(swarm_params[0].algorithm)
         self.rule = registry.get_rule(swarm_params[0].rule)
         self.mode = mode
+        self.split = None  # the SplitRunner, or False: chosen at the first advance
+
+    def run_kernel(self):
+        return kernel("run", self.method, self.mode, self.rule)
 
     def advance(self, n: int, target: int, record_every: int, record_base: int):
-        kernel("run", self.method, self.mode, self.rule)(self.state, n, record_every, record_base)
+        if self.split is None:
+            self.split = self._split_runner()
+        if self.split:
+            self.split.advance(n, record_every, record_base)
+        else:
+            self.run_kernel()(self.state, n, record_every, record_base)
+
+    def _split_runner(self):
+        """The SplitRunner where ``split_path`` takes the split step, else False: the swarms
+        are those loaded with steps to run (padding has none)."""
+        from . import env
+
+        state = self.state
+        if not split_path(self.method, self.rule, self.mode, state.N, 1):
+            return False  # not even for one swarm: no need to count them
+        swarms = [int(s) for s in np.flatnonzero(state.n_steps.to_numpy() > 0)]
+        threads = split_path(self.method, self.rule, self.mode, state.N, len(swarms))
+        adaptive = env.value("TIRING_SPLIT_STEP") == "auto"
+        return SplitRunner(self, swarms, threads, adaptive) if threads else False
 
     def extra(self, S_real: int) -> dict:
         return {}

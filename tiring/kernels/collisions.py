@@ -179,15 +179,17 @@ def scan_limits(state: ti.template(), s):
 
 
 @ti.func
-def scan_entry(state: ti.template(), s, a, lists, closest, n_pairs):
+def scan_entry(state: ti.template(), s, a, block, closest):
     """The half walk from bucket-ordered entry a: every pair it meets lowers ``closest`` (squared
-    length, starting at max(l_r, 2r)^2), goes into ``grid_pairs`` when closer than 2r (at slot
-    ``n_pairs``; the pairs are sorted before use) and, with ``lists``, into the next step's
-    neighbour lists when within l_r. Returns (closest, n_pairs)."""
+    length, starting at max(l_r, 2r)^2; returned) and goes into ``grid_pairs`` when closer than
+    2r (at the slot ``grid_pair_count`` counts out; the pairs are sorted before use). With
+    lists (block = ivec3(lo, hi, lists), lists != 0) a pair within l_r goes into the next step's
+    neighbour lists: both agents' when the other entry is in [lo, hi) too, else a's only (the
+    split step's blocks: ``tiring.kernels.split_step``; the whole swarm here)."""
     limits = scan_limits(state, s)
     limit2, base2, l_r2 = limits[0], limits[1], limits[2]
     out = closest
-    count = n_pairs
+    i = state.grid_sorted[s, a]
     p = state.grid_pos[s, a]
     key = state.grid_bucket[s, a]
     cell = grid.cell_xy(state, s, key)
@@ -197,15 +199,17 @@ def scan_entry(state: ti.template(), s, a, lists, closest, n_pairs):
             if grid.in_walk(part, key, a, state.grid_bucket[s, idx], idx, True):
                 dp = p - state.grid_pos[s, idx]
                 d2 = dp.dot(dp)
-                if lists and d2 <= l_r2:
+                if block[2] != 0 and d2 <= l_r2:
                     # d2 is the same number from either side: a - b = -(b - a) exactly
-                    grid.add_pair(state, s, state.grid_sorted[s, a], state.grid_sorted[s, idx])
+                    j = state.grid_sorted[s, idx]
+                    grid.add_neighbour(state, s, i, j)
+                    if idx >= block[0] and idx < block[1]:
+                        grid.add_neighbour(state, s, j, i)
                 if d2 < base2:
                     out = ti.min(out, d2)
                     if d2 < limit2:
-                        keep_pair(state, s, a, idx, count)
-                        count += 1
-    return out, count
+                        keep_pair(state, s, a, idx, ti.atomic_add(state.grid_pair_count[s], 1))
+    return out
 
 
 @ti.func
@@ -227,11 +231,12 @@ def scan_grid(state: ti.template(), s, lists):
     neighbour lists. Returns the number of colliding pairs met (it may pass the cap)."""
     base = grid.base_cell(state, s)
     closest = base * base  # the closest pair of the step if closer than max(l_r, 2r)
-    n_pairs = 0
+    state.grid_pair_count[s] = 0
+    block = ti.math.ivec3(0, ti.static(state.N), ti.cast(lists, ti.i32))
     for a in range(ti.static(state.N)):
-        closest, n_pairs = scan_entry(state, s, a, lists, closest, n_pairs)
+        closest = scan_entry(state, s, a, block, closest)
     record_closest(state, s, closest)
-    return n_pairs
+    return state.grid_pair_count[s]
 
 
 @ti.func

@@ -148,9 +148,10 @@ class SwarmState:
         # the step in the order found (at most grid_pairs_cap), and the neighbour lists it builds
         # for the next step: grid_nbr_want[s] = k+1 when the neighbour search ran in step k,
         # grid_nbr_tag[s] = k+1 when state.nbr holds the lists of the state at the start of step k
-        # (0: no)
+        # (0: no); grid_pair_count [S] i32 the colliding pairs met so far in the step's scan
         self.grid_pairs_cap = 64
         self.grid_pairs = ti.Vector.field(2, ti.i32, shape=(S, self.grid_pairs_cap))
+        self.grid_pair_count = ti.field(ti.i32, shape=S)
         self.grid_nbr_want = ti.field(ti.i32, shape=S)
         self.grid_nbr_tag = ti.field(ti.i32, shape=S)
 
