@@ -33,8 +33,10 @@ import tiring  # noqa: E402
 from tiring import bench, engine, registry  # noqa: E402
 
 SNAPSHOT = ("pos", "vel", "hist", "step", "u", "ustar", "min_d2", "scan_d", "travel", "collisions",
-            "collisions_window", "nbr", "nbr_count", "nbr_need", "nbr_tag")
-COMPARE = ("pos", "vel", "u", "collisions", "min_d2", "nbr_count")
+            "collisions_window", "nbr", "nbr_count", "nbr_need", "nbr_tag", "sum_phi", "sum_tau",
+            "sum_radius", "sum_speed", "n_samples", "close_pairs", "close_count")
+COMPARE = ("pos", "vel", "u", "collisions", "min_d2", "nbr_count", "sum_phi", "sum_tau",
+           "sum_radius", "sum_speed", "n_samples")
 
 
 def cpu():
@@ -111,6 +113,8 @@ def main():
     ap.add_argument("--settle", type=float, default=100.0)
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--rounds", type=int, default=6)
+    ap.add_argument("--window", action="store_true",
+                    help="every step in the metric window (its sampling timed too)")
     a = ap.parse_args()
     import taichi as ti
 
@@ -129,6 +133,8 @@ def main():
                                        engine.neighbour_list_start(p), 1, True), p)
     snap = {f: getattr(sw, f).to_numpy() for f in SNAPSHOT if hasattr(sw, f)}
     longer = p.replace(t_end=a.settle + 2 * a.steps * p.time_step + 300.0)
+    if a.window:
+        longer = longer.replace(window=longer.t_end)
     plist = [longer] * sw.S
     engine.load_swarm_data(sw, plist, np.float64, active=S)
     if a.method == "cbc":
@@ -154,7 +160,8 @@ def main():
         reload()
         kern(sw, a.steps)
         finals[name] = {f: getattr(sw, f).to_numpy() for f in COMPARE + tuple(counters)}
-    same = all(np.array_equal(finals["A"][f], finals["B"][f]) for f in finals["A"])
+    differ = [f for f in finals["A"] if not np.array_equal(finals["A"][f], finals["B"][f])]
+    same = not differ
     times = {"A": [], "B": []}
     for r in range(a.rounds):
         for name in (("A", "B") if r % 2 == 0 else ("B", "A")):
@@ -171,7 +178,7 @@ def main():
     for k in ("A", "B"):
         print(f"  {k}: ns per agent-step " + " ".join(f"{x:.1f}" for x in ns[k]))
     print(f"  A/B fastest {min(times['A']) / min(times['B']):.3f}, paired median "
-          f"{statistics.median(paired):.3f}; bit-identical final state: {'yes' if same else 'NO'}")
+          f"{statistics.median(paired):.3f}; bit-identical final state: {'yes' if same else 'NO: ' + ', '.join(differ)}")
 
 
 if __name__ == "__main__":

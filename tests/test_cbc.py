@@ -385,19 +385,18 @@ def test_pair_constraints_give_the_agent_alone_answer(runs):
         assert np.any(np.abs(F - np.clip(us, -A_MAX, A_MAX)).max(axis=-1) > 1e-9)  # lines bind
 
 
-def test_check_shortcut_only_where_the_check_passes(runs, monkeypatch):
-    """surely_checked (the solver skips check_solution when linear program 2 never moved from the
-    clamp of u* and few lines are near) is True only where check_solution passes; with a loose
-    tolerance (many lines within tol) it declines and the check does fail there (too many active
-    lines), so the flags stay those of the full check."""
+def _shortcut_decisions(cases, monkeypatch):
+    """For each case name -> (positions, velocities, u*, c_r, tolerance): avoid's steps for
+    every agent (each neighbour's constraint, its line and linear program 2's step), then, for
+    the solutions with neighbour lines, the decisions on them as int rows [surely_checked,
+    surely_kkt, check_solution, clamped to a partner line, moved] (1 = True)."""
     import taichi as ti
     from tiring.kernels.avoid import cbc
 
     @ti.kernel
-    def both(state: ti.template(), out: ti.types.ndarray()):
+    def decide(state: ti.template(), out: ti.types.ndarray()):
         for s in range(state.S):
             for i in range(state.N):
-                # avoid's steps, then both decisions on its lines
                 a = state.a_max[s]
                 cbc.box_lines(state.lines, s, 0, a)
                 program = cbc.start_program(state, s, state.ustar[s, i])
@@ -412,12 +411,33 @@ def test_check_shortcut_only_where_the_check_passes(runs, monkeypatch):
                         program = cbc.add_line(state, s, program, dp, pair)
                 out[s, i, 0] = -1
                 if not brake and program.fail < 0 and program.n_lines > 4:
-                    out[s, i, 0] = 1 if cbc.surely_checked(state, s, program) else 0
                     tol = state.cbc_tol[s] * a
+                    out[s, i, 0] = 1 if cbc.surely_checked(state, s, program) else 0
+                    out[s, i, 1] = 1 if cbc.surely_kkt(state, s, program, tol) else 0
                     full = cbc.check_solution(state, s, program.n_lines, program.u, state.ustar[s, i],
                                               tol)
-                    out[s, i, 1] = 1 if full else 0
+                    out[s, i, 2] = 1 if full else 0
+                    out[s, i, 3] = 1 if program.partner >= 0 else 0
+                    out[s, i, 4] = 1 if program.moved else 0
 
+    got = {}
+    for name, (P, V, U, c, tol) in cases.items():
+        p = Params(algorithm="cbc", n_agents=N_REAL, radius=0.05, sensing=1.0, cautiousness=c,
+                   a_max=A_MAX)
+        monkeypatch.setattr(cbc_stage, "CHECK_TOLERANCE", {"f64": tol, "f32": tol})
+        _, _, state = cbc_stage.kernel_solve(p, P, V, U)
+        out = np.zeros(state.cbc_flag.shape + (5,), dtype=np.int32)
+        decide(state, out)
+        out = out[: P.shape[0]].reshape(-1, 5)
+        got[name] = out[out[:, 0] >= 0]
+    return got
+
+
+def test_check_shortcut_only_where_the_check_passes(runs, monkeypatch):
+    """surely_checked (the solver skips check_solution when linear program 2 never moved from the
+    clamp of u* and few lines are near) is True only where check_solution passes; with a loose
+    tolerance (many lines within tol) it declines and the check does fail there (too many active
+    lines), so the flags stay those of the full check."""
     rng = np.random.default_rng(9)
     pos, vel, us = real_states(runs, rng)
     dense_pos, dense_vel = dense_states(rng)
@@ -425,15 +445,8 @@ def test_check_shortcut_only_where_the_check_passes(runs, monkeypatch):
     cases = {"real": (pos, vel, us / 10.0, 1.0, 1e-9),
              "dense, loose tolerance": (dense_pos, dense_vel, np.zeros_like(dense_pos), 1e5, 10.0)}
     counts = {}
-    for name, (P, V, U, c, tol) in cases.items():
-        p = Params(algorithm="cbc", n_agents=N_REAL, radius=0.05, sensing=1.0, cautiousness=c,
-                   a_max=A_MAX)
-        monkeypatch.setattr(cbc_stage, "CHECK_TOLERANCE", {"f64": tol, "f32": tol})
-        _, _, state = cbc_stage.kernel_solve(p, P, V, U)
-        out = np.zeros(state.cbc_flag.shape + (2,), dtype=np.int32)
-        both(state, out)
-        out = out[: P.shape[0]].reshape(-1, 2)
-        sure, full = out[out[:, 0] >= 0, 0], out[out[:, 0] >= 0, 1]
+    for name, out in _shortcut_decisions(cases, monkeypatch).items():
+        sure, full = out[:, 0], out[:, 2]
         assert np.all(full[sure == 1] == 1), name
         counts[name] = (int(np.sum(sure == 1)), int(np.sum((sure == 0) & (full == 0))))
     assert counts["real"][0] >= 100, counts  # the shortcut is taken
@@ -574,3 +587,28 @@ def test_safety_bound():
 def test_f32_range_ends():
     """f32 (last: it restarts Taichi): no overflow at c_r = 1e-5, same brakes and clamps."""
     check_range_ends("f32", lambda p, v, u: three_agents(p, v, u, B=2))
+
+
+def test_kkt_shortcut_only_where_the_check_passes(runs, monkeypatch):
+    """surely_kkt (the solver skips check_solution when linear program 2's last move put u on a
+    line, or the vertex of it and the line it was clamped to, that settles KKT with margins) is
+    True only where check_solution passes, on real and dense states whose u* is pushed out of
+    the polygon so that programs move; it is taken there, and declined at a tolerance below its
+    round-off bound (tol < 3.6e-10 a_max), where check_solution still decides."""
+    rng = np.random.default_rng(23)
+    pos, vel, us = real_states(runs, rng)
+    dense_pos, dense_vel = dense_states(rng)
+    dense_us = rng.normal(0, 2.0 * A_MAX, dense_pos.shape)
+    cases = {"real": (pos, vel, us * 20.0, 1.0, 1e-9),
+             "dense": (dense_pos, dense_vel, dense_us, 5.0, 1e-9),
+             "dense, tight tolerance": (dense_pos, dense_vel, dense_us, 5.0, 1e-11)}
+    counts = {}
+    for name, out in _shortcut_decisions(cases, monkeypatch).items():
+        sure, full, vertex, moved = out[:, 1], out[:, 2], out[:, 3], out[:, 4]
+        assert np.all(full[sure == 1] == 1), name
+        assert np.all(moved[sure == 1] == 1), name
+        counts[name] = (int(np.sum(sure == 1)), int(np.sum((sure == 1) & (vertex == 1))),
+                        int(np.sum((moved == 1) & (full == 1))))
+    assert counts["real"][0] >= 20 and counts["dense"][0] >= 100, counts  # the shortcut is taken
+    assert counts["dense"][1] >= 10, counts  # at vertices too
+    assert counts["dense, tight tolerance"][0] == 0, counts  # declined below its bound

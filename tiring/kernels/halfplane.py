@@ -24,11 +24,16 @@ API (all `@ti.func`, inlined; `lines` and `proj_lines` are `ti.template()` field
       |v| <= radius. ok (i32) is 0 when infeasible (then `result` means nothing: the caller keeps
       its previous optimum, as RVO2 does).
 
-  linear_program1_box(lines, s, line_no, line, half_width, opt_velocity) -> (ok, result)
+  linear_program1_box(lines, s, line_no, line, half_width, opt_velocity)
+      -> (ok, result, sharp, partner)
       linear_program1 (closest point, radius 2 * half_width) on line `line_no` (its vec4 `line`)
       when lines 0-3 are `box_lines(lines, s, 0, half_width)`: the box's four bounds are
       computed analytically, with bit for bit the operations linear_program1 does on them, and
       the disc is left out (it never binds inside the box); the same (ok, result), see its doc.
+      sharp (u1): no bound came from a line (or box side) within RVO_EPSILON of parallel, so
+      every one of lines 0 .. line_no-1 bounded t exactly (CBC's check shortcut relies on it);
+      partner (i32): the line whose bound the result was clamped to (-1: none, the foot of the
+      perpendicular, or a bound of the disc's chord).
 
   linear_program2(lines, s, n_lines, radius, opt_velocity, direction_opt) -> (result, line_fail)
       The point of the disc |v| <= radius inside half-planes 0 .. n_lines-1 that is closest to
@@ -56,6 +61,8 @@ kernel's default float; RVO_EPSILON is RVO2's 1e-5 parallelism threshold.
 """
 
 import taichi as ti
+
+from .common import real
 
 vec2 = ti.math.vec2
 vec4 = ti.math.vec4
@@ -103,37 +110,64 @@ def box_lines(lines: ti.template(), s, first, half_width):
     return first + 4
 
 
+@ti.dataclass
+class Bounds:
+    """Linear program 1's interval [lo, hi] of t on a line (a kernel local), with ok (i32, 0:
+    empty), sharp (u1: no bound so far came from a line within RVO_EPSILON of parallel, each
+    bounded t by its own crossing) and the lines whose bounds lo and hi are (lo_line, hi_line,
+    i32; -1: none)."""
+    lo: real
+    hi: real
+    ok: ti.i32
+    sharp: ti.u1
+    lo_line: ti.i32
+    hi_line: ti.i32
+
+
 @ti.func
 def bound_by_lines(lines: ti.template(), s, first, line_no, line, interval):
     """Linear program 1's pass over lines first .. line_no-1: the interval (vec2 [t_left,
     t_right]) of point + t direction (`line` = vec4(point, direction)) narrowed by each of them.
     -> (ok, interval), ok = 0 when empty."""
+    b = bound_by_lines_sharp(lines, s, first, line_no, line,
+                             Bounds(lo=interval[0], hi=interval[1], ok=1, sharp=True, lo_line=-1,
+                                    hi_line=-1))
+    return b.ok, vec2(b.lo, b.hi)
+
+
+@ti.func
+def bound_by_lines_sharp(lines: ti.template(), s, first, line_no, line, bounds):
+    """bound_by_lines on a Bounds (`bounds`, ok = 1), keeping its sharp and its bounds' lines up
+    to date. -> Bounds."""
     point = line.xy
     direction = line.zw
-    ok = 1
-    lo = interval[0]
-    hi = interval[1]
+    b = bounds
     for i in range(first, line_no):
         other = lines[s, i]
         denominator = det(direction, other.zw)
         numerator = det(other.zw, point - other.xy)
         if ti.abs(denominator) <= RVO_EPSILON:
             # lines line_no and i are (almost) parallel
+            b.sharp = False
             if numerator < 0.0:
-                ok = 0
+                b.ok = 0
                 break
         else:
             t = numerator / denominator
             if denominator >= 0.0:
                 # line i bounds line line_no on the right
-                hi = ti.min(hi, t)
+                if t < b.hi:
+                    b.hi_line = i
+                b.hi = ti.min(b.hi, t)
             else:
                 # line i bounds line line_no on the left
-                lo = ti.max(lo, t)
-            if lo > hi:
-                ok = 0
+                if t > b.lo:
+                    b.lo_line = i
+                b.lo = ti.max(b.lo, t)
+            if b.lo > b.hi:
+                b.ok = 0
                 break
-    return ok, vec2(lo, hi)
+    return b
 
 
 @ti.func
@@ -189,39 +223,50 @@ def linear_program1(lines: ti.template(), s, line_no, radius, opt_velocity,
 
 
 @ti.func
-def slab_bounds(p, d, w, t_left, t_right, ok):
-    """One axis of linear_program1_box: the bounds that the box lines |x| <= w (p, d: the line's
-    point and direction component on that axis) put on t. -> (t_left, t_right, ok).
+def slab_bounds(p, d, w, bounds, sides: ti.template()):
+    """One axis of linear_program1_box: `bounds` (a Bounds) narrowed by the box lines |x| <= w
+    (p, d: the line's point and direction component on that axis; sides: the indices of the box
+    lines x <= w and x >= -w, for the bounds' lines). -> Bounds; not sharp when the line is
+    within RVO_EPSILON of parallel to the sides (they then bound nothing).
 
     linear_program1 on the box lines x <= w (through (w, 0), direction (0, 1)) and x >= -w
     (through (-w, 0), direction (0, -1)) computes denominators d and -d, numerators
     0 (p_y - 0) - 1 (p_x - w) = w - p_x and 0 (p_y - 0) + 1 (p_x + w) = p_x + w exactly (the
     products by 0 and 1 are exact, fl(-(p - w)) = fl(w - p)), hence t = (w - p)/d and
     (p + w)/(-d): the same divisions as here (likewise the y lines)."""
-    lo = t_left
-    hi = t_right
-    good = ok
+    b = bounds
     if ti.abs(d) <= RVO_EPSILON:
         # the line is (almost) parallel to both sides: outside one of them, no point
+        b.sharp = False
         if w - p < 0.0 or p + w < 0.0:
-            good = 0
+            b.ok = 0
     else:
         t_a = (w - p) / d
         t_b = (p + w) / (-d)
         if d >= 0.0:
-            hi = ti.min(hi, t_a)
-            lo = ti.max(lo, t_b)
+            if t_a < b.hi:
+                b.hi_line = sides[0]
+            if t_b > b.lo:
+                b.lo_line = sides[1]
+            b.hi = ti.min(b.hi, t_a)
+            b.lo = ti.max(b.lo, t_b)
         else:
-            lo = ti.max(lo, t_a)
-            hi = ti.min(hi, t_b)
-    return lo, hi, good
+            if t_a > b.lo:
+                b.lo_line = sides[0]
+            if t_b < b.hi:
+                b.hi_line = sides[1]
+            b.lo = ti.max(b.lo, t_a)
+            b.hi = ti.min(b.hi, t_b)
+    return b
 
 
 @ti.func
 def linear_program1_box(lines: ti.template(), s, line_no, line, half_width, opt_velocity):
     """linear_program1(lines, s, line_no, 2 half_width, opt_velocity, False) when lines
     0-3 are box_lines(lines, s, 0, half_width) and `line` is line `line_no`, its point the foot
-    of the perpendicular from the origin (as CBC's lines are). -> (ok, result).
+    of the perpendicular from the origin (as CBC's lines are). -> (ok, result, sharp, partner),
+    sharp as bound_by_lines_sharp's, the box sides included (slab_bounds); partner the line (box
+    sides 0-3 included) whose bound closest_on_segment clamped to, -1 for none.
 
     The same answer bit for bit: linear_program1's bounds from the box lines are those of
     slab_bounds, and min/max do not depend on the order they come in (its early breaks only stop
@@ -241,18 +286,26 @@ def linear_program1_box(lines: ti.template(), s, line_no, line, half_width, opt_
     # start from the chord of the disc |v| <= 2 w widened to -dot +- 2 w (no square root): it
     # holds the box's chord, so it never decides either
     dot_product = point.dot(direction)
-    t_left, t_right, ok = slab_bounds(point[0], direction[0], w, -dot_product - 2.0 * w,
-                                      -dot_product + 2.0 * w, ok)
-    t_left, t_right, ok = slab_bounds(point[1], direction[1], w, t_left, t_right, ok)
-    if t_left > t_right:
-        ok = 0
-    if ok != 0:
-        ok, interval = bound_by_lines(lines, s, 4, line_no, line, vec2(t_left, t_right))
-        t_left = interval[0]
-        t_right = interval[1]
-    if ok != 0:
-        out = closest_on_segment(point, direction, opt_velocity, t_left, t_right)
-    return ok, out
+    # box lines (box_lines): 0 x <= w, 1 y <= w, 2 x >= -w, 3 y >= -w
+    b = Bounds(lo=-dot_product - 2.0 * w, hi=-dot_product + 2.0 * w, ok=1, sharp=True,
+               lo_line=-1, hi_line=-1)
+    b = slab_bounds(point[0], direction[0], w, b, (0, 2))
+    b = slab_bounds(point[1], direction[1], w, b, (1, 3))
+    if b.lo > b.hi:
+        b.ok = 0
+    if b.ok != 0:
+        b = bound_by_lines_sharp(lines, s, 4, line_no, line, b)
+    partner = -1
+    if b.ok != 0:
+        out = closest_on_segment(point, direction, opt_velocity, b.lo, b.hi)
+        t = direction.dot(opt_velocity - point)  # closest_on_segment's choice
+        if t < b.lo:
+            partner = b.lo_line
+        elif t > b.hi:
+            partner = b.hi_line
+    ok = b.ok
+    sharp = b.sharp
+    return ok, out, sharp, partner
 
 
 @ti.func

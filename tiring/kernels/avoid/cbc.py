@@ -49,8 +49,10 @@ tolerance tol = state.cbc_tol[s] * a_max (tiring.cbc_stage sets 1e-9 in f64, 1e-
     feasibility boundary (QPs feasible or infeasible by less than about 1e-10 a_max, which CBC
     deadlocks at large c_r produce all the time: agents ride hdot = -h^3/c_r) OSQP decides within
     its own tolerance and may brake where the kernel does not, or the reverse.
-The check of a solution is left out where it provably passes (surely_checked: linear program 2
-never left the clamp of u*, which satisfied every line, and at most ACTIVE_MAX lines are near).
+The check of a solution is left out where it provably passes: surely_checked (linear program 2
+never left the clamp of u*, which satisfied every line, and at most ACTIVE_MAX lines are near)
+and surely_kkt (f64: its last move put u on a line that alone settles KKT, with margins, and
+met no nearly parallel line; its doc has the proof).
 An answer that fails its check sets `state.cbc_flag[s, i] = 1`: tiring.cbc_stage then holds the swarm
 before it moves and finishes that agent with OSQP (counted in `state.fallbacks[s]`). The flag is 0
 for a checked solution and 2 for a brake. With `state.cbc_tol[s] < 0` every QP is left to OSQP.
@@ -75,13 +77,19 @@ class Program:
     state.lines[s, :] (i32, the box's BOX_LINES first); u: the optimum of those lines (vec2,
     length/s^2); fail: the first line it could not satisfy (i32, -1: none); near: how many lines
     lie within 2 tol of the optimum on the feasible side (i32, counted while it has not moved from
-    the clamp of u*); moved: whether it has (u1)."""
+    the clamp of u*); moved: whether it has (u1); last: the line of the last move, when u was
+    linear program 1's answer on it (i32); sharp: that answer met no bound within RVO_EPSILON of
+    parallel (u1), partner: the line of the bound it was clamped to (i32, -1: none; both from
+    halfplane.linear_program1_box)."""
     u_star: vec2
     n_lines: ti.i32
     u: vec2
     fail: ti.i32
     near: ti.i32
     moved: ti.u1
+    last: ti.i32
+    sharp: ti.u1
+    partner: ti.i32
 
 
 @ti.func
@@ -235,11 +243,15 @@ def add_line(state: ti.template(), s, program, dp, pair):
             if violation > 0.0:
                 # the optimum violates the new line: the new optimum lies on it
                 out.moved = True
-                ok, u_new = linear_program1_box(state.lines, s, out.n_lines, line, a, out.u_star)
+                ok, u_new, sharp, partner = linear_program1_box(state.lines, s, out.n_lines, line,
+                                                                a, out.u_star)
                 if ok == 0:
                     out.fail = out.n_lines
                 else:
                     out.u = u_new
+                    out.last = out.n_lines
+                    out.sharp = sharp
+                    out.partner = partner
             elif violation >= -2.0 * tol:
                 out.near += 1
         out.n_lines += 1
@@ -251,7 +263,7 @@ def start_program(state: ti.template(), s, u_star):
     """The Program on the box alone (lines 0-3, box_lines): its optimum the clamp of u*."""
     a = state.a_max[s]
     return Program(u_star=u_star, n_lines=BOX_LINES, u=ti.min(ti.max(u_star, -a), a), fail=-1,
-                   near=0, moved=False)
+                   near=0, moved=False, last=-1, sharp=False, partner=-1)
 
 
 @ti.func
@@ -279,6 +291,65 @@ def surely_checked(state: ti.template(), s, program):
 
 
 @ti.func
+def surely_kkt(state: ti.template(), s, program, tol):
+    """True when check_solution(program.u) would surely pass for linear program 2's optimum that
+    moved (f64 only; False otherwise, and then the check runs).
+
+    Let f = program.last: u is linear program 1's answer on line f, u = p_f + t' d_f with t' in
+    the interval that the box and lines 4 .. f-1 left (halfplane.linear_program1_box), and with
+    `sharp` every one of them bounded it by its own crossing: a line i with denominator
+    den = det(d_f, d_i), |den| > RVO_EPSILON, numerator num, has the exact residual
+    den (t - num/den) at p_f + t d_f, and t' is on its side of fl(num/den). The stored lines'
+    points have |q| <= 2 a_max (a line has |bn| < sqrt(2) a_max, else it was left out, and
+    bn >= -2 a_max, else the agent brakes), so |num| <= 4 a_max, den is off by at most 2 eps,
+    and round-off leaves residuals below 16 eps a_max / RVO_EPSILON = 1.8e-10 a_max in f64
+    (the box sides: eps-small, slab_bounds); lines after f were not violated by u in add_line's
+    test, which is n.u - bn in other rounding (surely_checked's doc). So every line other than f
+    is feasible within tol when tol >= 3.6e-10 a_max (f32's eps is too large: never there).
+    Line f: its residual r and single-line KKT terms are computed as check_solution computes
+    them and must pass with half the tolerance (|r| <= tol/2, lambda >= -tol/2, residual
+    <= tol/2), which covers any other rounding of the same expressions while
+    16 eps (|g|_1 + 4 a_max) <= tol/2. Then check_solution finds every line feasible, at most
+    n_lines <= ACTIVE_MAX active ones, f among them, and f alone settles KKT: it passes.
+    Otherwise, where u was clamped to the bound of line m (program.partner, a box side or a
+    neighbour line), the vertex of f and m: m's residual within tol/2 (active), and the
+    two-line terms as check_solution computes them for the pair (lower line first), within
+    tol/2, while 16 eps (|g|_1 + 4 a_max) <= tol/2 |cross(n_j, n_k)| (the multipliers' and the
+    residual's round-off grow as 1/|cross|): check_solution then settles KKT with that pair."""
+    a = state.a_max[s]
+    ok = False
+    if ti.static(state.is64):
+        eps16 = 16.0 * 2.0 ** -52
+        if program.sharp and program.last >= BOX_LINES and program.n_lines <= ACTIVE_MAX \
+                and tol >= 3.6e-10 * a:
+            g = program.u_star - program.u
+            half = 0.5 * tol
+            err = eps16 * (ti.abs(g[0]) + ti.abs(g[1]) + 4.0 * a)
+            if err <= half:
+                n, bn = normal_bound(state.lines[s, program.last])
+                r = n.dot(program.u) - bn
+                if ti.abs(r) <= half:
+                    lam = n.dot(g)
+                    res = g - lam * n
+                    ok = lam >= -half and res.dot(res) <= half * half
+                    m = program.partner
+                    if not ok and m >= 0:
+                        # the vertex with the line of the bound u was clamped to
+                        nm, bm = normal_bound(state.lines[s, m])
+                        if ti.abs(nm.dot(program.u) - bm) <= half:
+                            nj, nk = nm, n  # as check_solution pairs them: lower line first
+                            if m > program.last:
+                                nj, nk = n, nm
+                            dt = cross(nj, nk)
+                            if err <= half * ti.abs(dt):
+                                lj = cross(g, nk) / dt
+                                lk = cross(nj, g) / dt
+                                res2 = g - lj * nj - lk * nk
+                                ok = lj >= -half and lk >= -half and res2.dot(res2) <= half * half
+    return ok
+
+
+@ti.func
 def finish(state: ti.template(), s, i, program, brake):
     """F of agent i from add_line's Program on its lines 0 .. n_lines-1 (the box first) or its
     brake, with the self-check; sets state.cbc_flag[s, i] and counts the brake."""
@@ -294,8 +365,9 @@ def finish(state: ti.template(), s, i, program, brake):
         pass  # only the box: the projection is the componentwise clamp (exact, nothing to check)
     elif program.fail < 0:
         if not surely_checked(state, s, program):
-            if not check_solution(state, s, program.n_lines, program.u, program.u_star, tol):
-                flag = FLAG_OSQP
+            if not surely_kkt(state, s, program, tol):
+                if not check_solution(state, s, program.n_lines, program.u, program.u_star, tol):
+                    flag = FLAG_OSQP
     elif certify_infeasible(state, s, program.fail, program.u, tol):
         flag = FLAG_BRAKE
     else:
