@@ -7,7 +7,10 @@ the checkout, each checkout has its own Taichi offline cache directory), base an
 alternating, ``--repeats`` times each; the best of the repeats counts. Per core: agent-steps per
 CPU second of the process (robust to the machine's load) and per wall second (pinned with
 ``--cpu``, e.g. taskset to one core). Both runs must give the same metrics (lambda averaged over the
-swarms and the collision count): the table says when they differ.
+swarms and the collision count): the table says when they differ. With ``--repeats`` > 1 the
+table also gives the median of the paired ratios per CPU second (repeat k of this checkout over
+repeat k of the base, run one after the other): on a shared machine whose speed per CPU second
+drifts between runs, the best of each side can pair a lucky run with an unlucky one.
 """
 from __future__ import annotations
 
@@ -15,6 +18,7 @@ import argparse
 import json
 import math
 import os
+import statistics
 import sys
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -47,7 +51,7 @@ def main(argv=None):
     print(f"# {bench._commit()} vs {a.base}; threads {a.threads}; cpu {a.cpu or 'any'}; "
           f"{a.swarms} swarms x {a.t_end:g} s; load {os.getloadavg()[0]:.1f}", flush=True)
     head = (f"{'method':<10}{'start':<6}{'base/cpu-s':>12}{'mine/cpu-s':>12}{'ratio':>7}"
-            f"{'base/wall-s':>12}{'mine/wall-s':>12}{'ratio':>7}  same metrics")
+            f"{'base/wall-s':>12}{'mine/wall-s':>12}{'ratio':>7}{'paired':>8}  same metrics")
     print(head, flush=True)
     for method in a.methods.split(","):
         for start in a.starts.split(","):
@@ -67,7 +71,9 @@ def main(argv=None):
             same = b["lam_mean"] == m["lam_mean"] and b["collisions"] == m["collisions"]
             note = "yes" if same else (f"no: lambda {b['lam_mean']:.12g} vs {m['lam_mean']:.12g}, "
                                        f"collisions {b['collisions']} vs {m['collisions']}")
-            row = {"method": method, "start": start, "runs": got,
+            paired = statistics.median(m["agent_steps_per_cpu_s"] / b["agent_steps_per_cpu_s"]
+                                       for b, m in zip(got["base"], got["mine"]))
+            row = {"method": method, "start": start, "runs": got, "ratio_cpu_paired": paired,
                    "ratio_cpu": best["mine"]["agent_steps_per_cpu_s"] / best["base"]["agent_steps_per_cpu_s"],
                    "ratio_wall": best["mine"]["agent_steps_per_s"] / best["base"]["agent_steps_per_s"],
                    "same": same}
@@ -75,8 +81,8 @@ def main(argv=None):
             print(f"{method:<10}{start:<6}{best['base']['agent_steps_per_cpu_s']:>12.3g}"
                   f"{best['mine']['agent_steps_per_cpu_s']:>12.3g}{row['ratio_cpu']:>7.2f}"
                   f"{best['base']['agent_steps_per_s']:>12.3g}{best['mine']['agent_steps_per_s']:>12.3g}"
-                  f"{row['ratio_wall']:>7.2f}  {note}", flush=True)
-    for key in ("ratio_cpu", "ratio_wall"):
+                  f"{row['ratio_wall']:>7.2f}{paired:>8.2f}  {note}", flush=True)
+    for key in ("ratio_cpu", "ratio_wall", "ratio_cpu_paired"):
         vals = [r[key] for r in rows]
         g = math.exp(sum(math.log(v) for v in vals) / len(vals))
         print(f"{key}: geometric mean {g:.2f}, min {min(vals):.2f}", flush=True)

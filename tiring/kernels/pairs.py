@@ -27,7 +27,12 @@ import taichi as ti
 
 MAX_N = 64  # pair lists for swarms up to this size (P = N (N - 1) / 2 entries per swarm)
 REUSE = 0.45  # a list is kept while every agent is within REUSE * skin of its build position
-SKIN_STEPS = 20  # skin = SKIN_STEPS * 2 v0 * dt: about 9 steps at twice the cruise speed per list
+# skin = SKIN_STEPS * 2 v0 * dt: about 18 steps at twice the cruise speed per list. Any skin gives
+# the same lists (module doc); 40 against 20: 1.03-1.08x on the paper's SPEC-start steps from
+# t = 100 s (gyro, potential, orca; cbc 1.00x), 1.00x from t = 2 s and from the ring (a
+# skin_ab harness on one state, 128 swarms, AMD EPYC family 25 model 1 (Zen 3), 2026-12-22;
+# benchmarks/README.md)
+SKIN_STEPS = 40
 
 
 def values(state, swarm_params) -> dict:
