@@ -22,8 +22,8 @@ if os.environ.get("PYTEST_XDIST_WORKER"):
 # (1610 s in all): spatial_hash 232, plugins 228, tune 138, plugin_registry 126, sweep 108,
 # precision 104, cbc 82, reliability 69, bad_input 67, plugins_bad 63, inputs 53, plots 47,
 # orca 41, engine 39, properties 37, interrupt 31, pairs 27; the rest under 20 each, after these
-# in their usual order.
-SLOWEST_FIRST = ["test_spatial_hash.py", "test_plugins.py", "test_tune.py", "test_plugin_registry.py",
+# in their usual order. split_step: 174 s cold, 40 s warm (2026-12-22, load about 4).
+SLOWEST_FIRST = ["test_spatial_hash.py", "test_plugins.py", "test_split_step.py", "test_tune.py", "test_plugin_registry.py",
                  "test_sweep.py", "test_precision.py", "test_cbc.py", "test_reliability.py",
                  "test_bad_input.py", "test_plugins_bad.py", "test_inputs.py", "test_plots.py",
                  "test_orca.py", "test_engine.py", "test_properties.py", "test_interrupt.py",

@@ -89,17 +89,16 @@ class SplitRunner:
     Both leave the state bit for bit the same after every step (``tiring.kernels.split_step``),
     so any launch may take either. The split step's threads spin while they wait for each
     other: where other processes hold the cores, a descheduled thread stalls the rest, and the
-    one-thread kernel can be many times faster. So the first two launches and every
-    PROBE_EVERY-th run 1/PROBE_PART of their steps on the other path, and each launch takes the
-    path of the smaller wall time per step last measured. A first call's compile makes its path
-    look slow until its next probe: the cost of that is a few launches of the other path, where
-    staying on a stalled split step would cost many times more."""
+    one-thread kernel can be many times faster. So a run starts on the one-thread kernel, the
+    first two launches and every PROBE_EVERY-th run 1/PROBE_PART of their steps on the other
+    path, and each launch takes the path of the smaller wall time per step last measured (the
+    second probe times the split step without its compile)."""
 
     def __init__(self, stage, swarms, threads: int, adaptive: bool):
         self.stage, self.swarms, self.adaptive = stage, swarms, adaptive
         self.run_split = split_kernel(stage.method, stage.rule, threads)
         self.seconds = {"split": None, "swarm": None}  # wall seconds per step, last measured
-        self.current = "split"
+        self.current = "swarm" if adaptive else "split"
         self.launches = 0
 
     def _launch(self, path: str, n: int, record_every: int, record_base: int):

@@ -14,9 +14,10 @@ each iteration takes tickets from a shared counter (``ti.atomic_add``) until all
 step is a fixed sequence of phases, serial ones (one ticket) and per-block ones (one ticket per
 block of ``blocks`` contiguous ranges of agents or of bucket-ordered grid entries):
 
-  start (serial): the step's active test; the neighbour search's decision (the lists the last
-      collision pass built, or the grid binned for a search: ``spatial_hash.neighbours``); the
-      rule's desired input (after the search instead when the rule reads the lists);
+  start (serial: the launch's first ticket, then the end of the step before's finish): the
+      step's active test; the neighbour search's decision (the lists the last collision pass
+      built, or the grid binned for a search: ``spatial_hash.neighbours``); the rule's desired
+      input (after the search instead when the rule reads the lists);
   inputs (per block): the search for the block's bucket-ordered entries where asked (each
       writes only its own agent's list; the need's maximum is order-free), then each agent's
       avoidance and clip (each writes only its own u); a plug-in method's avoid runs in a
@@ -30,7 +31,8 @@ block of ``blocks`` contiguous ranges of agents or of bucket-ordered grid entrie
       them for the pairs whose other entry is outside the block: every list is written by its
       own block alone;
   finish (serial): the closest pair from the blocks' results, ``collisions.hash_respawns``,
-      the rule's window metrics, the delay buffer, metrics, records (``step.finish_step``).
+      the rule's window metrics, the delay buffer, metrics, records (``step.finish_step``),
+      then the next step's start.
 
 No deadlock: a ticket waits (spinning on the count of finished tickets) only for the tickets of
 the earlier phases, which were all taken before it, by threads that are running them; so the
@@ -61,10 +63,12 @@ RELEASE = 1 << 30  # added to the done count when the swarm stops: every wait en
 
 
 def phases(method, rule):
-    """The phases of one step (module docstring), in order: (name, serial) pairs."""
+    """The phases of one step after its start (module docstring), in order: (name, serial)
+    pairs. The start is the first ticket of a launch and the end of ``finish`` otherwise (two
+    serial parts in one ticket: one wait fewer per step)."""
     needs = method.needs_neighbours or rule.needs_neighbours
     fused = method.origin == "builtin"  # a built-in avoid reads only its own agent's list
-    out = [("start", True)]
+    out = []
     if needs and (rule.needs_neighbours or not fused):
         out.append(("search", False))
         if rule.needs_neighbours:
@@ -209,8 +213,9 @@ def collisions_end(state: ti.template(), sp: ti.template(), s, k):
 
 
 def method_phases(method, rule, sp):
-    """The phase function ``phase(state, s, k, b, q)`` of ``method`` and ``rule``: ticket b of
-    phase q (of ``phases``) in step k."""
+    """The functions ``begin(state, s, k)`` (the start of step k) and ``phase(state, s, k, b, q,
+    more)`` (ticket b of phase q of ``phases`` in step k; ``more``: another step of the launch
+    follows, which ``finish`` begins) of ``method`` and ``rule``."""
     avoid = method.avoid_func()
     desired = rule.desired_func()
     sample_rule = rule.sample_func()
@@ -225,17 +230,20 @@ def method_phases(method, rule, sp):
             state.u[s, i] = clip(avoid(state, s, i, state.ustar[s, i]), state.a_max[s])
 
     @ti.func
-    def phase(state: ti.template(), s, k, b, q: ti.template()):
+    def begin(state: ti.template(), s, k):
+        """Serial: stop when step k is not active, else the search's decision and desired."""
+        if k < state.n_steps[s] and state.failed_step[s] < 0:
+            if ti.static(needs):
+                search_decision(state, sp, s, k)
+            if ti.static(not rule.needs_neighbours):
+                desired(state, s, k)
+        else:
+            stop(sp)
+
+    @ti.func
+    def phase(state: ti.template(), s, k, b, q: ti.template(), more):
         lo, hi = block_range(state, sp, b)
-        if ti.static(names[q] == "start"):
-            if k < state.n_steps[s] and state.failed_step[s] < 0:
-                if ti.static(needs):
-                    search_decision(state, sp, s, k)
-                if ti.static(not rule.needs_neighbours):
-                    desired(state, s, k)
-            else:
-                stop(sp)
-        elif ti.static(names[q] == "inputs"):  # the search's entries, each agent's input after its list
+        if ti.static(names[q] == "inputs"):  # the search's entries, each agent's input after its list
             search_block(state, sp, s, b)
             if sp.ctl[SEARCH] != 0:
                 inputs(state, s, lo, hi, True)
@@ -259,8 +267,10 @@ def method_phases(method, rule, sp):
                 if step.in_window(state, s, k):
                     sample_rule(state, s)
             step.finish_step(state, s, k, sp.ctl[RECORD_EVERY], sp.ctl[RECORD_BASE])
+            if more:
+                begin(state, s, k + 1)
 
-    return phase
+    return begin, phase
 
 
 def make_split_kernel(method, rule, threads: int, blocks: int):
@@ -269,11 +279,11 @@ def make_split_kernel(method, rule, threads: int, blocks: int):
     ``step.make_run_kernel``'s kernel advances it (the other arguments as that kernel's)."""
     sp = Control(blocks)
     plan = phases(method, rule)
-    phase = method_phases(method, rule, sp)
-    starts = [0]
+    begin, phase = method_phases(method, rule, sp)
+    starts = [1]  # ticket 0 begins the launch's first step
     for _, serial in plan:
         starts.append(starts[-1] + (1 if serial else blocks))
-    per_step = starts[-1]
+    per_step = starts[-1] - 1
     ctl = sp.ctl
 
     @ti.kernel
@@ -285,28 +295,31 @@ def make_split_kernel(method, rule, threads: int, blocks: int):
         ctl[RECORD_BASE] = record_base
         ti.loop_config(block_dim=1)  # one iteration per thread (module docstring)
         for _ in range(threads):
-            total = n_steps * per_step
+            total = 1 + n_steps * per_step if n_steps > 0 else 0
             while True:
                 ticket = ti.atomic_add(ctl[TICKET], 1)
                 if ticket >= total:
                     break
-                base = (ticket // per_step) * per_step
-                item = ticket - base
-                q_now = 0
-                first = 0
-                for q in ti.static(range(1, len(plan))):
-                    if item >= starts[q]:
-                        q_now = q
-                        first = starts[q]
-                # wait until every ticket of the earlier phases of this step is done
-                while ti.atomic_add(ctl[DONE], 0) < base + first:
-                    pass
-                if ti.atomic_add(ctl[STOP], 0) != 0:
-                    break
-                k = state.step[s]
-                for q in ti.static(range(len(plan))):
-                    if q_now == q:
-                        phase(state, s, k, item - first, q)
+                if ticket == 0:
+                    begin(state, s, state.step[s])
+                else:
+                    j = (ticket - 1) // per_step  # the launch's step j
+                    item = ticket - j * per_step
+                    q_now = 0
+                    first = starts[0]
+                    for q in ti.static(range(1, len(plan))):
+                        if item >= starts[q]:
+                            q_now = q
+                            first = starts[q]
+                    # wait until every ticket before this phase of step j is done
+                    while ti.atomic_add(ctl[DONE], 0) < j * per_step + first:
+                        pass
+                    if ti.atomic_add(ctl[STOP], 0) != 0:
+                        break
+                    k = state.step[s]
+                    for q in ti.static(range(len(plan))):
+                        if q_now == q:
+                            phase(state, s, k, item - first, q, j + 1 < n_steps)
                 ti.atomic_add(ctl[DONE], 1)
 
     return run
