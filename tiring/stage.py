@@ -78,7 +78,8 @@ def split_kernel(method, rule, threads: int):
     return cache.kernel(key, lambda: split_step.make_split_kernel(method, rule, threads, blocks))
 
 
-PROBE_EVERY = 8  # under TIRING_SPLIT_STEP=auto, every 8th launch times the other path too
+PROBE_EVERY = 8  # under TIRING_SPLIT_STEP=auto, every 8th launch times the other path too,
+PROBE_MOST = 64  # the interval doubling up to every 64th while the other path keeps losing,
 PROBE_PART = 16  # on 1/16 of its steps
 
 
@@ -89,10 +90,12 @@ class SplitRunner:
     Both leave the state bit for bit the same after every step (``tiring.kernels.split_step``),
     so any launch may take either. The split step's threads spin while they wait for each
     other: where other processes hold the cores, a descheduled thread stalls the rest, and the
-    one-thread kernel can be many times faster. So a run starts on the one-thread kernel, the
-    first two launches and every PROBE_EVERY-th run 1/PROBE_PART of their steps on the other
-    path, and each launch takes the path of the smaller wall time per step last measured (the
-    second probe times the split step without its compile)."""
+    one-thread kernel can be many times faster. So a run starts on the one-thread kernel; the
+    first two launches, then one in PROBE_EVERY, run 1/PROBE_PART of their steps on the other
+    path (a probe), and each launch takes the path of the smaller wall time per step last
+    measured (the second probe times the split step without its compile). Each probe the other
+    path loses doubles the launches to the next, up to PROBE_MOST: a stalled split step costs a
+    few percent at most."""
 
     def __init__(self, stage, swarms, threads: int, adaptive: bool):
         self.stage, self.swarms, self.adaptive = stage, swarms, adaptive
@@ -100,6 +103,8 @@ class SplitRunner:
         self.seconds = {"split": None, "swarm": None}  # wall seconds per step, last measured
         self.current = "swarm" if adaptive else "split"
         self.launches = 0
+        self.every = PROBE_EVERY  # launches between probes
+        self.next_probe = 0
 
     def _launch(self, path: str, n: int, record_every: int, record_base: int):
         import time
@@ -114,14 +119,18 @@ class SplitRunner:
 
     def advance(self, n: int, record_every: int, record_base: int):
         other = "swarm" if self.current == "split" else "split"
-        probe = self.adaptive and n >= 2 and (self.launches < 2 or self.launches % PROBE_EVERY == 0)
+        probe = self.adaptive and n >= 2 and (self.launches < 2 or self.launches >= self.next_probe)
         self.launches += 1
         m = max(1, n // PROBE_PART) if probe else 0
         if m:
             self._launch(other, m, record_every, record_base)
         self._launch(self.current, n - m, record_every, record_base)
         if None not in self.seconds.values():
-            self.current = min(self.seconds, key=self.seconds.get)
+            best = min(self.seconds, key=self.seconds.get)
+            if probe and self.launches > 1:  # (not after the first: it compiled both)
+                self.every = PROBE_EVERY if best != self.current else min(2 * self.every, PROBE_MOST)
+                self.next_probe = self.launches + self.every
+            self.current = best
 
 
 class KernelStage:
