@@ -2,8 +2,10 @@
 
     python results/analyze.py numbers results/paper-lite.zarr results/paper-lite-numbers.json
     python results/analyze.py numbers results/quick.zarr results/quick-numbers.json
+    python results/analyze.py numbers results/quick-paper.zarr results/quick-paper-numbers.json
     python results/analyze.py tune results/quick.zarr results/quick-tune.zarr results/quick-tune-numbers.json
     python results/analyze.py table NAME results/paper-lite-numbers.json [results/quick-numbers.json]
+    python results/analyze.py table compare results/quick-paper-numbers.json results/paper-lite-numbers.json
     python results/analyze.py table replay results/tuner-ref-replay-5.json [OLD.json]
     python results/analyze.py tuned results/paper-tuned.zarr results/paper-tuned-numbers.json
     python results/analyze.py table tuned results/paper-tuned-numbers.json results/paper-lite-numbers.json
@@ -16,8 +18,10 @@
 of the tuner's section (a tune store made with ``--tuning-seeds K`` against the exhaustive sweep of
 the same grid, both scored on the held-out seeds); ``tuned`` the numbers of a tune store read at
 its tuned c_r (``tiring.analysis.analyse_tuned``). ``table`` prints one
-of the report's markdown tables (TABLES) from such a JSON file; the tables that compare two run
-lengths take the quick numbers as the second file. ``check`` verifies that every table in the
+of the report's markdown tables (TABLES) from such a JSON file; the tables that compare two stores
+(``compare``, ``common``) take the other store's numbers as the second file (quick's, for two run
+lengths; paper-lite's, for two resolutions at the same run lengths) and label its columns with its
+grid's name. ``check`` verifies that every table in the
 report that follows its ``table`` command is exactly what that command prints now; ``fill`` writes
 those tables into the report. Intervals are 95% seed-bootstrap intervals (tiring/analysis.py).
 """
@@ -195,8 +199,10 @@ def _grid_line(n):
 
 
 def t_compare(n, quick) -> str:
-    """The same verdicts from quick (short runs) and from this store."""
-    out = (f"| claim | quick: verdict | quick: numbers | {n['grid']}: verdict | {n['grid']}: numbers |\n"
+    """The same verdicts from a second store (first columns: quick's short runs, or any other grid)
+    and from this store."""
+    q = quick["grid"]
+    out = (f"| claim | {q}: verdict | {q}: numbers | {n['grid']}: verdict | {n['grid']}: numbers |\n"
            "|---|---|---|---|---|\n")
     out += f"| grid | | {_grid_line(quick)} | | {_grid_line(n)} |\n"
     for (claim, vq, nq), (_, vp, np_) in zip(_summary(quick), _summary(n)):
@@ -205,13 +211,15 @@ def t_compare(n, quick) -> str:
 
 
 def t_common(n, quick) -> str:
-    """Best lambda at the cells both grids hold (same r, same l_r), quick against this store."""
+    """Best lambda at the cells both grids hold (same r, same l_r), a second store (quick, or any
+    other grid) against this store."""
     def cells(m):
         return {(a, c["radius"], round(c["sensing"], 6)): c for a in _algs(m) for c in m["best_lambda"]["cells"][a]}
 
     cq, cp = cells(quick), cells(n)
     keys = sorted(set(cq) & set(cp), key=lambda k: (ORDER.index(k[0]), k[1], k[2]))
-    out = (f"| method | r | l_r | quick: best lambda | quick: best c_r | {n['grid']}: best lambda | "
+    q = quick["grid"]
+    out = (f"| method | r | l_r | {q}: best lambda | {q}: best c_r | {n['grid']}: best lambda | "
            f"{n['grid']}: best c_r |\n|---|---|---|---|---|---|---|\n")
     for k in keys:
         q, p = cq[k], cp[k]
