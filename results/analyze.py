@@ -201,8 +201,8 @@ def _grid_line(n):
 def t_compare(n, quick) -> str:
     """The same verdicts from a second store (first columns: quick's short runs, or any other grid)
     and from this store."""
-    q = quick["grid"]
-    out = (f"| claim | {q}: verdict | {q}: numbers | {n['grid']}: verdict | {n['grid']}: numbers |\n"
+    other = quick["grid"]
+    out = (f"| claim | {other}: verdict | {other}: numbers | {n['grid']}: verdict | {n['grid']}: numbers |\n"
            "|---|---|---|---|---|\n")
     out += f"| grid | | {_grid_line(quick)} | | {_grid_line(n)} |\n"
     for (claim, vq, nq), (_, vp, np_) in zip(_summary(quick), _summary(n)):
@@ -218,8 +218,8 @@ def t_common(n, quick) -> str:
 
     cq, cp = cells(quick), cells(n)
     keys = sorted(set(cq) & set(cp), key=lambda k: (ORDER.index(k[0]), k[1], k[2]))
-    q = quick["grid"]
-    out = (f"| method | r | l_r | {q}: best lambda | {q}: best c_r | {n['grid']}: best lambda | "
+    other = quick["grid"]
+    out = (f"| method | r | l_r | {other}: best lambda | {other}: best c_r | {n['grid']}: best lambda | "
            f"{n['grid']}: best c_r |\n|---|---|---|---|---|---|---|\n")
     for k in keys:
         q, p = cq[k], cp[k]
