@@ -6,7 +6,7 @@ import pytest
 import tiring
 import neighbour_check as nc
 from tiring import engine
-from tiring.memory import neighbour_list_start
+from tiring.memory import HASH_LIST_PACKED_MAX, HASH_LIST_START, neighbour_list_start, packing_bound
 
 # (sensing l_r, radius r): no sensing, l_r < 2r, l_r > 2r
 CASES = [(0.0, 0.05), (0.04, 0.05), (0.3, 0.05)]
@@ -173,3 +173,35 @@ def test_auto_mode_uses_crossover():
     assert engine.neighbour_mode(tiring.Params(n_agents=engine.HASH_CROSSOVER)) == "hash"
     assert engine.neighbour_mode(tiring.Params(n_agents=10, neighbours="hash")) == "hash"
     assert engine.neighbour_mode(tiring.Params(n_agents=5000, neighbours="all_pairs")) == "all_pairs"
+
+
+def test_list_start_is_the_packing_bound():
+    """The hash's lists start at the packing bound where it is small: no placement of discs that
+    do not overlap gives an agent more neighbours (the hexagonal packing of spacing 2r, the
+    densest, centred on the agent or on a hole of the lattice, stays under it)."""
+    p = tiring.Params(n_agents=100, radius=0.15, sensing=1.0, neighbours="hash")
+    assert packing_bound(p) == 57 and neighbour_list_start(p) == 57
+    r, l_r = p.radius, p.sensing
+    k = np.arange(-12, 13)
+    a, b = np.meshgrid(k, k)
+    lattice = 2 * r * np.stack([a + b / 2, b * np.sqrt(3) / 2], axis=-1).reshape(-1, 2)
+    for centre in ([0.0, 0.0], [r, r / np.sqrt(3)], [r, 0.0]):  # on a disc, a hole, an edge
+        d = np.linalg.norm(lattice - lattice[np.argmin(np.linalg.norm(lattice - centre, axis=1))],
+                           axis=1)
+        assert 0 < np.sum((d > 0) & (d <= l_r)) <= packing_bound(p)
+    # point agents, or a bound over HASH_LIST_PACKED_MAX (small discs, wide sensing): grow on demand
+    assert neighbour_list_start(p.replace(radius=0.0)) == HASH_LIST_START
+    assert packing_bound(p.replace(radius=0.05)) > HASH_LIST_PACKED_MAX
+    assert neighbour_list_start(p.replace(radius=0.05)) == HASH_LIST_START
+    assert neighbour_list_start(p.replace(n_agents=20)) == 19  # never over N - 1
+
+
+def test_crowded_start_keeps_its_first_lists():
+    """Figure 7's cell at N = 80 (r = 0.15, l_r = 1) from the SPEC start: agents collide and
+    respawn, the lists never pass the packing bound, so the batch is never redone, and the run
+    equals all pairs."""
+    p = tiring.Params(algorithm="gyro", n_agents=80, radius=0.15, sensing=1.0, cautiousness=0.05,
+                      t_end=30, window=10)
+    a, b = run_both(p, [0, 1])
+    assert a.extra["neighbour_capacity"] == neighbour_list_start(p.replace(neighbours="hash"))
+    assert np.all(a.collisions > 0)

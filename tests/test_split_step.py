@@ -74,7 +74,7 @@ def shared_buckets(positions, params):
 def test_potential_swarms_one_at_a_time_with_respawns_shared_buckets_and_regrown_lists(monkeypatch):
     """Three swarms (a batch of fewer swarms than threads on a bigger machine): collisions from
     a crowded start, a small l_r and r whose cells share hash buckets, and a large l_r whose
-    lists overflow K = 32, so the whole batch regrows its lists and is run again."""
+    lists overflow the batch's first capacity, so the whole batch regrows its lists and is run again."""
     params = [base("potential", radius=0.05, sensing=0.5),
               base("potential", radius=0.01, sensing=0.05),
               base("potential", radius=0.05, sensing=1.0, cautiousness=0.01)]
@@ -82,7 +82,7 @@ def test_potential_swarms_one_at_a_time_with_respawns_shared_buckets_and_regrown
     off, on = both_paths(monkeypatch, params, starts)
     assert_identical(off, on)
     assert off["collisions"][0] > 20 and off["collisions"][1] > 0
-    assert off["neighbour_capacity"] > engine.neighbour_list_start(params[0])
+    assert off["neighbour_capacity"] > max(engine.neighbour_list_start(p) for p in params)
     assert shared_buckets(off["positions"][1, -1], params[1])
     assert off["positions"].shape == (3, STEPS // 5 + 1, N, 2)
 

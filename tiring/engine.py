@@ -303,7 +303,7 @@ def run_checked(run: Checked, progress: Callable[[int, int], None] | None = None
     if first.algorithm not in registry.BUILTIN or first.rule not in registry.BUILTIN:
         check_plugins([first.algorithm], [first.rule], arch=run.arch, precision=precision)
     mode = neighbour_mode(swarm_params[0])
-    K = neighbour_list_start(swarm_params[0])
+    K = max(neighbour_list_start(p) for p in swarm_params)  # swarms may differ in r and l_r
     batch = Batch(list(swarm_params), seeds, pos0, vel0, mode)
     settings = RunSettings(precision, run.record_every, progress)
     while True:

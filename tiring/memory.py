@@ -18,8 +18,11 @@ from .errors import ConfigError
 
 HISTORY_ROUND = 64  # the delay buffer's slots are rounded up to a multiple of this
 HASH_LIST_START = 32  # the spatial hash's first neighbour-list capacity (lists grow on demand)
-HASH_CROSSOVER = 40  # neighbours = "auto" uses the spatial hash from this N on (benchmarks/README.md)
+HASH_LIST_PACKED_MAX = 64  # the largest packing bound a hash list starts at (neighbour_list_start)
 PAIR_LISTS_MAX_N = 64  # the all-pairs mode keeps Verlet pair lists up to this N (kernels/pairs.py)
+# neighbours = "auto" uses the spatial hash from this N on: all pairs with their Verlet lists beat it
+# 1.4-3.5x at N = 40-64 for every method (benchmarks/README.md "Hash or all pairs, again")
+HASH_CROSSOVER = PAIR_LISTS_MAX_N + 1
 HASH_PAIRS = 64  # colliding pairs the hash's collision pass holds per swarm and step
 GROUPS = ("common", "hash", "pairs")  # the field groups of every state
 DTYPE_BYTES = {"i32": 4, "f32": 4, "f64": 8}  # a Scratch's dtype ("float", vectors: per float)
@@ -38,11 +41,27 @@ def neighbour_mode(params) -> str:
     return params.neighbours
 
 
+def packing_bound(params) -> int | None:
+    """The most neighbours an agent of ``params`` can have once no two agents overlap: the
+    neighbours' discs of radius r are disjoint, lie within l_r + r of the agent and outside its
+    own disc, so there are at most ((l_r + r)^2 - r^2) / r^2 = (l_r / r)^2 + 2 l_r / r of them.
+    None for point agents (r = 0), where nothing bounds it."""
+    r, l_r = params.radius, params.sensing
+    return int((l_r / r) ** 2 + 2 * l_r / r) if r > 0 else None
+
+
 def neighbour_list_start(params) -> int:
     """The neighbour-list capacity the engine starts a swarm of ``params`` with: N - 1 in the
-    all-pairs mode, at most HASH_LIST_START with the spatial hash (``auto`` resolved by N)."""
+    all-pairs mode; with the spatial hash the packing bound where it is at most
+    HASH_LIST_PACKED_MAX (a list that overflows makes the engine redo the whole batch, so a
+    start that no settled swarm can pass saves a late redo; only a crowded start with overlaps
+    can still pass it), else HASH_LIST_START; at most N - 1. ``auto`` is resolved by N."""
     n = params.n_agents - 1
-    return n if neighbour_mode(params) == "all_pairs" else min(n, HASH_LIST_START)
+    if neighbour_mode(params) == "all_pairs":
+        return n
+    bound = packing_bound(params)
+    packed = bound is not None and bound <= HASH_LIST_PACKED_MAX
+    return min(n, max(HASH_LIST_START, bound) if packed else HASH_LIST_START)
 
 
 def hash_buckets(n_agents: int) -> int:

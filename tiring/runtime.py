@@ -7,10 +7,14 @@ kernels follows it.
 
 Threads. On CPU, Taichi's default splits a kernel's outermost range-for into
 ``cpu_max_num_threads`` blocks of at least 512 iterations, so a batch of fewer than 1024 swarms ran
-on one thread. ``make_cpu_multithreading_loop=False`` hands out the iterations (swarms) one at a
-time instead: every thread stays busy from a few swarms per thread on, and swarms of unequal cost
-(CBC clumps, ORCA's linear program 3) balance themselves. ``TIRING_CPU_THREADS`` sets the thread
-count (default: every core Taichi sees).
+on one thread. ``make_cpu_multithreading_loop=False`` leaves the loop to Taichi's thread pool, which
+hands out blocks of ``default_cpu_block_dim`` iterations (32 unless set): a batch of up to 32 swarms
+still ran on one thread, 48 on 1.5, and 32 consecutive swarms of unequal cost (CBC clumps, ORCA's
+linear program 3; in a sweep's task, neighbouring c_r values) were one block, left to one thread at
+a launch's end. ``default_cpu_block_dim=1`` hands out the swarms one at a time: every thread stays
+busy from a few swarms per thread on, and swarms of unequal cost balance themselves (one atomic
+increment per swarm and launch; benchmarks/README.md "Swarms to threads"). ``TIRING_CPU_THREADS``
+sets the thread count (default: every core Taichi sees).
 
 Offline cache. Taichi's kernel cache does not key on every compile setting (a kernel built with
 the multithreading pass was served to a run without it), so each combination of the settings
@@ -133,7 +137,7 @@ def init_kwargs(ti, arch: str, precision: str) -> dict:
     """The ``ti.init`` keyword arguments for ``arch`` and ``precision`` (without ``arch``)."""
     fp = ti.f64 if precision == "f64" else ti.f32
     kwargs = dict(default_fp=fp, default_ip=ti.i32, offline_cache=True, log_level=ti.WARN,
-                  make_cpu_multithreading_loop=False)
+                  make_cpu_multithreading_loop=False, default_cpu_block_dim=1)
     threads = cpu_threads()
     if threads:
         kwargs["cpu_max_num_threads"] = threads
