@@ -197,3 +197,18 @@ def test_memory_model_counts_the_allocated_fields(n_agents, history, capacity, r
     others = {f.name for m in registry.METHODS.values() if m.name != algorithm for f in m.scratch}
     own = {f.name for f in registry.get(algorithm).scratch}
     assert not any(hasattr(state, name) for name in others - own)
+
+
+def test_swarm_block_gives_every_thread_work(monkeypatch):
+    """Blocks of the swarm loop: 16 swarms where each thread gets 2 of them, a power of two that
+    still gives each thread 2 blocks in smaller batches, Taichi's default on a GPU."""
+    from tiring import runtime
+
+    for threads, S, block in ((2, 240, 16), (2, 64, 16), (2, 32, 8), (2, 16, 4), (2, 3, 1),
+                              (16, 1024, 16), (16, 256, 8), (1, 16, 8)):
+        monkeypatch.setattr(runtime, "cpu_thread_count", lambda t=threads: t)
+        b = runtime.swarm_block(S)
+        assert b == block, (threads, S)
+        assert b & (b - 1) == 0 and (S // b >= 2 * threads or b == 1)
+    monkeypatch.setattr(runtime, "cpu_thread_count", lambda: None)
+    assert runtime.swarm_block(4096) is None

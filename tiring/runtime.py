@@ -7,14 +7,15 @@ kernels follows it.
 
 Threads. On CPU, Taichi's default splits a kernel's outermost range-for into
 ``cpu_max_num_threads`` blocks of at least 512 iterations, so a batch of fewer than 1024 swarms ran
-on one thread. ``make_cpu_multithreading_loop=False`` leaves the loop to Taichi's thread pool, which
-hands out blocks of ``default_cpu_block_dim`` iterations (32 unless set): a batch of up to 32 swarms
-still ran on one thread, 48 on 1.5, and 32 consecutive swarms of unequal cost (CBC clumps, ORCA's
-linear program 3; in a sweep's task, neighbouring c_r values) were one block, left to one thread at
-a launch's end. ``default_cpu_block_dim=1`` hands out the swarms one at a time: every thread stays
-busy from a few swarms per thread on, and swarms of unequal cost balance themselves (one atomic
-increment per swarm and launch; benchmarks/README.md "Swarms to threads"). ``TIRING_CPU_THREADS``
-sets the thread count (default: every core Taichi sees).
+on one thread. ``make_cpu_multithreading_loop=False`` leaves the loop to Taichi's thread pool,
+which hands out blocks of ``default_cpu_block_dim`` iterations (32): a batch of up to 32 swarms
+still ran on one thread, 48 on 1.5. One swarm per block is no better: neighbouring swarms' scalars
+(``step``, the counters and accumulators, [S] fields) share cache lines that two threads then write
+at every step (potential N = 20: 14-27% more CPU). So the engine's swarm loops take their block
+from ``swarm_block``: 16 swarms (a 64-byte line of i32 or two of f64 per block, none shared) where
+a batch has at least 4 such blocks per thread, fewer for small batches, so that every thread gets
+work (benchmarks/README.md "Swarms to threads"). ``TIRING_CPU_THREADS`` sets the thread count
+(default: every core Taichi sees).
 
 Offline cache. Taichi's kernel cache does not key on every compile setting (a kernel built with
 the multithreading pass was served to a run without it), so each combination of the settings
@@ -137,7 +138,7 @@ def init_kwargs(ti, arch: str, precision: str) -> dict:
     """The ``ti.init`` keyword arguments for ``arch`` and ``precision`` (without ``arch``)."""
     fp = ti.f64 if precision == "f64" else ti.f32
     kwargs = dict(default_fp=fp, default_ip=ti.i32, offline_cache=True, log_level=ti.WARN,
-                  make_cpu_multithreading_loop=False, default_cpu_block_dim=1)
+                  make_cpu_multithreading_loop=False)
     threads = cpu_threads()
     if threads:
         kwargs["cpu_max_num_threads"] = threads
@@ -156,6 +157,20 @@ def _init(ti, arch, kwargs):
     finally:
         if saved is not None:
             os.environ["TI_OFFLINE_CACHE_FILE_PATH"] = saved
+
+
+SWARM_BLOCK = 16  # swarms per block of the engine's swarm loops on CPU (``swarm_block``)
+
+
+def swarm_block(S: int) -> int | None:
+    """The block of a kernel's swarm loop over ``S`` swarm slots (``ti.loop_config(block_dim=)``,
+    after ``ensure``): on CPU SWARM_BLOCK, or for a batch of fewer than 4 such blocks per thread
+    the power of two that gives each thread 4 (at least 1); None (Taichi's default) on a GPU."""
+    threads = cpu_thread_count()
+    if threads is None:
+        return None
+    per = max(1, S // (2 * threads))
+    return min(SWARM_BLOCK, 1 << (per.bit_length() - 1))
 
 
 def cpu_thread_count() -> int | None:

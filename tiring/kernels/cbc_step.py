@@ -94,6 +94,7 @@ def make_run_kernel(mode: str, force: bool, rule):
     def advance(state: ti.template(), steps: ti.types.vector(4, ti.i32), swarm_io: i32_2,
                 agent_f: f64_3, agent_i: i32_3):
         n_iter, target, record_every, record_base = steps[0], steps[1], steps[2], steps[3]
+        ti.loop_config(block_dim=state.swarm_block)  # tiring.runtime.swarm_block
         for s in range(state.S):
             resumable = swarm_io[s, RESUME] != 0 and state.cbc_hold[s] != 0
             for _ in range(n_iter + 1):  # + 1: the resumed step
@@ -127,6 +128,7 @@ def make_solve_kernel(mode: str):
 
     @ti.kernel
     def solve_only(state: ti.template(), do_clip: ti.i32):
+        ti.loop_config(block_dim=state.swarm_block)  # tiring.runtime.swarm_block
         for s in range(state.S):
             build_neighbours(state, s)
             cbc.pair_constraints(state, s)

@@ -28,6 +28,8 @@ from dataclasses import dataclass
 
 import taichi as ti
 
+from .. import runtime
+
 
 @dataclass(frozen=True)
 class BatchShape:
@@ -58,6 +60,7 @@ class SwarmState:
         self.L = K + 4
         self.is64 = shape.is64
         self.method, self.rule = method.name, rule.name
+        self.swarm_block = runtime.swarm_block(S)  # the swarm loops' block (tiring.runtime)
         self._common_fields(S, N, H, K, R)
         self._hash_fields(S, N, shape.hash_table_size)
         self._pair_fields(S, N)

@@ -155,6 +155,7 @@ def make_run_kernel(method, mode: str, rule):
 
     @ti.kernel
     def run(state: ti.template(), n_steps: ti.i32, record_every: ti.i32, record_base: ti.i32):
+        ti.loop_config(block_dim=state.swarm_block)  # tiring.runtime.swarm_block
         for s in range(state.S):
             for _ in range(n_steps):
                 k = state.step[s]
@@ -183,6 +184,7 @@ def make_control_kernel(method, mode: str, rule=None):
 
     @ti.kernel
     def control(state: ti.template()):
+        ti.loop_config(block_dim=state.swarm_block)  # tiring.runtime.swarm_block
         for s in range(state.S):
             build_neighbours(state, s)
             for i in range(state.N):
