@@ -12,7 +12,7 @@ workload (potential, N agents, r = 0.01, l_r = 0.1, after ``--settle`` seconds):
   engine: the engine's whole step (``step.make_run_kernel``), one launch for all the steps;
   serial: the search, one launch per step, one thread per swarm (as the engine would run it);
   agents: the search, one launch per step, ``for s, a in ti.ndrange(S, N)`` (Taichi hands
-          iterations to its threads one at a time, runtime.py: make_cpu_multithreading_loop=False);
+          iterations to its threads in blocks of 32, default_cpu_block_dim; runtime.py);
   blocks: the search, one launch per step, the agents in as many contiguous blocks as threads.
 Wall and CPU seconds of the process (CPU per wall: how many cores it kept busy), ns per
 agent-step; the lists of every variant are compared with the serial search's.

@@ -278,8 +278,8 @@ LAUNCH_SWARMS_PER_THREAD = 8  # in-process launches gather tasks until every thr
 
 def launch_swarms() -> int:
     """Swarms an in-process launch should hold to keep every CPU thread busy: the engine hands
-    swarms to threads one at a time, so LAUNCH_SWARMS_PER_THREAD per thread leaves a thread idle
-    only for part of its last swarm."""
+    swarms to threads in blocks that give every thread at least two (``runtime.swarm_block``), so
+    LAUNCH_SWARMS_PER_THREAD per thread leaves a thread idle only for part of its last block."""
     from . import runtime
 
     return LAUNCH_SWARMS_PER_THREAD * (runtime.cpu_threads() or runtime.cores())
