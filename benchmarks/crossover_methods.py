@@ -13,15 +13,14 @@ sets and collision pairs in the same order).
 import argparse
 import json
 import os
-import subprocess
-import sys
+
+import checkout_worker
 
 MINE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 WORKER = r'''
-import json, resource, sys, time
+import json, sys
 import numpy as np
-import tiring
 from tiring import grid as g
 method, N, mode, t_end = sys.argv[1], int(sys.argv[2]), sys.argv[3], float(sys.argv[4])
 plist, seeds = [], []
@@ -31,11 +30,7 @@ for c in g._default_cautiousness(method, 8):
                                    cautiousness=float(c), neighbours=mode, t_end=t_end,
                                    window=min(t_end / 2, 2000.0)))
         seeds.append(seed)
-tiring.run_batch([p.replace(t_end=2 * p.time_step, window=p.time_step) for p in plist], seeds)
-r0 = resource.getrusage(resource.RUSAGE_SELF); t0 = time.perf_counter()
-out = tiring.run_batch(plist, seeds, precision="f64")
-wall = time.perf_counter() - t0; r1 = resource.getrusage(resource.RUSAGE_SELF)
-cpu = r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime
+out, wall, cpu = timed_batch(plist, seeds, precision="f64")
 steps = sum(p.n_steps * p.n_agents for p in plist)
 keys = ("lam", "fatness", "tangentness", "collisions", "collisions_window", "min_distance",
         "ring_radius", "speed")
@@ -45,10 +40,7 @@ print(json.dumps({"rate": steps / cpu, "cpu_per_wall": cpu / wall,
 
 
 def run(method, n, mode, t_end):
-    env = dict(os.environ, PYTHONPATH=MINE)
-    out = subprocess.run([sys.executable, "-c", WORKER, method, str(n), mode, str(t_end)],
-                         env=env, cwd=MINE, capture_output=True, text=True, check=True)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return json.loads(checkout_worker.run(MINE, WORKER, method, n, mode, t_end))
 
 
 def same(a, b) -> bool:

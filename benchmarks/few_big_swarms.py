@@ -7,22 +7,17 @@ of the same batch). One swarm runs the split step; 2 or more run one swarm per t
 """
 import argparse
 import os
-import subprocess
-import sys
+
+import checkout_worker
 
 MINE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 WORKER = r'''
-import resource, sys, time
-import tiring
+import sys
 S, N = int(sys.argv[1]), int(sys.argv[2])
 p = tiring.Params(algorithm="potential", n_agents=N, radius=0.15, sensing=1.0, cautiousness=0.286,
                   t_end=15.0, window=5.0)
-tiring.run_batch([p.replace(t_end=2 * p.time_step, window=p.time_step)] * S, list(range(S)))
-r0 = resource.getrusage(resource.RUSAGE_SELF); t0 = time.perf_counter()
-out = tiring.run_batch([p] * S, list(range(S)))
-wall = time.perf_counter() - t0; r1 = resource.getrusage(resource.RUSAGE_SELF)
-cpu = r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime
+out, wall, cpu = timed_batch([p] * S, list(range(S)))
 print(f"{S} x {N} ({out['neighbour_mode']}): wall {wall:.2f} s, {cpu / wall:.2f} CPU-s/s, "
       f"{S * N * p.n_steps / wall:.3g} agent-steps/s, lam {out['lam'].tolist()}")
 '''
@@ -36,10 +31,7 @@ def main():
     a = ap.parse_args()
     for S in a.swarms:
         for name, path in ([("base", a.base)] if a.base else []) + [("this", MINE)]:
-            env = dict(os.environ, PYTHONPATH=path)
-            out = subprocess.run([sys.executable, "-c", WORKER, str(S), str(a.agents)], env=env, cwd=path,
-                                 capture_output=True, text=True, check=True)
-            print(f"{name}: {out.stdout.strip().splitlines()[-1]}", flush=True)
+            print(f"{name}: {checkout_worker.run(path, WORKER, S, a.agents)}", flush=True)
 
 
 if __name__ == "__main__":

@@ -12,15 +12,14 @@ digest: they must be equal (swarms are independent of the threads and the neighb
 import argparse
 import json
 import os
-import subprocess
-import sys
+
+import checkout_worker
 
 MINE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 WORKER = r'''
-import hashlib, json, resource, sys, time
+import hashlib, json, sys
 import numpy as np
-import tiring
 from tiring import grid as g
 method, N, r, l_r, t_end = sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), float(sys.argv[4]), sys.argv[5]
 plist, seeds = [], []
@@ -31,11 +30,7 @@ for c in g._default_cautiousness(method, 24):
             p = p.replace(t_end=float(t_end), window=min(float(t_end) / 2, p.window))
         plist.append(p)
         seeds.append(seed)
-tiring.run_batch([p.replace(t_end=2 * p.time_step, window=p.time_step) for p in plist], seeds)
-r0 = resource.getrusage(resource.RUSAGE_SELF); t0 = time.perf_counter()
-out = tiring.run_batch(plist, seeds, precision="f64")
-wall = time.perf_counter() - t0; r1 = resource.getrusage(resource.RUSAGE_SELF)
-cpu = r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime
+out, wall, cpu = timed_batch(plist, seeds, precision="f64")
 digest = hashlib.sha1(b"".join(np.ascontiguousarray(out[k]).tobytes() for k in
                                ("lam", "fatness", "tangentness", "collisions", "min_distance"))).hexdigest()[:12]
 steps = sum(p.n_steps * p.n_agents for p in plist)
@@ -45,12 +40,8 @@ print(json.dumps({"wall_s": wall, "cpu_per_wall": cpu / wall, "agent_steps_per_s
 
 
 def run(checkout, args):
-    env = dict(os.environ, PYTHONPATH=checkout)
-    cmd = [sys.executable, "-c", WORKER, args.method, str(args.n), str(args.radius), str(args.sensing),
-           str(args.t_end) if args.t_end else "paper"]
-    # cwd: the checkout, so that `python -c` (the current directory first on sys.path) imports its tiring
-    out = subprocess.run(cmd, env=env, cwd=checkout, capture_output=True, text=True, check=True)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return json.loads(checkout_worker.run(checkout, WORKER, args.method, args.n, args.radius, args.sensing,
+                                          args.t_end if args.t_end else "paper"))
 
 
 def main():

@@ -13,7 +13,7 @@ still ran on one thread, 48 on 1.5. One swarm per block is no better: neighbouri
 (``step``, the counters and accumulators, [S] fields) share cache lines that two threads then write
 at every step (potential N = 20: 14-27% more CPU). So the engine's swarm loops take their block
 from ``swarm_block``: 16 swarms (a 64-byte line of i32 or two of f64 per block, none shared) where
-a batch has at least 4 such blocks per thread, fewer for small batches, so that every thread gets
+a batch has at least 2 such blocks per thread, fewer for small batches, so that every thread gets
 work (benchmarks/README.md "Swarms to threads"). ``TIRING_CPU_THREADS`` sets the thread count
 (default: every core Taichi sees).
 
@@ -160,16 +160,18 @@ def _init(ti, arch, kwargs):
 
 
 SWARM_BLOCK = 16  # swarms per block of the engine's swarm loops on CPU (``swarm_block``)
+SWARM_BLOCKS_PER_THREAD = 2  # the fewest blocks a thread gets where the batch allows
 
 
 def swarm_block(S: int) -> int | None:
     """The block of a kernel's swarm loop over ``S`` swarm slots (``ti.loop_config(block_dim=)``,
-    after ``ensure``): on CPU SWARM_BLOCK, or for a batch of fewer than 4 such blocks per thread
-    the power of two that gives each thread 4 (at least 1); None (Taichi's default) on a GPU."""
+    after ``ensure``): on CPU SWARM_BLOCK, or for a batch of fewer than SWARM_BLOCKS_PER_THREAD
+    such blocks per thread the power of two that gives each thread that many (at least 1);
+    None (Taichi's default) on a GPU."""
     threads = cpu_thread_count()
     if threads is None:
         return None
-    per = max(1, S // (2 * threads))
+    per = max(1, S // (SWARM_BLOCKS_PER_THREAD * threads))
     return min(SWARM_BLOCK, 1 << (per.bit_length() - 1))
 
 
