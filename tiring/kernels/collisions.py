@@ -310,26 +310,33 @@ def hash_pass(state: ti.template(), s, k):
     if hash_scan_due(state, s):
         lists = grid.start_pair_lists(state, s, k)
         n_pairs = scan_grid(state, s, lists)
-        hash_respawns(state, s, k, lists, n_pairs)
+        need = 0
+        if lists:
+            need = grid.cap_lists(state, s)
+        hash_respawns(state, s, k, lists, n_pairs, need)
 
 
 @ti.func
-def hash_scan_due(state: ti.template(), s):
-    """Whether the grid scan runs in this step; if so, bins the moved agents and clears the
-    respawn marks."""
+def hash_scan_due(state: ti.template(), s, clear: ti.template() = True):
+    """Whether the grid scan runs in this step; if so, bins the moved agents and (``clear``)
+    clears the respawn marks (the split step's move blocks clear their own agents' instead:
+    nothing reads the marks outside the respawn rule of a scan)."""
     due = state.radius[s] > 0 and scan_due(state, s)
     if due:
         grid.build_grid(state, s)
-        clear_respawned(state, s)
+        if ti.static(clear):
+            clear_respawned(state, s)
     return due
 
 
 @ti.func
-def hash_respawns(state: ti.template(), s, k, lists, n_pairs):
-    """After the grid scan met ``n_pairs`` colliding pairs: the respawn rule, the next step's
-    lists (``lists``) and the grid's tag. Returns whether agents respawned."""
+def hash_respawns(state: ti.template(), s, k, lists, n_pairs, need):
+    """After the grid scan met ``n_pairs`` colliding pairs (with ``lists``: the next step's
+    lists capped, ``need`` their largest raw count, ``spatial_hash.cap_lists``): the respawn
+    rule, the lists' need and tag (``finish_pair_lists``) and the grid's tag. Returns whether
+    agents respawned."""
     respawns = n_pairs > 0 and state.collide[s] != 0
-    grid.finish_pair_lists(state, s, k, lists, respawns)
+    grid.finish_pair_lists(state, s, k, lists, respawns, need)
     if respawns:
         if n_pairs <= ti.static(state.grid_pairs_cap):
             respawn_in_order(state, s, k, n_pairs)

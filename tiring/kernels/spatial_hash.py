@@ -42,7 +42,7 @@ would meet. If more pairs collide than the buffer holds, an ordered scan through
 ascending, the first j > i with neither respawned and d^2 < 4 r^2) does the same. Respawns use
 the all-pairs pass's ``respawn_pair`` and ``lower_left``, so r_safe covers all agents. The pass also
 builds the next step's neighbour lists from the pairs it meets (``start_pair_lists``, ``add_pair``,
-``finish_pair_lists``).
+``cap_lists``, ``finish_pair_lists``).
 
 min_distance: all-pairs records, at every step, the closest pair after the move and before any
 respawn. The hash records the same minimum over the pairs it is guaranteed to see, those with
@@ -87,13 +87,14 @@ def build_grid(state: ti.template(), s):
         lo = ti.min(lo, p)
         hi = ti.max(hi, p)
     grid_shape(state, s, lo, hi)
-    for b in range(T):
+    used = used_buckets(state, s)
+    for b in range(used):
         state.grid_start[s, b] = 0
     for i in range(N):
         key = cell_key(state, s, state.pos[s, i])
         state.grid_key[s, i] = key
         state.grid_start[s, key & mask] += 1
-    bucket_ends(state, s)
+    bucket_ends(state, s, used)
     for ii in range(N):
         bin_agent(state, s, N - 1 - ii)
 
@@ -128,14 +129,28 @@ def cell_key(state: ti.template(), s, p):
 
 
 @ti.func
-def bucket_ends(state: ti.template(), s):
-    """grid_start[s, b] = the end of bucket b, from the per-bucket counts in it."""
-    T = ti.static(state.T)
+def used_buckets(state: ti.template(), s):
+    """The buckets [0, used) that swarm s's grid (``grid_shape``'s) fills: the gx * gy cells'
+    own when every cell has one (keys, hence buckets, are below gx * gy), else all T. Nothing
+    reads grid_start[s, b] for b > used: a row of cells ends at bucket khi < used, and
+    ``key_range``'s wrap-around piece (which reads bucket T) exists only when cells share
+    buckets. So the clear, the count and the prefix sum skip the rest (about 25 us per step of
+    N = 5 000 when gx * gy is 4 600 of T = 16 384)."""
+    used = ti.cast(ti.static(state.T), ti.i32)
+    if state.grid_direct[s] != 0:
+        used = state.grid_gx[s] * state.grid_gy[s]
+    return used
+
+
+@ti.func
+def bucket_ends(state: ti.template(), s, used):
+    """grid_start[s, b] = the end of bucket b for b < used (``used_buckets``), from the
+    per-bucket counts in it; grid_start[s, used] = N."""
     total = 0
-    for b in range(T):
+    for b in range(used):
         total += state.grid_start[s, b]
         state.grid_start[s, b] = total
-    state.grid_start[s, T] = state.N
+    state.grid_start[s, used] = state.N
 
 
 @ti.func
@@ -301,7 +316,7 @@ def neighbours(state: ti.template(), s):
 def start_pair_lists(state: ti.template(), s, k):
     """Whether the collision pass of step k builds the next step's neighbour lists (the search ran
     in this step); if so, empties them. The pass then calls ``add_pair`` for every pair it meets
-    within l_r and ``finish_pair_lists`` at its end."""
+    within l_r, ``cap_lists`` and ``finish_pair_lists`` at its end."""
     lists = state.sensing[s] > 0 and state.grid_nbr_want[s] == k + 1
     if lists:
         for i in range(ti.static(state.N)):
@@ -326,16 +341,28 @@ def add_pair(state: ti.template(), s, i, j):
 
 
 @ti.func
-def finish_pair_lists(state: ti.template(), s, k, lists, respawns):
-    """End of the collision pass of step k: cap the counts at K and, unless agents respawned (then
-    the lists are stale and the next step builds them again), count the need and mark the lists
-    valid for step k + 1."""
-    if lists:
-        need = 0
-        for i in range(ti.static(state.N)):
-            c = state.nbr_count[s, i]
-            need = ti.max(need, c)
-            state.nbr_count[s, i] = ti.min(c, ti.static(state.K))
-        if not respawns:
-            state.nbr_need[s] = ti.max(state.nbr_need[s], need)
+def cap_list(state: ti.template(), s, i):
+    """Agent i's finished list: its count capped at K. Returns the raw count."""
+    c = state.nbr_count[s, i]
+    state.nbr_count[s, i] = ti.min(c, ti.static(state.K))
+    return c
+
+
+@ti.func
+def cap_lists(state: ti.template(), s):
+    """Every agent's finished list capped at K (``cap_list``). Returns the largest raw count."""
+    need = 0
+    for i in range(ti.static(state.N)):
+        need = ti.max(need, cap_list(state, s, i))
+    return need
+
+
+@ti.func
+def finish_pair_lists(state: ti.template(), s, k, lists, respawns, need):
+    """End of the collision pass of step k, after ``cap_lists`` (or ``cap_list`` per agent: the
+    split step's blocks) capped the lists, ``need`` their largest raw count: unless agents
+    respawned (then the lists are stale and the next step builds them again), count the need
+    and mark the lists valid for step k + 1."""
+    if lists and not respawns:
+        state.nbr_need[s] = ti.max(state.nbr_need[s], need)
     state.grid_nbr_tag[s] = k + 2 if lists and not respawns else 0

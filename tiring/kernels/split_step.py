@@ -22,15 +22,18 @@ block of ``blocks`` contiguous ranges of agents or of bucket-ordered grid entrie
       writes only its own agent's list; the need's maximum is order-free), then each agent's
       avoidance and clip (each writes only its own u); a plug-in method's avoid runs in a
       phase of its own after every list is built (it may read any agent's list);
-  move (per block): ``step.move`` and the block's fastest speed;
+  move (per block): ``step.move``, the block's fastest speed, and its agents' respawn marks
+      cleared (read only by a scan's respawn rule, so clearing them every step is the scan's
+      clear);
   bin (serial): travel; ``collisions.hash_scan_due`` (the grid of the moved agents); lists?;
   scan (per block): the engine's half walk from the block's entries (``collisions.scan_entry``:
       closest distance and colliding pairs, each pair met once, their slots from an atomic
       count); a pair within l_r goes into both agents' next-step lists when both entries are the
       block's, else into its own agent's only, and the block's entries walk the cells behind
       them for the pairs whose other entry is outside the block: every list is written by its
-      own block alone;
-  finish (serial): the closest pair from the blocks' results, ``collisions.hash_respawns``,
+      own block alone, which then caps them (``spatial_hash.cap_list``);
+  finish (serial): the closest pair and the lists' need (the largest raw count: order-free)
+      from the blocks' results, ``collisions.hash_respawns``,
       the rule's window metrics, the delay buffer, metrics, records (``step.finish_step``),
       then the next step's start.
 
@@ -83,12 +86,13 @@ def phases(method, rule):
 class Control:
     """The split step's shared fields: ``ctl`` [48] i32 (counters and flags: the slots above)
     and per block ``block_f`` [2, blocks] f64 (fastest |v|^2, length^2/s^2; closest d^2,
-    length^2)."""
+    length^2) and ``block_need`` [blocks] i32 (the largest raw list count of its agents)."""
 
     def __init__(self, blocks: int):
         self.blocks = blocks
         self.ctl = ti.field(ti.i32, shape=48)
         self.block_f = ti.field(ti.f64, shape=(2, blocks))
+        self.block_need = ti.field(ti.i32, shape=blocks)
 
 
 @ti.func
@@ -136,11 +140,12 @@ def search_block(state: ti.template(), sp: ti.template(), s, b):
 
 @ti.func
 def move_block(state: ti.template(), sp: ti.template(), s, k, b):
-    """Block b moves (``step.integrate``'s per-agent part)."""
+    """Block b moves (``step.integrate``'s per-agent part) and clears its respawn marks."""
     lo, hi = block_range(state, sp, b)
     fastest2 = 0.0
     for i in range(lo, hi):
         fastest2 = ti.max(fastest2, step.move(state, s, i, k))
+        state.respawned[s, i] = 0
     sp.block_f[0, b] = fastest2
 
 
@@ -151,7 +156,7 @@ def bin_moved(state: ti.template(), sp: ti.template(), s, k):
     for b in range(ti.static(sp.blocks)):
         fastest2 = ti.max(fastest2, sp.block_f[0, b])
     state.travel[s] += state.dt[s] * ti.sqrt(fastest2)
-    due = collisions.hash_scan_due(state, s)
+    due = collisions.hash_scan_due(state, s, False)  # the move blocks cleared the marks
     sp.ctl[DUE] = 1 if due else 0
     sp.ctl[LISTS] = 0
     state.grid_pair_count[s] = 0
@@ -175,6 +180,11 @@ def scan_block(state: ti.template(), sp: ti.template(), s, b):
             if lists:
                 scan_behind(state, s, a, lo, hi)
         sp.block_f[1, b] = closest
+        if lists:  # the block's lists are complete (no other block writes them)
+            need = 0
+            for a in range(lo, hi):
+                need = ti.max(need, grid.cap_list(state, s, state.grid_sorted[s, a]))
+            sp.block_need[b] = need
 
 
 @ti.func
@@ -202,14 +212,16 @@ def scan_behind(state: ti.template(), s, a, lo, hi):
 
 @ti.func
 def collisions_end(state: ti.template(), sp: ti.template(), s, k):
-    """Serial: the closest pair over the blocks, then ``collisions.hash_respawns`` (which caps
-    the lists' counts and counts their need, as after the engine's scan)."""
+    """Serial: the closest pair and the lists' need over the blocks, then
+    ``collisions.hash_respawns`` (as after the engine's scan)."""
     if sp.ctl[DUE] != 0:
         closest = sp.block_f[1, 0]
+        need = sp.block_need[0]
         for b in range(1, ti.static(sp.blocks)):
             closest = ti.min(closest, sp.block_f[1, b])
+            need = ti.max(need, sp.block_need[b])
         collisions.record_closest(state, s, closest)
-        collisions.hash_respawns(state, s, k, sp.ctl[LISTS] != 0, state.grid_pair_count[s])
+        collisions.hash_respawns(state, s, k, sp.ctl[LISTS] != 0, state.grid_pair_count[s], need)
 
 
 def method_phases(method, rule, sp):
