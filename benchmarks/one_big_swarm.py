@@ -9,8 +9,12 @@ TIRING_SPLIT_STEP=off (the engine's kernel: one thread works, whatever the threa
 auto (the split step over every thread, ``tiring.stage.split_path``), alternating ``--rounds``
 times after a warm-up of each (compiles excluded), the fastest run of each reported; ``--paths
 off,on,auto`` adds the split step without its fallback. Prints agent-steps per wall and per CPU
-second, CPU seconds per wall second, each path's ratio of wall rates to the first's and whether
-they gave identical results (every metric, bit for bit).
+second, CPU seconds per wall second, each path's ratio of wall rates to the first's (of the
+fastest runs and of the median runs), every run's wall time (this VM has a slow mode in which
+the split step's runs take 1.3-1.5x longer for a while) and whether they gave identical results
+(every metric, bit for bit). Runs of a few hundred steps understate the split step: a run's
+setup (about 15 ms at N = 5 000) is a larger part of them, and the SPEC start's first steps have
+fewer neighbours per agent than later ones.
 The CPU, the thread count and the load average are printed: on a shared machine the wall
 figures are what the load left. A method the split step does not serve (ORCA, CBC) runs the
 engine's kernel both times.
@@ -79,11 +83,12 @@ def main():
                 os.environ["TIRING_SPLIT_STEP"] = setting
                 tiring.simulate(p.replace(t_end=2 * p.time_step, window=p.time_step), [0],
                                 precision="f64")
-            best, metrics = {}, {}
+            best, metrics, walls = {}, {}, {setting: [] for setting in paths}
             for r in range(a.rounds):
                 for setting in (paths if r % 2 == 0 else paths[::-1]):
                     wall, cpu, m = timed(p, setting)
                     metrics[setting] = m
+                    walls[setting].append(wall)
                     if setting not in best or wall < best[setting][0]:
                         best[setting] = (wall, cpu, os.getloadavg()[0])
             steps = n * p.n_steps
@@ -92,11 +97,14 @@ def main():
                 print(f"{n:>6} {method:<10}{setting:>7}{steps / wall:>15.3g}{steps / cpu:>11.3g}"
                       f"{cpu / wall:>8.2f}{load:>6.1f}")
             ref = paths[0]
+            for setting in paths:
+                print(f"{'':>6} {method:<10}{setting} walls: " + " ".join(f"{w:.3f}" for w in walls[setting]))
             for setting in paths[1:]:
                 same = all(np.array_equal(metrics[ref][k], metrics[setting][k], equal_nan=True)
                            for k in metrics[ref])
                 print(f"{'':>6} {method:<10}{setting} / {ref}: {best[ref][0] / best[setting][0]:.2f}x "
-                      f"wall; identical results: {same}")
+                      f"wall (fastest), {np.median(walls[ref]) / np.median(walls[setting]):.2f}x "
+                      f"(median); identical results: {same}")
 
 
 if __name__ == "__main__":

@@ -12,6 +12,7 @@ pairs cross the blocks' boundaries. Small N (400) keeps the file fast.
 import dataclasses
 import pathlib
 import sys
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -178,3 +179,36 @@ def test_auto_switches_between_the_paths_mid_run(monkeypatch):
                             initial_positions=crowded(4, 7.0))
     assert_identical(off, auto)
     assert {"split", "swarm"} <= set(paths) and len(paths) > 6
+
+
+def test_auto_decides_at_probes_and_probes_again_when_its_path_slows(monkeypatch):
+    """SplitRunner's choice on scripted wall times (no kernels run): a probe's launch takes the
+    faster path of that launch; launches between probes keep it, even where the other path's
+    last probe (an early, cheaper step) is faster than the chosen path now; a launch
+    PROBE_DRIFT times slower than at the last probe makes the next launch a probe, which
+    switches only if the other path is faster now."""
+    monkeypatch.setattr(stage, "split_kernel", lambda *a: None)
+    # wall seconds per step of each path in launch L (0-based); the split step's steps grow
+    # dearer, the one-thread kernel's too, but it was probed only in launches 0 and 1
+    split = [1.0, 1.0, 1.1, 1.2, 1.3, 1.35, 1.4, 1.45, 1.5, 1.6, 3.0, 3.0]
+    swarm = [1.2, 1.2, 1.6, 1.7, 1.8, 1.9, 2.0, 2.0, 2.1, 2.1, 2.2, 2.2]
+    runner = stage.SplitRunner(SimpleNamespace(method=None, rule=None), [0], 2, adaptive=True)
+    ran = []
+
+    def fake(self, path, n, record_every, record_base):
+        launch = self.launches - 1
+        ran.append((launch, path, n))
+        self.seconds[path] = (split if path == "split" else swarm)[launch]
+
+    monkeypatch.setattr(stage.SplitRunner, "_launch", fake)
+    for _ in range(len(split)):
+        runner.advance(64, 0, 0)
+    probes = sorted({launch for launch, path, n in ran if n == 64 // stage.PROBE_PART})
+    full = {launch: path for launch, path, n in ran if n != 64 // stage.PROBE_PART}
+    # launches 0 and 1 probe; 1.3 > 1.25 x 1.0 in launch 4 makes launch 5 a probe (chosen
+    # 1.35); 1.6 < 1.25 x 1.35 until launch 10 (3.0) makes launch 11 a probe, which switches
+    # (the switch takes effect from the next launch); comparing each launch with the other
+    # path's last probe instead, launch 4 (1.3 against 1.2) would have switched
+    assert probes == [0, 1, 5, 11]
+    assert [full[L] for L in range(12)] == ["swarm"] + ["split"] * 11
+    assert runner.current == "swarm"

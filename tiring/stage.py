@@ -81,6 +81,7 @@ def split_kernel(method, rule, threads: int):
 PROBE_EVERY = 8  # under TIRING_SPLIT_STEP=auto, every 8th launch times the other path too,
 PROBE_MOST = 64  # the interval doubling up to every 64th while the other path keeps losing,
 PROBE_PART = 16  # on 1/16 of its steps
+PROBE_DRIFT = 1.25  # and the next launch probes when the chosen path's step is 25% slower
 
 
 class SplitRunner:
@@ -92,10 +93,15 @@ class SplitRunner:
     other: where other processes hold the cores, a descheduled thread stalls the rest, and the
     one-thread kernel can be many times faster. So a run starts on the one-thread kernel; the
     first two launches, then one in PROBE_EVERY, run 1/PROBE_PART of their steps on the other
-    path (a probe), and each launch takes the path of the smaller wall time per step last
-    measured (the second probe times the split step without its compile). Each probe the other
-    path loses doubles the launches to the next, up to PROBE_MOST: a stalled split step costs a
-    few percent at most."""
+    path (a probe), and a probe's launch takes the path of the smaller wall time per step in
+    it (the second probe times the split step without its compile); launches between probes
+    keep that path. Each probe the other path loses doubles the launches to the next, up to
+    PROBE_MOST; a launch whose step is PROBE_DRIFT times slower than at the last probe (a
+    stalled split step, or a swarm whose steps grow dearer: from the SPEC start a step costs
+    2x more after 3 000 steps than in the first 1 000) makes the next launch a probe. (Until
+    2026-12-22 every launch compared its own time with the other path's last probe, which in a
+    growing swarm was an early, cheaper step: runs flipped to the one-thread kernel and back,
+    36% of a 3 000-step run of N = 5 000 on one thread.)"""
 
     def __init__(self, stage, swarms, threads: int, adaptive: bool):
         self.stage, self.swarms, self.adaptive = stage, swarms, adaptive
@@ -105,6 +111,7 @@ class SplitRunner:
         self.launches = 0
         self.every = PROBE_EVERY  # launches between probes
         self.next_probe = 0
+        self.chosen = None  # the chosen path's wall seconds per step at the last probe
 
     def _launch(self, path: str, n: int, record_every: int, record_base: int):
         import time
@@ -125,12 +132,15 @@ class SplitRunner:
         if m:
             self._launch(other, m, record_every, record_base)
         self._launch(self.current, n - m, record_every, record_base)
-        if None not in self.seconds.values():
+        if probe and None not in self.seconds.values():
             best = min(self.seconds, key=self.seconds.get)
-            if probe and self.launches > 1:  # (not after the first: it compiled both)
+            if self.launches > 1:  # (not after the first: it compiled both)
                 self.every = PROBE_EVERY if best != self.current else min(2 * self.every, PROBE_MOST)
                 self.next_probe = self.launches + self.every
             self.current = best
+            self.chosen = self.seconds[best]
+        elif self.chosen is not None and self.seconds[self.current] > PROBE_DRIFT * self.chosen:
+            self.next_probe = self.launches  # measure both again in the next launch
 
 
 class KernelStage:
