@@ -134,8 +134,8 @@ def used_buckets(state: ti.template(), s):
     own when every cell has one (keys, hence buckets, are below gx * gy), else all T. Nothing
     reads grid_start[s, b] for b > used: a row of cells ends at bucket khi < used, and
     ``key_range``'s wrap-around piece (which reads bucket T) exists only when cells share
-    buckets. So the clear, the count and the prefix sum skip the rest (about 25 us per step of
-    N = 5 000 when gx * gy is 4 600 of T = 16 384)."""
+    buckets. So the clear and the prefix sum skip the rest (benchmarks/split_serial_pieces.py:
+    2.3 us over 4 624 used buckets of T = 16 384 against 6.6 us over all T, N = 5 000)."""
     used = ti.cast(ti.static(state.T), ti.i32)
     if state.grid_direct[s] != 0:
         used = state.grid_gx[s] * state.grid_gy[s]
