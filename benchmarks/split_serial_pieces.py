@@ -37,7 +37,9 @@ def f_box(st: ti.template(), s, k):
     for i in range(1, st.N):
         lo = ti.min(lo, st.pos[s, i])
         hi = ti.max(hi, st.pos[s, i])
-    st.grid_corner[s] = ti.min(lo, hi + st.grid_corner[s])  # kept, so that the loop stays
+    # the result feeds a store (so the loop stays) that leaves the corner as it was for the
+    # pieces timed after this one
+    st.grid_corner[s] = ti.select(lo[0] > hi[0], lo, st.grid_corner[s])
 
 
 @ti.func
