@@ -1,10 +1,11 @@
 """A/B of one paper workload's whole step: this checkout's kernels against a variant, in one process.
 
     TIRING_CPU_THREADS=1 python benchmarks/ab_step.py --method orca --variant /tmp/orca_b.py \
-        [--start spec] [--swarms 128] [--settle 100] [--steps 2000] [--rounds 6]
+        [--start spec] [--swarms 128] [--settle 100] [--steps 2000] [--rounds 6] \
+        [--set n_agents=40 --set cautiousness=1.35]
 
 The workload (tiring.bench.paper_spec: N = 20, r = 0.15, l_r = 1, f64, the all-pairs mode with its
-pair lists) is first simulated to ``--settle`` seconds with the engine; from that state two
+pair lists; ``--set`` overrides a Params field) is first simulated to ``--settle`` seconds with the engine; from that state two
 kernels run ``--steps`` whole steps each (neighbours, desired inputs, the method's inputs, move,
 collisions, delay buffer, metrics when in the window), the state reloaded before each, A and B
 alternating ``--rounds`` times. A is the engine's own step; B takes from the variant file (a
@@ -42,6 +43,16 @@ COMPARE = ("pos", "vel", "u", "collisions", "min_d2", "nbr_count", "sum_phi", "s
 def cpu():
     r = resource.getrusage(resource.RUSAGE_SELF)
     return r.ru_utime + r.ru_stime
+
+
+def number(text):
+    """A --set value: int, float, or the text itself."""
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
 
 
 def load_variant(path):
@@ -113,6 +124,8 @@ def main():
     ap.add_argument("--settle", type=float, default=100.0)
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--rounds", type=int, default=6)
+    ap.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                    help="override one of the workload's Params fields (e.g. n_agents=40), repeatable")
     ap.add_argument("--window", action="store_true",
                     help="every step in the metric window (its sampling timed too)")
     a = ap.parse_args()
@@ -122,6 +135,9 @@ def main():
 
     S = a.swarms
     spec = bench.paper_spec(a.method, a.start, S, a.settle)
+    for item in a.set:
+        name, value = item.split("=", 1)
+        spec["params"][name] = number(value)
     p = tiring.Params(**spec["params"])
     init = {}
     if a.start == "ring":

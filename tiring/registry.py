@@ -519,7 +519,7 @@ def _builtins():
         Scratch("orca_count", "i32", ("S", "N"), "how many of orca_order are valid"),
         Scratch("orca_dist2", "float", ("S", "K"), "squared distances of the sorted neighbours"),
         Scratch("orca_sorted", "i32", ("S", "K"), "the sorted neighbours of the agent being solved"),
-        Scratch("orca_mark", "i32", ("S", "N"), "marks of the agent's neighbours (0 between agents)"),
+        Scratch("orca_mark", "i32", ("S", "N"), "marks of the agent's neighbours, or their list slots (0 between agents)"),
         Scratch("orca_pair", "vec4", ("S", "N", "K"),
                 "(u, direction) of agent i's half-plane for its k-th neighbour (listed_inputs)"),
     ) + close_pairs

@@ -13,7 +13,8 @@ Units: positions length, velocities length/s, F length/s^2. Fields (one swarm pe
 `state.orca_order[s, i, :]` ([S, N, K]) and `state.orca_count[s, i]` the sorted neighbours of an
 agent with more than SMALL_SORT of them (kept between steps to seed the next sort; the count is 0
 after a step with fewer), scratch `state.orca_dist2[s, :]`, `state.orca_sorted[s, :]` ([S, K]),
-`state.orca_mark[s, :]` ([S, N]), and the half-planes `state.lines[s, :]`, `state.proj_lines[s, :]`
+`state.orca_mark[s, :]` ([S, N], the marks of sort_neighbours, and list slots in agent_lines),
+and the half-planes `state.lines[s, :]`, `state.proj_lines[s, :]`
 ([S, L], L = K + 4 >= K).
 
 Up to SMALL_SORT neighbours (nearly every agent-step of the paper's workloads) the lines are made
@@ -153,14 +154,27 @@ def sorted_lines(state: ti.template(), s, i, count, agent, listed: ti.template()
 def agent_lines(state: ti.template(), s, i, count, agent, listed: ti.template()):
     """Agent i's ORCA lines of its `count` neighbours in RVO2's order into `state.lines[s, :]`:
     up to SMALL_SORT made and insertion-sorted as they come (``sorted_lines``), more after the
-    seeded sort (``sort_neighbours``)."""
+    seeded sort (``sort_neighbours``). With ``listed``, each neighbour's half-plane is the pair
+    pass's `orca_pair[s, i, slot]` at its slot in the list (found through `orca_mark`, 0 again
+    afterwards) instead of ``orca_line``'s: the same numbers (``listed_inputs``). Measured 1.34x
+    on the whole step of N = 40 crowds, where most agents have more than SMALL_SORT neighbours
+    (benchmarks/README.md)."""
     if count <= SMALL_SORT:
         sorted_lines(state, s, i, count, agent, listed)
     else:
         sort_neighbours(state, s, i, count)
-        for k in range(count):
-            point, direction = orca_line(state, s, i, state.orca_order[s, i, k], agent)
-            store_line(state.lines, s, k, point, direction)
+        if ti.static(listed):
+            for k in range(count):
+                state.orca_mark[s, state.nbr[s, i, k]] = k
+            for k in range(count):
+                e = state.orca_pair[s, i, state.orca_mark[s, state.orca_order[s, i, k]]]
+                state.lines[s, k] = make_line(agent.velocity + 0.5 * e.xy, e.zw)
+            for k in range(count):
+                state.orca_mark[s, state.nbr[s, i, k]] = 0
+        else:
+            for k in range(count):
+                point, direction = orca_line(state, s, i, state.orca_order[s, i, k], agent)
+                store_line(state.lines, s, k, point, direction)
 
 
 @ti.func
@@ -276,8 +290,9 @@ def listed_inputs(state: ti.template(), s):
     Each pair's (u, direction) is computed once, in one loop over the pairs, by its lower agent
     i: orca_u's doc shows that the higher agent's is exactly its negation. They go to
     `state.orca_pair[s, m, c]` at each agent's slot of the other (pairs.close_pair), and each
-    agent with at most SMALL_SORT neighbours makes its lines from them as sorted_lines does (the
-    same point v_i + u / 2, direction and key); more neighbours take avoid's seeded sort."""
+    agent makes its lines from them (the same point v_i + u / 2 and direction): with at most
+    SMALL_SORT neighbours as sorted_lines does (the same key), with more in avoid's seeded
+    order (agent_lines)."""
     check_capacity(state.lines, state.K)
     check_capacity(state.proj_lines, state.K)
     dt = state.dt[s]
