@@ -41,6 +41,24 @@ def _assert_same(a, b):
         assert np.array_equal(a[0][m], b[0][m], equal_nan=True), m
 
 
+def _assert_resumed(reference, out, old=OLD_STORE):
+    """``out``, a copy of the store ``old`` resumed to completion: the cells ``old`` had done keep
+    its values bit for bit (nothing lost, nothing computed again), the cells the resume computed
+    are the reference's bit for bit (this machine), and ``old``'s cells, computed by 20f709a on
+    another machine, agree with this machine's to the last bits: the kernels' code differs by
+    instruction set (README "Reproducibility"; on an AVX-512 AMD EPYC one fatness value of 30
+    differs by 1.1e-16 from the AVX2 machine's)."""
+    ref, got, before = _values(reference), _values(out), _values(old)
+    assert got[1].all() and np.array_equal(ref[1], got[1])
+    kept = before[1]
+    assert kept.any() and not kept.all()
+    for m in METRICS:
+        r, g, b = ref[0][m], got[0][m], before[0][m]
+        assert np.array_equal(g[kept], b[kept], equal_nan=True), m
+        assert np.array_equal(g[~kept], r[~kept], equal_nan=True), m
+        np.testing.assert_allclose(b[kept], r[kept], rtol=1e-12, atol=1e-15, err_msg=m)
+
+
 @pytest.fixture(scope="module")
 def reference(tiny_reference):
     """GRID swept once, uninterrupted (tests/conftest.py: shared by the session)."""
@@ -167,7 +185,10 @@ def test_two_writers_one_store(existing, reference, tmp_path):
     assert first.returncode == 0, e1
     assert second.returncode == 0, e2
     assert "Traceback" not in e1 + e2
-    _assert_same(_values(reference), _values(out))
+    if existing:
+        _assert_resumed(reference, out)
+    else:
+        _assert_same(_values(reference), _values(out))
     sessions = S.read_attrs(out)["sessions"]
     mine = sessions[-2:]
     assert len({s["pid"] for s in mine}) == 2 and all("finished" in s for s in mine)
@@ -203,7 +224,7 @@ def test_claim_of_another_host_waits_for_its_ttl(reference, tmp_path, monkeypatc
     summary = sweep.run_grid(GRID, out, progress=False)
     assert time.time() - claimed >= 1.4  # waited until the claim went stale, then took it over
     assert summary["complete"] and summary["tasks_run"] == 3
-    _assert_same(_values(reference), _values(out))
+    _assert_resumed(reference, out)
 
 
 def test_claims_and_lock_unit(tmp_path):
@@ -251,7 +272,7 @@ def test_store_of_20f709a_status_open_plot_resume(reference, tmp_path):
     assert written and os.path.getsize(written[0]) > 1000
     summary = sweep.run_grid(GRID, out, progress=False)
     assert summary["tasks_run"] == 3 and summary["complete"]
-    _assert_same(_values(reference), _values(out))
+    _assert_resumed(reference, out)
     assert len(S.read_attrs(out)["sessions"]) == 2  # the old session kept, this one added
 
 
