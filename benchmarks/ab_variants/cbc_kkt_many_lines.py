@@ -6,12 +6,17 @@ of those check_solution finds active) is at most ACTIVE_MAX.
         --variant benchmarks/ab_variants/cbc_kkt_many_lines.py --swarms 64 --settle 1000 \
         --steps 1000 --set n_agents=40 --set cautiousness=1.65
 """
+import os
+import sys
+
 import taichi as ti
-from tiring.kernels.avoid import cbc
-from tiring.kernels.avoid.cbc import (start_program, add_line, surely_checked, check_solution,
-                                      certify_infeasible, normal_bound, ACTIVE_MAX, BOX_LINES,
-                                      FLAG_SOLVED, FLAG_OSQP, FLAG_BRAKE)
-from tiring.kernels.common import clip, cross
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import cbc_loop  # noqa: E402
+from tiring.kernels.avoid.cbc import (ACTIVE_MAX, BOX_LINES, FLAG_BRAKE, FLAG_OSQP,  # noqa: E402
+                                      FLAG_SOLVED, certify_infeasible, check_solution,
+                                      normal_bound, surely_checked)
+from tiring.kernels.common import cross  # noqa: E402
 
 
 @ti.func
@@ -87,19 +92,4 @@ def finish(state: ti.template(), s, i, program, brake):
     return out
 
 
-@ti.func
-def inputs(sw: ti.template(), s):
-    cbc.pair_constraints(sw, s)
-    for i in range(sw.N):
-        u_star = sw.ustar[s, i]
-        a = sw.a_max[s]
-        p = sw.pos[s, i]
-        program = start_program(sw, s, u_star)
-        brake = False
-        for k in range(sw.nbr_count[s, i]):
-            e = sw.cbc_pair[s, i, k]
-            if e[0] < -2.0 * a:
-                brake = True
-                break
-            program = add_line(sw, s, program, p - sw.pos[s, sw.nbr[s, i, k]], e)
-        sw.u[s, i] = clip(finish(sw, s, i, program, brake), a)
+inputs = cbc_loop.make(finish)

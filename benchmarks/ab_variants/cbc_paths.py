@@ -9,61 +9,57 @@ in the state, so its final state differs from A's in `brakes` only.
         --rounds 1 --set n_agents=40 --set cautiousness=1.65
 """
 import atexit
-import numpy as np
+import os
+import sys
+
 import taichi as ti
-from tiring.kernels.avoid import cbc
-from tiring.kernels.avoid.cbc import start_program, add_line, surely_checked, surely_kkt, check_solution, certify_infeasible, ACTIVE_MAX, BOX_LINES
-from tiring.kernels.common import clip
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import cbc_loop  # noqa: E402
+from tiring.kernels.avoid.cbc import (ACTIVE_MAX, BOX_LINES, certify_infeasible,  # noqa: E402
+                                      check_solution, surely_checked, surely_kkt)
 
 C = ti.field(ti.i64, shape=16)
 
 
 @ti.func
-def inputs(sw: ti.template(), s):
-    cbc.pair_constraints(sw, s)
-    for i in range(sw.N):
-        u_star = sw.ustar[s, i]
-        a = sw.a_max[s]
-        tol = sw.cbc_tol[s] * a
-        p = sw.pos[s, i]
-        program = start_program(sw, s, u_star)
-        brake = False
-        C[0] += 1
-        for k in range(sw.nbr_count[s, i]):
-            e = sw.cbc_pair[s, i, k]
-            if e[0] < -2.0 * a:
-                brake = True
-                break
-            program = add_line(sw, s, program, p - sw.pos[s, sw.nbr[s, i, k]], e)
-        out = program.u
-        if brake:
-            C[1] += 1
-        elif program.n_lines == BOX_LINES:
-            C[2] += 1
-        elif program.fail < 0:
-            if surely_checked(sw, s, program):
-                C[3] += 1
-            else:
-                if program.n_lines > ACTIVE_MAX:
-                    C[9] += 1
-                if not program.sharp:
-                    C[10] += 1
-                if program.last < BOX_LINES:
-                    C[11] += 1
-                if surely_kkt(sw, s, program, tol):
-                    C[4] += 1
-                elif check_solution(sw, s, program.n_lines, program.u, program.u_star, tol):
-                    C[5] += 1
-                else:
-                    C[6] += 1
-        elif certify_infeasible(sw, s, program.fail, program.u, tol):
-            C[7] += 1
-            brake = True
+def finish(sw: ti.template(), s, i, program, brake):
+    a = sw.a_max[s]
+    tol = sw.cbc_tol[s] * a
+    C[0] += 1
+    out = program.u
+    braking = brake
+    if brake:
+        C[1] += 1
+    elif program.n_lines == BOX_LINES:
+        C[2] += 1
+    elif program.fail < 0:
+        if surely_checked(sw, s, program):
+            C[3] += 1
         else:
-            C[8] += 1
-        if brake:
-            out = -sw.vel[s, i]
-        sw.u[s, i] = clip(out, a)
+            if program.n_lines > ACTIVE_MAX:
+                C[9] += 1
+            if not program.sharp:
+                C[10] += 1
+            if program.last < BOX_LINES:
+                C[11] += 1
+            if surely_kkt(sw, s, program, tol):
+                C[4] += 1
+            elif check_solution(sw, s, program.n_lines, program.u, program.u_star, tol):
+                C[5] += 1
+            else:
+                C[6] += 1
+    elif certify_infeasible(sw, s, program.fail, program.u, tol):
+        C[7] += 1
+        braking = True
+    else:
+        C[8] += 1
+    if braking:
+        out = -sw.vel[s, i]
+    return out
+
+
+inputs = cbc_loop.make(finish)
 
 
 @atexit.register

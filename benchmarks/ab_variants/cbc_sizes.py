@@ -6,32 +6,22 @@ self-checks (no flags, no certificates); V=nolp stores the lines and skips the p
         --set n_agents=40 --set cautiousness=1.65
 """
 import os
+import sys
+
 import taichi as ti
-from tiring.kernels.avoid import cbc
-from tiring.kernels.common import clip
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import cbc_loop  # noqa: E402
+
 V = os.environ.get("V", "nocheck")
 
 
 @ti.func
-def inputs(sw: ti.template(), s):
-    cbc.pair_constraints(sw, s)
-    for i in range(sw.N):
-        u_star = sw.ustar[s, i]
-        a = sw.a_max[s]
-        p = sw.pos[s, i]
-        program = cbc.start_program(sw, s, u_star)
-        brake = False
-        for k in range(sw.nbr_count[s, i]):
-            e = sw.cbc_pair[s, i, k]
-            if e[0] < -2.0 * a:
-                brake = True
-                break
-            if ti.static(V == "nolp"):
-                program.n_lines += 1
-                sw.lines[s, 4 + k] = ti.math.vec4(e[0], e[1], 0.0, 0.0)
-            else:
-                program = cbc.add_line(sw, s, program, p - sw.pos[s, sw.nbr[s, i, k]], e)
-        out = program.u
-        if brake:
-            out = -sw.vel[s, i]
-        sw.u[s, i] = clip(out, a)
+def finish(sw: ti.template(), s, i, program, brake):
+    out = program.u
+    if brake:
+        out = -sw.vel[s, i]
+    return out
+
+
+inputs = cbc_loop.make(finish, lp=V != "nolp")
