@@ -564,6 +564,36 @@ def test_forced_fallback_is_the_osqp_stage(runs, monkeypatch):
     assert np.all(out["fallbacks"] >= agent_steps - out["brakes"])
 
 
+def test_osqp_worker_same_bits(monkeypatch):
+    """Held agents answered in the child process (tiring.osqp_worker), their swarms lagging
+    behind the chunks while the answers are out, end as the in-process answers do, bit for bit.
+    Every QP is sent (negative tolerance) and the chunks are short, so swarms do lag."""
+    from tiring import engine
+
+    monkeypatch.setattr(cbc_stage, "CHECK_TOLERANCE", {"f64": -1.0, "f32": -1.0})
+    monkeypatch.setattr(engine, "CHUNK_MAX", 16)
+    lagging = []
+    advance = cbc_stage.CBCStage.advance
+
+    def counted(self, *args):
+        advance(self, *args)
+        lagging.append(len(self.waiting))
+
+    monkeypatch.setattr(cbc_stage.CBCStage, "advance", counted)
+    params = run_params("kernel", 160)
+    out = {}
+    for child in (False, True):
+        monkeypatch.setattr(cbc_stage, "OSQP_IN_CHILD", child)
+        lagging.clear()
+        out[child] = tiring.run_batch(params, [0, 1])
+        assert (max(lagging) > 0) == child, lagging
+        assert lagging[-1] == 0  # the last chunk waits for every answer
+    for key in ("lam", "fatness", "tangentness", "ring_radius", "speed", "min_distance",
+                "collisions", "brakes", "fallbacks", "osqp_solves", "osqp_inaccurate"):
+        np.testing.assert_array_equal(out[True][key], out[False][key], err_msg=key)
+    assert out[True]["fallbacks"].sum() >= 2 * 20 * 160 - out[True]["brakes"].sum()
+
+
 def test_safety_bound():
     # defaults a_max = 0.6, v_max = 0.24: (cbrt(4 c a) + 0.48)^2 / 2.4 + 2.1 r
     def bound(r, c):

@@ -209,13 +209,24 @@ class OSQPStage:
         vel, ustar), each [S, N, 2]; mask [S, N, N] (neighbours), radius, caut [S]. -> (F [len,
         2], brake [len]). ``shared_key``: one OSQP problem for all agents (control calls)
         instead of one each."""
-        pos, vel, ustar = state
-        t0 = time.perf_counter()
         swarms = sorted({s for s, _ in agents})
+        sl = np.asarray(swarms, dtype=np.int64)
+        pos, vel, ustar = state
+        rows = (pos[sl], vel[sl], ustar[sl], mask[sl], np.asarray(radius)[sl],
+                np.asarray(caut)[sl])
+        return self.finish_rows(agents, swarms, rows, shared_key=shared_key)
+
+    def finish_rows(self, agents, swarms, rows, *, shared_key=None):
+        """``finish`` given only the rows of the agents' swarms: ``swarms`` ascending, ``rows`` =
+        (pos, vel, ustar [len(swarms), N, 2], mask [len(swarms), N, N], radius, caut
+        [len(swarms)]), row k of each belonging to swarm swarms[k]; agents [(s, i), ...] name
+        swarms, not rows (the problems stay keyed by swarm). Each agent's answer depends on its
+        own rows and its problem's previous solves only (``tiring.osqp_worker`` relies on it)."""
+        pos, vel, ustar, mask, radius, caut = rows
+        t0 = time.perf_counter()
         index = {s: k for k, s in enumerate(swarms)}
         sl = np.asarray(swarms, dtype=np.int64)
-        n, bn, pre = constraints(pos[sl], vel[sl], mask[sl], np.asarray(radius)[sl],
-                                 np.asarray(caut)[sl], self.a_max[sl])
+        n, bn, pre = constraints(pos, vel, mask, radius, caut, self.a_max[sl])
         F = np.zeros((len(agents), 2))
         brake = np.zeros(len(agents), dtype=bool)
         with stdout_silenced():
@@ -223,16 +234,16 @@ class OSQPStage:
                 k = index[s]
                 if pre[k, i]:
                     brake[row] = True
-                    F[row] = -vel[s, i]
+                    F[row] = -vel[k, i]
                     continue
                 o = self.others[i]
                 qp = self.problem(shared_key if shared_key is not None else (s, i))
-                u, accurate = qp.solve(ustar[s, i], n[k, i, o], bn[k, i, o], self.a_max[s])
+                u, accurate = qp.solve(ustar[k, i], n[k, i, o], bn[k, i, o], self.a_max[s])
                 self.solves += 1
                 self.inaccurate += 0 if accurate else 1
                 if u is None:
                     brake[row] = True
-                    F[row] = -vel[s, i]
+                    F[row] = -vel[k, i]
                 else:
                     F[row] = u
         self.seconds += time.perf_counter() - t0

@@ -19,12 +19,17 @@ solution must be feasible and satisfy KKT within ``CHECK_TOLERANCE`` x a_max (1e
 
 The fallback design. An agent whose in-kernel answer fails its check is flagged, and its swarm
 *holds* at that step: its inputs are computed but it does not move, and it sits out the rest of
-the launch while the other swarms go on. After the launch the host finishes every flagged agent
-with its OSQP problem (exactly the "osqp" stage's solve), and the next launch first moves the
-held swarms by that step with those inputs, then continues; launches repeat up to the chunk's
-target step until no swarm holds. So a flagged agent gets the reference answer at the very step
-where the check failed, and nothing is approximated silently; each such agent-step counts one in
-``fallbacks`` (Result.fallbacks). The cost is one host round trip per launch that saw a flag.
+the launch while the other swarms go on. After the launch the host sends every flagged agent to
+its OSQP problem (exactly the "osqp" stage's solve), and a later launch first moves the held
+swarm by that step with those inputs, then continues. So a flagged agent gets the reference
+answer at the very step where the check failed, and nothing is approximated silently; each such
+agent-step counts one in ``fallbacks`` (Result.fallbacks). The answers are computed in a child
+process (``tiring.osqp_worker``; ``OSQP_IN_CHILD``) while the next launches go on: a held swarm
+may lag behind the chunk's target until its answer is back, and is caught up by the launch that
+resumes it; the run's last chunk, and every chunk of a run with records, ends with every swarm
+at the target. The answers are the same bit for bit as in this process (each agent's problem
+sees the same solves in the same order), but they no longer stop the kernels: at quick-paper's
+N = 40 cell, OSQP's answers are half the work (benchmarks/README.md, section CBC).
 What fails the check in practice: RVO2's linear program (tiring.kernels.halfplane) treats lines
 within 1e-5 rad as parallel, so it can ignore a constraint that crosses another inside the box,
 or call a thin feasible sliver infeasible. QPs at the feasibility boundary (feasible or
@@ -34,9 +39,11 @@ two solvers may brake differently. How rare fallbacks are: benchmarks/README.md,
 
 Brakes (``brakes``) count braking agent-steps from both sides (kernel and OSQP).
 """
+import weakref
+
 import numpy as np
 
-from . import cbc_qp, registry
+from . import cbc_qp, osqp_worker, registry
 from .kernels.avoid.cbc import FLAG_OSQP
 from .params import Params, cbc_safety_bound, safety_distance
 
@@ -44,6 +51,9 @@ from .params import Params, cbc_safety_bound, safety_distance
 # QP to OSQP
 CHECK_TOLERANCE = {"f64": 1e-9, "f32": 1e-4}
 OSQP_STEPS_PER_CHUNK = 64  # steps per launch (and between progress calls) of the "osqp" solver
+# the in-kernel solver's held agents are answered in a child process beside the launches
+# (tiring.osqp_worker; the same answers); False: in this process, between launches
+OSQP_IN_CHILD = True
 
 
 def safety_bound_ok(swarm_params) -> np.ndarray:
@@ -84,11 +94,12 @@ class _Exchange:
         from .kernels import cbc_step as c
 
         # three buffers the kernel takes (columns: tiring.kernels.cbc_step), and views of them
-        self.swarm_io = np.zeros((S, 4), dtype=np.int32)
+        self.swarm_io = np.zeros((S, 5), dtype=np.int32)
         self.agent_f = np.zeros((S, N, 8))
         self.agent_i = np.zeros((S, N, K + 3), dtype=np.int32)
         self.resume, self.hold = self.swarm_io[:, c.RESUME], self.swarm_io[:, c.HOLD]
         self.add = self.swarm_io[:, c.ADD_BRAKES:c.ADD_FALLBACKS + 1]
+        self.step = self.swarm_io[:, c.STEP]
         self.u, self.state = self.agent_f[..., c.U_IN:c.U_IN + 2], self.agent_f[..., c.STATE:]
         self.take, self.flag = self.agent_i[..., c.TAKE], self.agent_i[..., c.FLAG]
         self.nbr = self.agent_i[..., c.COUNT:]  # (count, neighbours...)
@@ -120,50 +131,83 @@ class CBCStage:
             for name in ("radius", "cautiousness", "a_max"))
         self.qp = cbc_qp.OSQPStage(state.N, self.a_max)
         self.exchange = None
+        self.total = max(p.n_steps for p in swarm_params)  # the run's steps (the engine's)
+        self.answers = None  # tiring.osqp_worker.Inline or Worker, from the first held swarm
+        self.tickets = 0
+        self.sent = {}  # ticket -> (swarms, agents) of the answers in flight
+        self.waiting = set()  # the swarms whose answers are in flight
+        self.counts = np.zeros(3)  # OSQP solves, inaccurate solves, seconds of the run
 
     # ---- runs ----
 
     def advance(self, n: int, target: int, record_every: int, record_base: int):
-        """Launches up to step ``target`` until no swarm holds, answering the held ones between."""
+        """Launches up to step ``target`` and hands the held swarms' agents to OSQP between
+        them. With records, and in the run's last chunk, it returns with every swarm at
+        ``target``; otherwise a swarm whose answer is still being computed (in the child
+        process, ``tiring.osqp_worker``) may lag behind it, and a later launch resumes it and
+        catches it up."""
         state = self.state
         if self.exchange is None:
             self.exchange = _Exchange(state.S, state.N, state.K)
         kernel = _kernel("run", self.mode, self.is_osqp, self.rule)
-        while True:
-            self.exchange.launch(kernel, state, (n, target, record_every, record_base))
-            if not self._answer_held():
-                break
+        settle = record_every != 0 or target >= self.total
+        lag = max(n, self._resume_answered(target, block=False))
+        while lag:
+            self.exchange.launch(kernel, state, (lag, target, record_every, record_base))
+            self._send_held()
+            lag = self._resume_answered(target, block=settle)
 
-    def _answer_held(self) -> bool:
-        """After a launch: solve the flagged agents of the held swarms with OSQP and stage their
-        inputs and counters for the next launch (which moves them). False when none was held."""
+    def _send_held(self) -> None:
+        """After a launch: send the flagged agents of the swarms that newly hold to OSQP."""
         ex, N = self.exchange, self.state.N
-        ex.resume[:] = ex.hold
-        held = np.nonzero(ex.hold)[0]
-        if held.size == 0:
-            return False
-        sub = ex.flag[held] == FLAG_OSQP
-        agents = [(int(held[a]), int(i)) for a, i in zip(*np.nonzero(sub))]
-        pos, vel, ustar = ex.state[..., 0:2], ex.state[..., 2:4], ex.state[..., 4:6]
-        nb = ex.nbr[held]
-        mask = np.zeros((self.state.S, N, N), dtype=bool)
-        mask[held] = cbc_qp.neighbour_mask_from_lists(nb[..., 1:], nb[..., 0], N)
-        F, brake = self.qp.finish(agents, (pos, vel, ustar), mask, self.radius, self.caut)
-        ex.take[:] = 0
-        ex.add[:] = 0
-        for (s, i), f, b in zip(agents, F, brake):
-            ex.u[s, i] = cbc_qp.clip(f, self.a_max[s])
-            ex.take[s, i] = 1
-            ex.add[s, 0] += int(b)
-            if not self.is_osqp:
-                ex.add[s, 1] += 1
-        return True
+        new = [int(s) for s in np.nonzero(ex.hold)[0] if s not in self.waiting]
+        if not new:
+            return
+        if self.answers is None:
+            self.answers = osqp_worker.answerer(self.qp, in_child=OSQP_IN_CHILD and not self.is_osqp)
+            weakref.finalize(self, self.answers.close)
+        sub = ex.flag[new] == FLAG_OSQP
+        agents = [(new[a], int(i)) for a, i in zip(*np.nonzero(sub))]
+        rows = ex.state[new]
+        nb = ex.nbr[new]
+        mask = cbc_qp.neighbour_mask_from_lists(nb[..., 1:], nb[..., 0], N)
+        self.tickets += 1
+        self.waiting.update(new)
+        self.sent[self.tickets] = (new, agents)
+        self.answers.send(self.tickets, (agents, new, (rows[..., 0:2], rows[..., 2:4], rows[..., 4:6],
+                                                       mask, self.radius[new], self.caut[new])))
+
+    def _resume_answered(self, target: int, block: bool) -> int:
+        """Stage the answers that are back (with ``block``, wait for one while any is out) for
+        the next launch, which resumes their swarms: the steps it needs to bring them to
+        ``target``, 0 when none is back."""
+        ex = self.exchange
+        ex.resume[:] = 0
+        if self.answers is None:
+            return 0
+        lag = 0
+        for ticket, F, brake, counts in self.answers.receive(block and bool(self.waiting)):
+            swarms, agents = self.sent.pop(ticket)
+            self.counts += counts
+            ex.take[swarms] = 0
+            ex.add[swarms] = 0
+            for (s, i), f, b in zip(agents, F, brake):
+                ex.u[s, i] = cbc_qp.clip(f, self.a_max[s])
+                ex.take[s, i] = 1
+                ex.add[s, 0] += int(b)
+                if not self.is_osqp:
+                    ex.add[s, 1] += 1
+            ex.resume[swarms] = 1
+            self.waiting.difference_update(swarms)
+            lag = max(lag, target - int(ex.step[swarms].min()))
+        return lag
 
     def extra(self, S_real: int) -> dict:
         """``cbc_safe [S]`` (the paper's safety bound holds), ``osqp_solves``,
         ``osqp_inaccurate`` (solves that ended without OSQP's "solved" status), ``osqp_seconds``."""
-        return {"osqp_solves": self.qp.solves, "osqp_inaccurate": self.qp.inaccurate,
-                "osqp_seconds": self.qp.seconds,
+        solves, inaccurate, seconds = self.counts
+        return {"osqp_solves": int(solves), "osqp_inaccurate": int(inaccurate),
+                "osqp_seconds": float(seconds),
                 "cbc_safe": safety_bound_ok(self.swarm_params[:S_real])}
 
     # ---- control ----

@@ -17,12 +17,12 @@ from . import neighbours, step
 
 
 # the host buffers of a run (``tiring.cbc_stage._Exchange``), by column:
-# swarm_io [S, 4] i32: resume (the host answered the held swarm), hold (it holds), the brakes and
-#     the fallbacks the host's answers add;
+# swarm_io [S, 5] i32: resume (the host answered the held swarm), hold (it holds), the brakes and
+#     the fallbacks the host's answers add, the swarm's step after the launch;
 # agent_f [S, N, 8] f64: the host's input u (2), then the exported state pos, vel, u* (6);
 # agent_i [S, N, K + 3] i32: take (1: use the host's u), the agent's flag, its neighbour count,
 #     then its neighbours
-RESUME, HOLD, ADD_BRAKES, ADD_FALLBACKS = 0, 1, 2, 3
+RESUME, HOLD, ADD_BRAKES, ADD_FALLBACKS, STEP = 0, 1, 2, 3, 4
 U_IN, STATE = 0, 2
 TAKE, FLAG, COUNT = 0, 1, 2
 
@@ -79,10 +79,11 @@ def make_run_kernel(mode: str, force: bool, rule):
     the swarming rule ``rule`` (``tiring.registry.Rule``); ``force`` sends every QP to the host. ``steps`` = (n_iter, target, record_every,
     record_base) (ivec4); the host buffers are described above ``resume_held``.
 
-    Advances every swarm towards step ``target`` (at most n_iter steps). A swarm held by the
-    previous launch with resume != 0 first resumes (``resume_held``) and moves by its held
-    step. A swarm whose step has an agent flagged for OSQP holds before moving; for it, hold
-    = 1 and its state is exported (``export_held``); hold = 0 for the others. Records as in
+    Advances every swarm towards step ``target`` (at most n_iter + 1 steps). A held swarm with
+    resume != 0 first resumes (``resume_held``) and moves by its held step; a held swarm
+    without it stays where it is (its answer is not back yet). A swarm whose step has an agent
+    flagged for OSQP holds before moving; for it, hold = 1 and its state is exported
+    (``export_held``); hold = 0 for the others. Every swarm's step is written to its STEP. Records as in
     ``step.make_run_kernel``."""
     build_neighbours = neighbours.for_mode(mode)
     move = step.make_advance(mode, True, rule)  # integrate, collisions, history, metrics, records
@@ -115,6 +116,7 @@ def make_run_kernel(mode: str, force: bool, rule):
                 if go:
                     move(state, s, k, record_every, record_base)
             swarm_io[s, HOLD] = state.cbc_hold[s]
+            swarm_io[s, STEP] = state.step[s]
             if state.cbc_hold[s] != 0:
                 export_held(state, s, agent_f, agent_i)
 

@@ -1,0 +1,241 @@
+"""The OSQP answers to held CBC swarms, in this process or in a child process beside the kernels.
+
+Why a child process. Taichi holds the GIL for a whole kernel launch (measured: an OSQP solve
+started in a Python thread waits until the launch returns), so answers computed in the
+engine's process leave every kernel thread idle while they run. In the paper's N = 40 crowd
+they are about half of a task: 20 swarms of quick-paper's N = 40 cell (c_r 90 and 246, 12000 s)
+took 483 s of OSQP in a 600 s run, 6 328 QPs, most of which OSQP cannot finish to 1e-10 and
+stops at its 3e5-iteration retry (~0.12 s each). ``Worker`` solves them in one child process
+while the kernels go on with the other swarms (``tiring.cbc_stage`` lets a held swarm lag
+behind its chunk until its answer is back).
+
+Same answers, bit for bit. Every (swarm, agent) has its own OSQP problem, warm-started from its
+own previous solve (``cbc_qp.OSQPStage``), and one run's requests are answered in the order they
+were sent, so an agent's sequence of solves -- and so every answer -- is the same wherever and
+whenever they run (tests/test_cbc.py::test_osqp_worker_same_bits). ``Inline`` answers at once
+in the calling process, as every run did before.
+
+The child is ``python -c`` importing this module from the same tiring (no multiprocessing: a
+Dask worker is a daemonic process, which multiprocessing forbids to have children, and "spawn"
+would re-run a user's unguarded script). It ignores SIGINT (Ctrl-C is the parent's to handle)
+and exits when the parent closes its end of the pipe, or dies. Messages are pickles, each after
+its length (8 bytes, little-endian); the parent writes from a thread, so a large request never
+blocks a launch.
+"""
+from __future__ import annotations
+
+import os
+import pickle
+import queue
+import select
+import signal
+import struct
+import subprocess
+import sys
+import threading
+
+from .errors import SimulationError
+
+_HEADER = struct.Struct("<Q")
+
+
+def _read_exact(fd: int, n: int) -> bytes | None:
+    """n bytes from fd, or None at end of file."""
+    chunks, left = [], n
+    while left:
+        b = os.read(fd, left)
+        if not b:
+            return None
+        chunks.append(b)
+        left -= len(b)
+    return b"".join(chunks)
+
+
+def _frame(obj) -> bytes:
+    data = pickle.dumps(obj, protocol=pickle.HIGHEST_PROTOCOL)
+    return _HEADER.pack(len(data)) + data
+
+
+def _write(fd: int, data: bytes) -> None:
+    view = memoryview(data)
+    while view:
+        view = view[os.write(fd, view):]
+
+
+def _read_frame(fd: int):
+    """The next message from fd; EOFError at end of file."""
+    head = _read_exact(fd, _HEADER.size)
+    body = None if head is None else _read_exact(fd, _HEADER.unpack(head)[0])
+    if body is None:
+        raise EOFError
+    return pickle.loads(body)
+
+
+def _answer(qp, request) -> tuple:
+    """(F, brake, (solves, inaccurate, seconds) of this request) from ``qp``
+    (``cbc_qp.OSQPStage``) for ``request`` = the arguments of ``OSQPStage.finish_rows``."""
+    before = (qp.solves, qp.inaccurate, qp.seconds)
+    F, brake = qp.finish_rows(*request)
+    return F, brake, (qp.solves - before[0], qp.inaccurate - before[1], qp.seconds - before[2])
+
+
+class Inline:
+    """Answers in the calling process, at once: ``send`` solves, ``receive`` hands them over."""
+
+    pending = 0  # requests sent and not yet received: none, ever
+
+    def __init__(self, qp):
+        self.qp = qp  # cbc_qp.OSQPStage
+        self._done = []
+
+    def send(self, ticket, request) -> None:
+        """Solve ``request`` = (agents, swarms, rows): the arguments of
+        ``cbc_qp.OSQPStage.finish_rows``."""
+        self._done.append((ticket, *_answer(self.qp, request)))
+
+    def receive(self, block: bool) -> list:
+        """The answers ready: [(ticket, F [len(agents), 2], brake [len(agents)], (solves,
+        inaccurate, seconds))], in the order sent."""
+        done, self._done = self._done, []
+        return done
+
+    def close(self) -> None:
+        pass
+
+
+class Worker:
+    """One run's requests to the shared child process (``_Child``), answered in order: the
+    same interface as ``Inline``."""
+
+    def __init__(self, N: int, a_max):
+        self.child = _Child.get()
+        self.run = self.child.open(N, a_max)
+        self.pending = 0
+
+    def send(self, ticket, request) -> None:
+        """As ``Inline.send``, answered later in the child (copies the arrays now)."""
+        self.child.send(("finish", self.run, ticket, request))
+        self.pending += 1
+
+    def receive(self, block: bool) -> list:
+        """As ``Inline.receive``; with ``block`` and requests pending, waits for at least one."""
+        done = self.child.receive(self.run, block and self.pending > 0)
+        self.pending -= len(done)
+        return done
+
+    def close(self) -> None:
+        """Drop this run's problems in the child (answers still in flight are discarded)."""
+        self.child.close_run(self.run)
+
+
+def answerer(qp, in_child: bool):
+    """For the problems of ``qp`` (a new ``cbc_qp.OSQPStage``): a ``Worker`` when ``in_child``
+    and the child process starts (POSIX), else ``Inline``."""
+    if in_child and os.name == "posix":
+        try:
+            return Worker(qp.N, qp.a_max)
+        except OSError:
+            pass
+    return Inline(qp)
+
+
+class _Child:
+    """The child process, shared by every run of this process and started by the first."""
+
+    _current: "_Child | None" = None
+
+    @classmethod
+    def get(cls) -> "_Child":
+        if cls._current is None or cls._current.proc.poll() is not None:
+            cls._current = cls()
+        return cls._current
+
+    def __init__(self):
+        root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        code = f"import sys; sys.path.insert(0, {root!r}); from tiring.osqp_worker import _main; _main()"
+        self.proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, start_new_session=False)
+        self.fd_in = self.proc.stdout.fileno()
+        self.inbox: dict = {}  # run -> [answers]
+        self.runs = 0
+        self.outbox: queue.SimpleQueue = queue.SimpleQueue()
+        self.writer = threading.Thread(target=self._write_loop, daemon=True,
+                                       name="tiring-osqp-writer")
+        self.writer.start()
+
+    def _write_loop(self) -> None:
+        fd = self.proc.stdin.fileno()
+        while True:
+            data = self.outbox.get()
+            try:
+                _write(fd, data)
+            except OSError:  # the child died: receive() reports it
+                return
+
+    def open(self, N: int, a_max) -> int:
+        self.runs += 1
+        self.inbox[self.runs] = []
+        self.send(("open", self.runs, N, a_max))
+        return self.runs
+
+    def send(self, msg) -> None:
+        self.outbox.put(_frame(msg))  # pickled here: the writer thread then needs no GIL to write
+
+    def close_run(self, run: int) -> None:
+        if self.inbox.pop(run, None) is not None and self.proc.poll() is None:
+            self.send(("close", run))
+
+    def _read_one(self) -> None:
+        try:
+            run, ticket, answer = _read_frame(self.fd_in)
+        except EOFError:
+            raise SimulationError(
+                f"the OSQP worker process ended (exit status {self.proc.wait()})") from None
+        if isinstance(answer, str):
+            raise SimulationError(answer)
+        if run in self.inbox:  # a closed run's late answers are dropped
+            self.inbox[run].append((ticket, *answer))
+
+    def receive(self, run: int, block: bool) -> list:
+        """The run's answers that are back; with ``block``, waits until there is one."""
+        while True:
+            wait = block and not self.inbox[run]
+            ready, _, _ = select.select([self.fd_in], [], [], None if wait else 0)
+            if not ready:
+                break
+            self._read_one()
+        done, self.inbox[run] = self.inbox[run], []
+        return done
+
+
+def _main() -> None:
+    """The child: answer requests until the parent closes the pipe."""
+    from . import cbc_qp
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    fd_in = sys.stdin.fileno()
+    fd_out = os.dup(sys.stdout.fileno())  # the channel; fd 1 (where OSQP prints) -> /dev/null
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    stages: dict = {}
+    while True:
+        try:
+            msg = _read_frame(fd_in)
+        except EOFError:
+            return
+        kind, run = msg[0], msg[1]
+        if kind == "open":
+            stages[run] = cbc_qp.OSQPStage(msg[2], msg[3])
+        elif kind == "close":
+            stages.pop(run, None)
+        else:
+            ticket, request = msg[2], msg[3]
+            qp = stages[run]
+            try:
+                answer = _answer(qp, request)
+            except SimulationError as e:
+                answer = str(e)
+            try:
+                _write(fd_out, _frame((run, ticket, answer)))
+            except OSError:  # the parent is gone
+                return
