@@ -37,6 +37,7 @@ import threading
 from .errors import SimulationError
 
 _HEADER = struct.Struct("<Q")
+START_SECONDS = 60.0  # the longest a child may take to start (import numpy and tiring.cbc_qp)
 
 
 def _read_exact(fd: int, n: int) -> bytes | None:
@@ -81,8 +82,6 @@ def _answer(qp, request) -> tuple:
 
 class Inline:
     """Answers in the calling process, at once: ``send`` solves, ``receive`` hands them over."""
-
-    pending = 0  # requests sent and not yet received: none, ever
 
     def __init__(self, qp):
         self.qp = qp  # cbc_qp.OSQPStage
@@ -146,16 +145,32 @@ class _Child:
 
     @classmethod
     def get(cls) -> "_Child":
-        if cls._current is None or cls._current.proc.poll() is not None:
-            cls._current = cls()
-        return cls._current
+        """The running child (a new one after it died, or in a forked process); OSError when
+        none starts."""
+        child = cls._current
+        if child is None or child.pid != os.getpid() or child.proc.poll() is not None:
+            cls._current = None
+            child = cls._current = cls()
+        return child
 
     def __init__(self):
         root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
         code = f"import sys; sys.path.insert(0, {root!r}); from tiring.osqp_worker import _main; _main()"
+        self.pid = os.getpid()
         self.proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
-                                     stdout=subprocess.PIPE, start_new_session=False)
+                                     stdout=subprocess.PIPE)
         self.fd_in = self.proc.stdout.fileno()
+        # the child says it is ready once it has imported tiring.cbc_qp: a child that cannot
+        # (another interpreter, a broken environment) is an OSError, and the run answers inline
+        ready, _, _ = select.select([self.fd_in], [], [], START_SECONDS)
+        try:
+            hello = _read_frame(self.fd_in) if ready else None
+        except EOFError:
+            hello = None
+        if hello != ("ready",):
+            self.proc.kill()
+            self.proc.wait()
+            raise OSError("the OSQP worker process did not start")
         self.inbox: dict = {}  # run -> [answers]
         self.runs = 0
         self.outbox: queue.SimpleQueue = queue.SimpleQueue()
@@ -191,13 +206,12 @@ class _Child:
         except EOFError:
             raise SimulationError(
                 f"the OSQP worker process ended (exit status {self.proc.wait()})") from None
-        if isinstance(answer, str):
-            raise SimulationError(answer)
         if run in self.inbox:  # a closed run's late answers are dropped
-            self.inbox[run].append((ticket, *answer))
+            self.inbox[run].append((ticket, answer))
 
     def receive(self, run: int, block: bool) -> list:
-        """The run's answers that are back; with ``block``, waits until there is one."""
+        """The run's answers that are back; with ``block``, waits until there is one.
+        SimulationError for a request the child could not answer (OSQP's failure)."""
         while True:
             wait = block and not self.inbox[run]
             ready, _, _ = select.select([self.fd_in], [], [], None if wait else 0)
@@ -205,7 +219,10 @@ class _Child:
                 break
             self._read_one()
         done, self.inbox[run] = self.inbox[run], []
-        return done
+        for _, answer in done:
+            if isinstance(answer, str):
+                raise SimulationError(answer)
+        return [(ticket, *answer) for ticket, answer in done]
 
 
 def _main() -> None:
@@ -217,6 +234,7 @@ def _main() -> None:
     fd_out = os.dup(sys.stdout.fileno())  # the channel; fd 1 (where OSQP prints) -> /dev/null
     devnull = os.open(os.devnull, os.O_WRONLY)
     os.dup2(devnull, sys.stdout.fileno())
+    _write(fd_out, _frame(("ready",)))
     stages: dict = {}
     while True:
         try:
