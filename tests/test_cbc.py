@@ -565,8 +565,9 @@ def test_forced_fallback_is_the_osqp_stage(runs, monkeypatch):
 
 
 def test_osqp_worker_same_bits(monkeypatch):
-    """Held agents answered in the child process (tiring.osqp_worker), their swarms lagging
-    behind the chunks while the answers are out, end as the in-process answers do, bit for bit.
+    """Held agents answered in child processes (tiring.osqp_worker, three lanes), their swarms
+    lagging behind the chunks while the answers are out, end as the in-process answers do, bit
+    for bit.
     Every QP is sent (negative tolerance) and the chunks are short, so swarms do lag."""
     from tiring import engine
 
@@ -580,6 +581,7 @@ def test_osqp_worker_same_bits(monkeypatch):
         lagging.append(len(self.waiting))
 
     monkeypatch.setattr(cbc_stage.CBCStage, "advance", counted)
+    monkeypatch.setattr(cbc_stage, "osqp_lanes", lambda: 3)  # swarm s in child s % 3
     params = run_params("kernel", 160)
     out = {}
     for child in (False, True):

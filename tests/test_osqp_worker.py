@@ -50,7 +50,7 @@ def answers(answerer, reqs):
 def test_child_answers_are_inline_bits():
     reqs = requests()
     inline = answers(osqp_worker.Inline(cbc_qp.OSQPStage(N, A_MAX)), reqs)
-    worker = osqp_worker.answerer(cbc_qp.OSQPStage(N, A_MAX), in_child=True)
+    worker = osqp_worker.answerer(cbc_qp.OSQPStage(N, A_MAX), in_child=True, lanes=1)
     assert isinstance(worker, osqp_worker.Worker)
     child = answers(worker, reqs)
     worker.close()
@@ -67,11 +67,11 @@ def test_runs_share_the_child_and_keep_their_own_problems():
     """Two runs interleaved in one child: each gets what it would alone."""
     reqs = requests(rounds=3, seed=5)
     alone = answers(osqp_worker.Inline(cbc_qp.OSQPStage(N, A_MAX)), reqs)
-    a = osqp_worker.Worker(N, A_MAX)
-    b = osqp_worker.Worker(N, A_MAX)
-    assert a.child is b.child and a.run != b.run
+    a = osqp_worker.Worker(N, A_MAX, 2)
+    b = osqp_worker.Worker(N, A_MAX, 1)
+    assert a.children[0] is b.children[0] and a.runs[0] != b.runs[0]
     for ticket, req in enumerate(reqs):
-        a.send(ticket, req)
+        a.send(ticket, req, lane=1)  # every request of run a in its second child
         b.send(ticket, req)
     got_a, got_b = [], []
     while len(got_a) < len(reqs) or len(got_b) < len(reqs):
@@ -85,8 +85,8 @@ def test_runs_share_the_child_and_keep_their_own_problems():
 
 
 def test_child_ignores_ctrl_c_and_its_death_is_an_error():
-    worker = osqp_worker.Worker(N, A_MAX)
-    proc = worker.child.proc
+    worker = osqp_worker.Worker(N, A_MAX, 1)
+    proc = worker.children[0].proc
     proc.send_signal(signal.SIGINT)  # Ctrl-C reaches the whole process group: the parent's
     reqs = requests(rounds=1)
     assert len(answers(worker, reqs)) == 1 and proc.poll() is None
@@ -95,16 +95,16 @@ def test_child_ignores_ctrl_c_and_its_death_is_an_error():
     worker.send(1, reqs[0])
     with pytest.raises(SimulationError, match="OSQP worker process ended"):
         worker.receive(block=True)
-    again = osqp_worker.Worker(N, A_MAX)  # the next run starts a new child
-    assert again.child.proc is not proc and len(answers(again, reqs)) == 1
+    again = osqp_worker.Worker(N, A_MAX, 1)  # the next run starts a new child
+    assert again.children[0].proc is not proc and len(answers(again, reqs)) == 1
     again.close()
 
 
 def test_no_child_means_inline(monkeypatch):
     """A child that cannot start (here: an interpreter that exits at once) leaves the run to
     answer in this process."""
-    monkeypatch.setattr(osqp_worker._Child, "_current", None)
+    monkeypatch.setattr(osqp_worker._Child, "_current", {})
     monkeypatch.setattr(sys, "executable", "/bin/false")
     qp = cbc_qp.OSQPStage(N, A_MAX)
-    assert isinstance(osqp_worker.answerer(qp, in_child=True), osqp_worker.Inline)
+    assert isinstance(osqp_worker.answerer(qp, in_child=True, lanes=2), osqp_worker.Inline)
     assert isinstance(osqp_worker.answerer(qp, in_child=False), osqp_worker.Inline)

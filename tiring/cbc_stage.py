@@ -56,6 +56,15 @@ OSQP_STEPS_PER_CHUNK = 64  # steps per launch (and between progress calls) of th
 OSQP_IN_CHILD = True
 
 
+def osqp_lanes() -> int:
+    """Child processes for the held agents' answers: as many as the CPU threads of the kernels
+    (measured: one child fell behind quick-paper's N = 40 cell on 2 cores, whose OSQP work
+    is about half the kernels'; benchmarks/README.md), 1 on a GPU."""
+    from . import runtime
+
+    return runtime.cpu_thread_count() or 1
+
+
 def safety_bound_ok(swarm_params) -> np.ndarray:
     """Per parameter set, whether l_r >= D_s + (cbrt(4 c_r a_max) + 2 v_max)^2 / (4 a_max)
     (the paper's condition for CBC to guarantee safety); [len(swarm_params)] bool."""
@@ -158,24 +167,32 @@ class CBCStage:
             lag = self._resume_answered(target, block=settle)
 
     def _send_held(self) -> None:
-        """After a launch: send the flagged agents of the swarms that newly hold to OSQP."""
+        """After a launch: send the flagged agents of the swarms that newly hold to OSQP, one
+        request per lane (swarm s always to lane s % lanes)."""
         ex, N = self.exchange, self.state.N
-        new = [int(s) for s in np.nonzero(ex.hold)[0] if s not in self.waiting]
-        if not new:
+        held = [int(s) for s in np.nonzero(ex.hold)[0] if s not in self.waiting]
+        if not held:
             return
         if self.answers is None:
-            self.answers = osqp_worker.answerer(self.qp, in_child=OSQP_IN_CHILD and not self.is_osqp)
+            in_child = OSQP_IN_CHILD and not self.is_osqp
+            self.answers = osqp_worker.answerer(self.qp, in_child, osqp_lanes())
             weakref.finalize(self, self.answers.close)
-        sub = ex.flag[new] == FLAG_OSQP
-        agents = [(new[a], int(i)) for a, i in zip(*np.nonzero(sub))]
-        rows = ex.state[new]
-        nb = ex.nbr[new]
-        mask = cbc_qp.neighbour_mask_from_lists(nb[..., 1:], nb[..., 0], N)
-        self.tickets += 1
-        self.waiting.update(new)
-        self.sent[self.tickets] = (new, agents)
-        self.answers.send(self.tickets, (agents, new, (rows[..., 0:2], rows[..., 2:4], rows[..., 4:6],
-                                                       mask, self.radius[new], self.caut[new])))
+        lanes = self.answers.lanes
+        for lane in range(lanes):
+            new = [s for s in held if s % lanes == lane]
+            if not new:
+                continue
+            sub = ex.flag[new] == FLAG_OSQP
+            agents = [(new[a], int(i)) for a, i in zip(*np.nonzero(sub))]
+            rows = ex.state[new]
+            nb = ex.nbr[new]
+            mask = cbc_qp.neighbour_mask_from_lists(nb[..., 1:], nb[..., 0], N)
+            self.tickets += 1
+            self.waiting.update(new)
+            self.sent[self.tickets] = (new, agents)
+            request = (agents, new, (rows[..., 0:2], rows[..., 2:4], rows[..., 4:6], mask,
+                                     self.radius[new], self.caut[new]))
+            self.answers.send(self.tickets, request, lane)
 
     def _resume_answered(self, target: int, block: bool) -> int:
         """Stage the answers that are back (with ``block``, wait for one while any is out) for

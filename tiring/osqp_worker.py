@@ -83,11 +83,13 @@ def _answer(qp, request) -> tuple:
 class Inline:
     """Answers in the calling process, at once: ``send`` solves, ``receive`` hands them over."""
 
+    lanes = 1
+
     def __init__(self, qp):
         self.qp = qp  # cbc_qp.OSQPStage
         self._done = []
 
-    def send(self, ticket, request) -> None:
+    def send(self, ticket, request, lane: int = 0) -> None:
         """Solve ``request`` = (agents, swarms, rows): the arguments of
         ``cbc_qp.OSQPStage.finish_rows``."""
         self._done.append((ticket, *_answer(self.qp, request)))
@@ -103,54 +105,69 @@ class Inline:
 
 
 class Worker:
-    """One run's requests to the shared child process (``_Child``), answered in order: the
-    same interface as ``Inline``."""
+    """One run's requests to the shared child processes (``_Child``), one per lane: the same
+    interface as ``Inline``. A swarm's requests always go to the same lane (``send``'s caller
+    picks it), so each lane answers its swarms in the order sent."""
 
-    def __init__(self, N: int, a_max):
-        self.child = _Child.get()
-        self.run = self.child.open(N, a_max)
+    def __init__(self, N: int, a_max, lanes: int):
+        self.children = [_Child.get(k) for k in range(lanes)]
+        self.runs = [child.open(N, a_max) for child in self.children]
+        self.lanes = lanes
         self.pending = 0
 
-    def send(self, ticket, request) -> None:
-        """As ``Inline.send``, answered later in the child (copies the arrays now)."""
-        self.child.send(("finish", self.run, ticket, request))
+    def send(self, ticket, request, lane: int = 0) -> None:
+        """As ``Inline.send``, answered later in child ``lane`` (the arrays are copied now)."""
+        self.children[lane].send(("finish", self.runs[lane], ticket, request))
         self.pending += 1
 
     def receive(self, block: bool) -> list:
         """As ``Inline.receive``; with ``block`` and requests pending, waits for at least one."""
-        done = self.child.receive(self.run, block and self.pending > 0)
+        pairs = list(zip(self.children, self.runs))
+        fds = [child.fd_in for child in self.children]
+        block = block and self.pending > 0
+        while True:
+            wait = block and not any(child.inbox[run] for child, run in pairs)
+            ready, _, _ = select.select(fds, [], [], None if wait else 0)
+            if not ready:
+                break
+            for child in self.children:
+                if child.fd_in in ready:
+                    child.read_one()
+        done = [answer for child, run in pairs for answer in child.take(run)]
         self.pending -= len(done)
         return done
 
     def close(self) -> None:
-        """Drop this run's problems in the child (answers still in flight are discarded)."""
-        self.child.close_run(self.run)
+        """Drop this run's problems in the children (answers still in flight are discarded)."""
+        for child, run in zip(self.children, self.runs):
+            child.close_run(run)
 
 
-def answerer(qp, in_child: bool):
-    """For the problems of ``qp`` (a new ``cbc_qp.OSQPStage``): a ``Worker`` when ``in_child``
-    and the child process starts (POSIX), else ``Inline``."""
+def answerer(qp, in_child: bool, lanes: int = 1):
+    """For the problems of ``qp`` (a new ``cbc_qp.OSQPStage``): a ``Worker`` over ``lanes``
+    child processes when ``in_child`` and they start (POSIX), else ``Inline``."""
     if in_child and os.name == "posix":
         try:
-            return Worker(qp.N, qp.a_max)
+            return Worker(qp.N, qp.a_max, max(1, lanes))
         except OSError:
             pass
     return Inline(qp)
 
 
 class _Child:
-    """The child process, shared by every run of this process and started by the first."""
+    """A child process (one per lane), shared by every run of this process and started by
+    the first that needs it."""
 
-    _current: "_Child | None" = None
+    _current: dict = {}  # lane -> _Child
 
     @classmethod
-    def get(cls) -> "_Child":
-        """The running child (a new one after it died, or in a forked process); OSError when
-        none starts."""
-        child = cls._current
+    def get(cls, lane: int) -> "_Child":
+        """The running child of ``lane`` (a new one after it died, or in a forked process);
+        OSError when none starts."""
+        child = cls._current.get(lane)
         if child is None or child.pid != os.getpid() or child.proc.poll() is not None:
-            cls._current = None
-            child = cls._current = cls()
+            cls._current.pop(lane, None)
+            child = cls._current[lane] = cls()
         return child
 
     def __init__(self):
@@ -200,7 +217,8 @@ class _Child:
         if self.inbox.pop(run, None) is not None and self.proc.poll() is None:
             self.send(("close", run))
 
-    def _read_one(self) -> None:
+    def read_one(self) -> None:
+        """Read one answer into its run's inbox (SimulationError when the child is gone)."""
         try:
             run, ticket, answer = _read_frame(self.fd_in)
         except EOFError:
@@ -209,15 +227,9 @@ class _Child:
         if run in self.inbox:  # a closed run's late answers are dropped
             self.inbox[run].append((ticket, answer))
 
-    def receive(self, run: int, block: bool) -> list:
-        """The run's answers that are back; with ``block``, waits until there is one.
-        SimulationError for a request the child could not answer (OSQP's failure)."""
-        while True:
-            wait = block and not self.inbox[run]
-            ready, _, _ = select.select([self.fd_in], [], [], None if wait else 0)
-            if not ready:
-                break
-            self._read_one()
+    def take(self, run: int) -> list:
+        """The run's answers read so far; SimulationError for a request the child could not
+        answer (OSQP's failure)."""
         done, self.inbox[run] = self.inbox[run], []
         for _, answer in done:
             if isinstance(answer, str):
