@@ -28,8 +28,10 @@ process (``tiring.osqp_worker``; ``OSQP_IN_CHILD``) while the next launches go o
 may lag behind the chunk's target until its answer is back, and is caught up by the launch that
 resumes it; the run's last chunk, and every chunk of a run with records, ends with every swarm
 at the target. The answers are the same bit for bit as in this process (each agent's problem
-sees the same solves in the same order), but they no longer stop the kernels: at quick-paper's
-N = 40 cell, OSQP's answers are half the work (benchmarks/README.md, section CBC).
+sees the same solves in the same order), but they no longer stop the kernels. At quick-paper's
+N = 40 cell OSQP's answers are about half the work, and a few deadlocked swarms' backlog still
+ends the run with one child working alone (benchmarks/README.md, "CBC's OSQP answers beside
+the launches").
 What fails the check in practice: RVO2's linear program (tiring.kernels.halfplane) treats lines
 within 1e-5 rad as parallel, so it can ignore a constraint that crosses another inside the box,
 or call a thin feasible sliver infeasible. QPs at the feasibility boundary (feasible or
