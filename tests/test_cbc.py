@@ -5,6 +5,8 @@ in-kernel F before the clip (`cbc_stage.kernel_solve`) for the KKT checks. The c
 the checks here are built from SPEC's formula as written (-dp . u <= b), independently of both
 solvers, and a test-local OSQP problem is solved from them as a third opinion.
 """
+import pathlib
+
 import numpy as np
 import pytest
 from scipy import sparse
@@ -644,3 +646,18 @@ def test_kkt_shortcut_only_where_the_check_passes(runs, monkeypatch):
     assert counts["real"][0] >= 20 and counts["dense"][0] >= 100, counts  # the shortcut is taken
     assert counts["dense"][1] >= 10, counts  # at vertices too
     assert counts["dense, tight tolerance"][0] == 0, counts  # declined below its bound
+
+
+def test_non_finite_state_stops_the_held_swarm_loop():
+    """A swarm whose state overflows stops moving without holding; CBC's launch loop must leave
+    it to the engine's check (and not relaunch it forever) while the others finish."""
+    from tiring import plugins, registry
+
+    plugins.load_file(pathlib.Path(__file__).parent / "data" / "plugin_core" / "blowup.py")
+    p = Params(algorithm="cbc", rule="blowup", n_agents=3, a_max=1e308, t_end=3.0, window=0.5)
+    try:
+        with np.errstate(all="ignore"), pytest.raises(tiring.SimulationError,
+                                                      match=r"swarm 1 \(seed 9\) at step"):
+            tiring.simulate(p, [8, 9, 10])
+    finally:
+        registry.unregister("blowup")

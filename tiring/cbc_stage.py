@@ -41,6 +41,7 @@ two solvers may brake differently. How rare fallbacks are: benchmarks/README.md,
 
 Brakes (``brakes``) count braking agent-steps from both sides (kernel and OSQP).
 """
+import time
 import weakref
 
 import numpy as np
@@ -56,6 +57,9 @@ OSQP_STEPS_PER_CHUNK = 64  # steps per launch (and between progress calls) of th
 # the in-kernel solver's held agents are answered in a child process beside the launches
 # (tiring.osqp_worker; the same answers); False: in this process, between launches
 OSQP_IN_CHILD = True
+# while answers are out, launches last about this long (seconds): a held swarm's next answer
+# waits for one launch (benchmarks/README.md, "CBC's OSQP answers beside the launches")
+QUICK_SECONDS = 0.03
 
 
 def osqp_lanes() -> int:
@@ -143,6 +147,8 @@ class CBCStage:
         self.qp = cbc_qp.OSQPStage(state.N, self.a_max)
         self.exchange = None
         self.total = max(p.n_steps for p in swarm_params)  # the run's steps (the engine's)
+        self.n_steps = None  # [S] each swarm's steps as loaded (0 in padding slots)
+        self._swarm_step_seconds = None  # the last launch's wall seconds per swarm-step
         self.answers = None  # tiring.osqp_worker.Inline or Worker, from the first held swarm
         self.tickets = 0
         self.sent = {}  # ticket -> (swarms, agents) of the answers in flight
@@ -156,17 +162,43 @@ class CBCStage:
         them. With records, and in the run's last chunk, it returns with every swarm at
         ``target``; otherwise a swarm whose answer is still being computed (in the child
         process, ``tiring.osqp_worker``) may lag behind it, and a later launch resumes it and
-        catches it up."""
+        catches it up. While answers are out, launches are cut to about QUICK_SECONDS, so that
+        a swarm held at every step (a CBC deadlock) gets its next answer after one short launch,
+        not after a whole chunk (the result does not depend on how a chunk is cut)."""
         state = self.state
         if self.exchange is None:
             self.exchange = _Exchange(state.S, state.N, state.K)
+            self.n_steps = state.n_steps.to_numpy()
+        ex = self.exchange
         kernel = _kernel("run", self.mode, self.is_osqp, self.rule)
         settle = record_every != 0 or target >= self.total
-        lag = max(n, self._resume_answered(target, block=False))
-        while lag:
-            self.exchange.launch(kernel, state, (lag, target, record_every, record_base))
+        cap = np.minimum(target, self.n_steps)  # where each swarm stops in this chunk
+        stalled = np.zeros(state.S, dtype=bool)  # non-finite state: the engine reports it
+        self._resume_answered(block=False)
+        while True:
+            movable = (ex.step < cap) & ((ex.hold == 0) | (ex.resume != 0)) & ~stalled
+            if not movable.any():
+                if settle and self.waiting:
+                    self._resume_answered(block=True)
+                    continue
+                return
+            lag = int((cap - ex.step)[movable].max())
+            steps = min(lag, self._quick_steps(int(movable.sum()))) if self.waiting else lag
+            before = ex.step.copy()
+            t0 = time.perf_counter()
+            self.exchange.launch(kernel, state, (steps, target, record_every, record_base))
+            self._swarm_step_seconds = (time.perf_counter() - t0) / (movable.sum() * (steps + 1))
+            # a swarm that could move, did not hold and stopped short has a non-finite state
+            stalled |= movable & (ex.hold == 0) & (ex.step < np.minimum(cap, before + steps + 1))
             self._send_held()
-            lag = self._resume_answered(target, block=settle)
+            self._resume_answered(block=False)
+
+    def _quick_steps(self, movable: int) -> int:
+        """Steps of a launch of ``movable`` swarms lasting about QUICK_SECONDS, from the last
+        launch's seconds per swarm-step (the kernel's threads share the swarms)."""
+        if self._swarm_step_seconds is None:
+            return 1
+        return max(1, int(QUICK_SECONDS / (self._swarm_step_seconds * movable)))
 
     def _send_held(self) -> None:
         """After a launch: send the flagged agents of the swarms that newly hold to OSQP, one
@@ -196,15 +228,13 @@ class CBCStage:
                                      self.radius[new], self.caut[new]))
             self.answers.send(self.tickets, request, lane)
 
-    def _resume_answered(self, target: int, block: bool) -> int:
+    def _resume_answered(self, block: bool) -> None:
         """Stage the answers that are back (with ``block``, wait for one while any is out) for
-        the next launch, which resumes their swarms: the steps it needs to bring them to
-        ``target``, 0 when none is back."""
+        the next launch, which resumes their swarms."""
         ex = self.exchange
         ex.resume[:] = 0
         if self.answers is None:
-            return 0
-        lag = 0
+            return
         for ticket, F, brake, counts in self.answers.receive(block and bool(self.waiting)):
             swarms, agents = self.sent.pop(ticket)
             self.counts += counts
@@ -218,8 +248,6 @@ class CBCStage:
                     ex.add[s, 1] += 1
             ex.resume[swarms] = 1
             self.waiting.difference_update(swarms)
-            lag = max(lag, target - int(ex.step[swarms].min()))
-        return lag
 
     def extra(self, S_real: int) -> dict:
         """``cbc_safe [S]`` (the paper's safety bound holds), ``osqp_solves``,
