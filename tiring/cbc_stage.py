@@ -148,7 +148,7 @@ class CBCStage:
         self.exchange = None
         self.total = max(p.n_steps for p in swarm_params)  # the run's steps (the engine's)
         self.n_steps = None  # [S] each swarm's steps as loaded (0 in padding slots)
-        self._swarm_step_seconds = None  # the last launch's wall seconds per swarm-step
+        self._swarm_step_seconds = None  # wall seconds per swarm-step moved, from the last long launch
         self.answers = None  # tiring.osqp_worker.Inline or Worker, from the first held swarm
         self.tickets = 0
         self.sent = {}  # ticket -> (swarms, agents) of the answers in flight
@@ -187,7 +187,9 @@ class CBCStage:
             before = ex.step.copy()
             t0 = time.perf_counter()
             self.exchange.launch(kernel, state, (steps, target, record_every, record_base))
-            self._swarm_step_seconds = (time.perf_counter() - t0) / (movable.sum() * (steps + 1))
+            seconds, moved = time.perf_counter() - t0, int((ex.step - before).sum())
+            if seconds >= QUICK_SECONDS / 4 and moved:  # long enough to time the steps
+                self._swarm_step_seconds = seconds / moved
             # a swarm that could move, did not hold and stopped short has a non-finite state
             stalled |= movable & (ex.hold == 0) & (ex.step < np.minimum(cap, before + steps + 1))
             self._send_held()
@@ -195,9 +197,10 @@ class CBCStage:
 
     def _quick_steps(self, movable: int) -> int:
         """Steps of a launch of ``movable`` swarms lasting about QUICK_SECONDS, from the last
-        launch's seconds per swarm-step (the kernel's threads share the swarms)."""
+        launch's wall seconds per swarm-step moved (the kernel's threads share the swarms);
+        before any launch was long enough to tell, no limit."""
         if self._swarm_step_seconds is None:
-            return 1
+            return 1 << 30
         return max(1, int(QUICK_SECONDS / (self._swarm_step_seconds * movable)))
 
     def _send_held(self) -> None:
