@@ -29,9 +29,10 @@ may lag behind the chunk's target until its answer is back, and is caught up by 
 resumes it; the run's last chunk, and every chunk of a run with records, ends with every swarm
 at the target. The answers are the same bit for bit as in this process (each agent's problem
 sees the same solves in the same order), but they no longer stop the kernels. At quick-paper's
-N = 40 cell OSQP's answers are about half the work, and a few deadlocked swarms' backlog still
-ends the run with one child working alone (benchmarks/README.md, "CBC's OSQP answers beside
-the launches").
+N = 40 cell the run's end is set by one deadlocked swarm (c_r = 246, seed 1): 3 939 held steps
+in a row, one agent each, 510 s of OSQP that must run one after the other; no placement of the
+answers shortens that chain, so the cell is not faster in children (benchmarks/README.md, "CBC's
+OSQP answers beside the launches").
 What fails the check in practice: RVO2's linear program (tiring.kernels.halfplane) treats lines
 within 1e-5 rad as parallel, so it can ignore a constraint that crosses another inside the box,
 or call a thin feasible sliver infeasible. QPs at the feasibility boundary (feasible or
@@ -41,7 +42,6 @@ two solvers may brake differently. How rare fallbacks are: benchmarks/README.md,
 
 Brakes (``brakes``) count braking agent-steps from both sides (kernel and OSQP).
 """
-import time
 import weakref
 
 import numpy as np
@@ -57,15 +57,13 @@ OSQP_STEPS_PER_CHUNK = 64  # steps per launch (and between progress calls) of th
 # the in-kernel solver's held agents are answered in a child process beside the launches
 # (tiring.osqp_worker; the same answers); False: in this process, between launches
 OSQP_IN_CHILD = True
-# while answers are out, launches last about this long (seconds): a held swarm's next answer
-# waits for one launch (benchmarks/README.md, "CBC's OSQP answers beside the launches")
-QUICK_SECONDS = 0.03
 
 
 def osqp_lanes() -> int:
-    """Child processes for the held agents' answers: as many as the CPU threads of the kernels
-    (measured: one child fell behind quick-paper's N = 40 cell on 2 cores, whose OSQP work
-    is about half the kernels'; benchmarks/README.md), 1 on a GPU."""
+    """Child processes for the held agents' answers: as many as the CPU threads of the kernels,
+    1 on a GPU, so that deadlocks in several swarms are answered side by side (quick-paper's
+    N = 40 cell gained nothing from a second child: one swarm's chain of answers sets its end;
+    benchmarks/README.md)."""
     from . import runtime
 
     return runtime.cpu_thread_count() or 1
@@ -147,8 +145,6 @@ class CBCStage:
         self.qp = cbc_qp.OSQPStage(state.N, self.a_max)
         self.exchange = None
         self.total = max(p.n_steps for p in swarm_params)  # the run's steps (the engine's)
-        self.n_steps = None  # [S] each swarm's steps as loaded (0 in padding slots)
-        self._swarm_step_seconds = None  # wall seconds per swarm-step moved, from the last long launch
         self.answers = None  # tiring.osqp_worker.Inline or Worker, from the first held swarm
         self.tickets = 0
         self.sent = {}  # ticket -> (swarms, agents) of the answers in flight
@@ -162,46 +158,17 @@ class CBCStage:
         them. With records, and in the run's last chunk, it returns with every swarm at
         ``target``; otherwise a swarm whose answer is still being computed (in the child
         process, ``tiring.osqp_worker``) may lag behind it, and a later launch resumes it and
-        catches it up. While answers are out, launches are cut to about QUICK_SECONDS, so that
-        a swarm held at every step (a CBC deadlock) gets its next answer after one short launch,
-        not after a whole chunk (the result does not depend on how a chunk is cut)."""
+        catches it up."""
         state = self.state
         if self.exchange is None:
             self.exchange = _Exchange(state.S, state.N, state.K)
-            self.n_steps = state.n_steps.to_numpy()
-        ex = self.exchange
         kernel = _kernel("run", self.mode, self.is_osqp, self.rule)
         settle = record_every != 0 or target >= self.total
-        cap = np.minimum(target, self.n_steps)  # where each swarm stops in this chunk
-        stalled = np.zeros(state.S, dtype=bool)  # non-finite state: the engine reports it
-        self._resume_answered(block=False)
-        while True:
-            movable = (ex.step < cap) & ((ex.hold == 0) | (ex.resume != 0)) & ~stalled
-            if not movable.any():
-                if settle and self.waiting:
-                    self._resume_answered(block=True)
-                    continue
-                return
-            lag = int((cap - ex.step)[movable].max())
-            steps = min(lag, self._quick_steps(int(movable.sum()))) if self.waiting else lag
-            before = ex.step.copy()
-            t0 = time.perf_counter()
-            self.exchange.launch(kernel, state, (steps, target, record_every, record_base))
-            seconds, moved = time.perf_counter() - t0, int((ex.step - before).sum())
-            if seconds >= QUICK_SECONDS / 4 and moved:  # long enough to time the steps
-                self._swarm_step_seconds = seconds / moved
-            # a swarm that could move, did not hold and stopped short has a non-finite state
-            stalled |= movable & (ex.hold == 0) & (ex.step < np.minimum(cap, before + steps + 1))
+        lag = max(n, self._resume_answered(target, block=False))
+        while lag:
+            self.exchange.launch(kernel, state, (lag, target, record_every, record_base))
             self._send_held()
-            self._resume_answered(block=False)
-
-    def _quick_steps(self, movable: int) -> int:
-        """Steps of a launch of ``movable`` swarms lasting about QUICK_SECONDS, from the last
-        launch's wall seconds per swarm-step moved (the kernel's threads share the swarms);
-        before any launch was long enough to tell, no limit."""
-        if self._swarm_step_seconds is None:
-            return 1 << 30
-        return max(1, int(QUICK_SECONDS / (self._swarm_step_seconds * movable)))
+            lag = self._resume_answered(target, block=settle)
 
     def _send_held(self) -> None:
         """After a launch: send the flagged agents of the swarms that newly hold to OSQP, one
@@ -231,13 +198,15 @@ class CBCStage:
                                      self.radius[new], self.caut[new]))
             self.answers.send(self.tickets, request, lane)
 
-    def _resume_answered(self, block: bool) -> None:
+    def _resume_answered(self, target: int, block: bool) -> int:
         """Stage the answers that are back (with ``block``, wait for one while any is out) for
-        the next launch, which resumes their swarms."""
+        the next launch, which resumes their swarms: the steps it needs to bring them to
+        ``target``, 0 when none is back."""
         ex = self.exchange
         ex.resume[:] = 0
         if self.answers is None:
-            return
+            return 0
+        lag = 0
         for ticket, F, brake, counts in self.answers.receive(block and bool(self.waiting)):
             swarms, agents = self.sent.pop(ticket)
             self.counts += counts
@@ -251,6 +220,8 @@ class CBCStage:
                     ex.add[s, 1] += 1
             ex.resume[swarms] = 1
             self.waiting.difference_update(swarms)
+            lag = max(lag, target - int(ex.step[swarms].min()))
+        return lag
 
     def extra(self, S_real: int) -> dict:
         """``cbc_safe [S]`` (the paper's safety bound holds), ``osqp_solves``,
