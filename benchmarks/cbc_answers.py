@@ -1,11 +1,12 @@
 """CBC's held agents answered in-process or in child processes: quick-paper's cbc N = 40 cell.
 
     python benchmarks/cbc_answers.py 1200 inline
-    python benchmarks/cbc_answers.py 1200 child [CAUT_INDICES]
+    python benchmarks/cbc_answers.py 1200 child [CAUT_INDICES] [--agents N]
 
 One process per mode (run them one after the other; nothing else running): the cell's 24 c_r x
 10 seeds (r = 0.15, l_r = 1), t_end shortened to the first argument (window min(2000, t_end/2)),
-on every thread; CAUT_INDICES (e.g. 16,17) keeps only those c_r. Prints the wall time, this
+on every thread; CAUT_INDICES (e.g. 16,17, or "all") keeps only those c_r; ``--agents 20`` takes
+quick-paper's N = 20 cell at the same r and l_r instead. Prints the wall time, this
 process's CPU seconds, OSQP's seconds (summed over wherever it ran), the time the engine spent
 waiting for a child's answer, and the fallbacks, brakes and the sum of lambda: they must be the
 same in both modes (``tiring.osqp_worker``).
@@ -24,8 +25,14 @@ from tiring.params import Params  # noqa: E402
 
 
 def main():
-    t_end, mode = float(sys.argv[1]), sys.argv[2]
-    pick = [int(x) for x in sys.argv[3].split(",")] if len(sys.argv) > 3 else None
+    args = sys.argv[1:]
+    n_agents = 40
+    if "--agents" in args:
+        k = args.index("--agents")
+        n_agents = int(args[k + 1])
+        del args[k:k + 2]
+    t_end, mode = float(args[0]), args[1]
+    pick = [int(x) for x in args[2].split(",")] if len(args) > 2 and args[2] != "all" else None
     cbc_stage.OSQP_IN_CHILD = mode == "child"
     g = G.load("quick-paper")
     a = g.algorithms.index("cbc")
@@ -33,7 +40,7 @@ def main():
     for ci, c in enumerate(g.cautiousness[a].tolist()):
         if pick and ci not in pick:
             continue
-        params += [Params(algorithm="cbc", n_agents=40, radius=0.15, sensing=1.0, cautiousness=c,
+        params += [Params(algorithm="cbc", n_agents=n_agents, radius=0.15, sensing=1.0, cautiousness=c,
                           t_end=t_end, window=min(2000.0, t_end / 2))] * 10
         seeds += list(range(10))
     blocked = [0.0, 0]
@@ -54,7 +61,7 @@ def main():
     wall = time.perf_counter() - t0
     r1 = resource.getrusage(resource.RUSAGE_SELF)
     cpu = r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime
-    print(f"{mode} t_end={t_end}: wall {wall:.1f} s, this process {cpu:.1f} CPU-s, OSQP "
+    print(f"{mode} N={n_agents} t_end={t_end}: wall {wall:.1f} s, this process {cpu:.1f} CPU-s, OSQP "
           f"{out['osqp_seconds']:.1f} s, waited {blocked[0]:.1f} s in {blocked[1]} waits, "
           f"fallbacks {int(out['fallbacks'].sum())}, brakes {int(out['brakes'].sum())}, "
           f"sum of lambda {np.sum(out['lam']):.17g}", flush=True)
