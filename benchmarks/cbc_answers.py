@@ -11,6 +11,7 @@ process's CPU seconds, OSQP's seconds (summed over wherever it ran), the time th
 waiting for a child's answer, and the fallbacks, brakes and the sum of lambda: they must be the
 same in both modes (``tiring.osqp_worker``).
 """
+import argparse
 import os
 import resource
 import sys
@@ -25,14 +26,14 @@ from tiring.params import Params  # noqa: E402
 
 
 def main():
-    args = sys.argv[1:]
-    n_agents = 40
-    if "--agents" in args:
-        k = args.index("--agents")
-        n_agents = int(args[k + 1])
-        del args[k:k + 2]
-    t_end, mode = float(args[0]), args[1]
-    pick = [int(x) for x in args[2].split(",")] if len(args) > 2 and args[2] != "all" else None
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("t_end", type=float)
+    ap.add_argument("mode", choices=("inline", "child"))
+    ap.add_argument("caut", nargs="?", default="all", help="c_r indices, e.g. 16,17 (default all)")
+    ap.add_argument("--agents", type=int, default=40)
+    a = ap.parse_args()
+    t_end, mode, n_agents = a.t_end, a.mode, a.agents
+    pick = None if a.caut == "all" else [int(x) for x in a.caut.split(",")]
     cbc_stage.OSQP_IN_CHILD = mode == "child"
     g = G.load("quick-paper")
     a = g.algorithms.index("cbc")
@@ -40,8 +41,8 @@ def main():
     for ci, c in enumerate(g.cautiousness[a].tolist()):
         if pick and ci not in pick:
             continue
-        params += [Params(algorithm="cbc", n_agents=n_agents, radius=0.15, sensing=1.0, cautiousness=c,
-                          t_end=t_end, window=min(2000.0, t_end / 2))] * 10
+        params += [Params(algorithm="cbc", n_agents=n_agents, radius=0.15, sensing=1.0,
+                          cautiousness=c, t_end=t_end, window=min(2000.0, t_end / 2))] * 10
         seeds += list(range(10))
     blocked = [0.0, 0]
     receive = osqp_worker.Worker.receive
@@ -61,8 +62,8 @@ def main():
     wall = time.perf_counter() - t0
     r1 = resource.getrusage(resource.RUSAGE_SELF)
     cpu = r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime
-    print(f"{mode} N={n_agents} t_end={t_end}: wall {wall:.1f} s, this process {cpu:.1f} CPU-s, OSQP "
-          f"{out['osqp_seconds']:.1f} s, waited {blocked[0]:.1f} s in {blocked[1]} waits, "
+    print(f"{mode} N={n_agents} t_end={t_end}: wall {wall:.1f} s, this process {cpu:.1f} CPU-s, "
+          f"OSQP {out['osqp_seconds']:.1f} s, waited {blocked[0]:.1f} s in {blocked[1]} waits, "
           f"fallbacks {int(out['fallbacks'].sum())}, brakes {int(out['brakes'].sum())}, "
           f"sum of lambda {np.sum(out['lam']):.17g}", flush=True)
 

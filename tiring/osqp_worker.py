@@ -6,14 +6,15 @@ engine's process leave every kernel thread idle while they run. In the paper's N
 they are about half of a task: 20 swarms of quick-paper's N = 40 cell (c_r 90 and 246, 12000 s)
 took 483 s of OSQP in a 600 s run, 6 328 QPs, most of which OSQP cannot finish to 1e-10 and
 stops at its 3e5-iteration retry (~0.12 s each). ``Worker`` solves them in child processes,
-one per lane (``tiring.cbc_stage`` sends swarm s to lane s % lanes), while the kernels go on with the other swarms (``tiring.cbc_stage`` lets a held swarm lag
-behind its chunk until its answer is back).
+one per lane, while the kernels go on with the other swarms (``tiring.cbc_stage`` sends swarm s
+to lane s % lanes and lets a held swarm lag behind its chunk until its answer is back).
 
 Same answers, bit for bit. Every (swarm, agent) has its own OSQP problem, warm-started from its
 own previous solve (``cbc_qp.OSQPStage``), a swarm's requests always go to the same lane, and
 each lane answers them in the order they were sent, so an agent's sequence of solves -- and
-so every answer -- is the same wherever and whenever they run (tests/test_cbc.py::test_osqp_worker_same_bits). ``Inline`` answers at once
-in the calling process, as every run did before.
+so every answer -- is the same wherever and whenever they run
+(tests/test_cbc.py::test_osqp_worker_same_bits). ``Inline`` answers at once in the calling
+process, as every run did before.
 
 The child is ``python -c`` importing this module from the same tiring (no multiprocessing: a
 Dask worker is a daemonic process, which multiprocessing forbids to have children, and "spawn"
@@ -172,7 +173,8 @@ class _Child:
 
     def __init__(self):
         root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-        code = f"import sys; sys.path.insert(0, {root!r}); from tiring.osqp_worker import _main; _main()"
+        code = (f"import sys; sys.path.insert(0, {root!r}); "
+                "from tiring.osqp_worker import _main; _main()")
         self.pid = os.getpid()
         self.proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE,
                                      stdout=subprocess.PIPE)
