@@ -45,17 +45,15 @@ def main():
                           cautiousness=c, t_end=t_end, window=min(2000.0, t_end / 2))] * 10
         seeds += list(range(10))
     blocked = [0.0, 0]
-    receive = osqp_worker.Worker.receive
+    wait = osqp_worker.Worker.wait
 
-    def timed(self, block):
+    def timed(self, timeout):
         t0 = time.perf_counter()
-        out = receive(self, block)
-        if block:
-            blocked[0] += time.perf_counter() - t0
-            blocked[1] += 1
-        return out
+        wait(self, timeout)
+        blocked[0] += time.perf_counter() - t0
+        blocked[1] += 1
 
-    osqp_worker.Worker.receive = timed
+    osqp_worker.Worker.wait = timed
     r0 = resource.getrusage(resource.RUSAGE_SELF)
     t0 = time.perf_counter()
     out = engine.run_batch(params, seeds)

@@ -576,13 +576,13 @@ def test_osqp_worker_same_bits(monkeypatch):
     monkeypatch.setattr(cbc_stage, "CHECK_TOLERANCE", {"f64": -1.0, "f32": -1.0})
     monkeypatch.setattr(engine, "CHUNK_MAX", 16)
     lagging = []
-    advance = cbc_stage.CBCStage.advance
+    advance = cbc_stage.CBCStage.advance_steps
 
     def counted(self, *args):
-        advance(self, *args)
+        yield from advance(self, *args)
         lagging.append(len(self.waiting))
 
-    monkeypatch.setattr(cbc_stage.CBCStage, "advance", counted)
+    monkeypatch.setattr(cbc_stage.CBCStage, "advance_steps", counted)
     monkeypatch.setattr(cbc_stage, "osqp_lanes", lambda: 3)  # swarm s in child s % 3
     params = run_params("kernel", 160)
     out = {}

@@ -374,9 +374,9 @@ def test_launches_gather_tasks_and_change_nothing(target, launches, grid_file, r
     """In-process launches gather consecutive tasks of one algorithm and N up to the swarms the
     threads need (here forced), and the store equals the task-at-a-time reference exactly."""
     cells = []
-    real = sweep.run_task
+    real = sweep.task_steps
     monkeypatch.setattr(sweep, "launch_swarms", lambda: target)
-    monkeypatch.setattr(sweep, "run_task",
+    monkeypatch.setattr(sweep, "task_steps",
                         lambda payload, progress=None: cells.append(len(payload["cells"]))
                         or real(payload, progress))
     out = str(tmp_path / "g.zarr")
@@ -384,6 +384,57 @@ def test_launches_gather_tasks_and_change_nothing(target, launches, grid_file, r
     assert cells == launches  # cells per launch: 'none' tasks hold 2 cells, potential's 1
     assert summary["complete"] and summary["tasks_run"] == 6
     _assert_same(_values(reference), _values(out))
+
+
+HELD = textwrap.dedent("""\
+    name = "held"
+    description = "cbc tasks whose swarms hold at every step"
+    algorithms = ["cbc"]
+    n_agents = [4, 6]
+    radius = [0.05]
+    sensing = [1.0]
+    seeds = {range = [0, 2]}
+    task_swarms = 4
+
+    [cautiousness]
+    count = 2
+
+    [params]
+    t_end = 8
+    window = 4
+    """)
+
+
+def test_waiting_launches_let_the_next_run_beside_them(tmp_path, monkeypatch):
+    """In-process, a launch that waits for its OSQP answers (every QP sent to the child
+    processes, so every swarm holds at every step) lets the next group start and run beside it,
+    and the store equals the one launch at a time run bit for bit; every task's seconds are its
+    own (they add up to no more than the sweep's)."""
+    from tiring import cbc_stage
+
+    monkeypatch.setattr(cbc_stage, "CHECK_TOLERANCE", {"f64": -1.0, "f32": -1.0})
+    monkeypatch.setattr(cbc_stage, "OSQP_IN_CHILD", True)
+    grid_file = tmp_path / "held.toml"
+    grid_file.write_text(HELD)
+    together = []
+    step = sweep._Live.step
+
+    def counted(self):
+        together.append(len(self.w.live))
+        step(self)
+
+    monkeypatch.setattr(sweep._Live, "step", counted)
+    stores = {}
+    for live in (1, sweep.LIVE_LAUNCHES):
+        monkeypatch.setattr(sweep, "LIVE_LAUNCHES", live)
+        together.clear()
+        stores[live] = str(tmp_path / f"live{live}.zarr")
+        summary = sweep.run_grid(str(grid_file), stores[live], progress=False)
+        assert summary["complete"] and summary["tasks_run"] == 2
+        assert max(together) == min(live, 2)  # two tasks
+        seconds = S.open_results(stores[live]).load()["task_seconds"].values
+        assert np.nansum(seconds) <= summary["seconds"]
+    _assert_same(_values(stores[1]), _values(stores[sweep.LIVE_LAUNCHES]))
 
 
 # ---------------------------------------------------------------- Dask

@@ -159,16 +159,32 @@ class CBCStage:
         ``target``; otherwise a swarm whose answer is still being computed (in the child
         process, ``tiring.osqp_worker``) may lag behind it, and a later launch resumes it and
         catches it up."""
+        for wait in self.advance_steps(n, target, record_every, record_base):
+            wait(None)
+
+    def advance_steps(self, n: int, target: int, record_every: int, record_base: int):
+        """``advance`` as a generator (``tiring.stage``): where it would wait for answers, it
+        yields ``wait`` instead, so that the caller may run something else meanwhile (another
+        batch's launches: ``tiring.sweep``) and resume it later."""
         state = self.state
         if self.exchange is None:
             self.exchange = _Exchange(state.S, state.N, state.K)
         kernel = _kernel("run", self.mode, self.is_osqp, self.rule)
         settle = record_every != 0 or target >= self.total
-        lag = max(n, self._resume_answered(target, block=False))
-        while lag:
-            self.exchange.launch(kernel, state, (lag, target, record_every, record_base))
-            self._send_held()
-            lag = self._resume_answered(target, block=settle)
+        lag = max(n, self._resume_answered(target))
+        while lag or (settle and self.waiting):
+            if lag:
+                self.exchange.launch(kernel, state, (lag, target, record_every, record_base))
+                self._send_held()
+            else:
+                yield self.wait
+            lag = self._resume_answered(target)
+
+    def wait(self, timeout: float | None) -> None:
+        """Return once an answer in flight is back, or after ``timeout`` seconds (None: no
+        limit)."""
+        if self.answers is not None:
+            self.answers.wait(timeout)
 
     def _send_held(self) -> None:
         """After a launch: send the flagged agents of the swarms that newly hold to OSQP, one
@@ -198,16 +214,15 @@ class CBCStage:
                                      self.radius[new], self.caut[new]))
             self.answers.send(self.tickets, request, lane)
 
-    def _resume_answered(self, target: int, block: bool) -> int:
-        """Stage the answers that are back (with ``block``, wait for one while any is out) for
-        the next launch, which resumes their swarms: the steps it needs to bring them to
-        ``target``, 0 when none is back."""
+    def _resume_answered(self, target: int) -> int:
+        """Stage the answers that are back for the next launch, which resumes their swarms: the
+        steps it needs to bring them to ``target``, 0 when none is back."""
         ex = self.exchange
         ex.resume[:] = 0
         if self.answers is None:
             return 0
         lag = 0
-        for ticket, F, brake, counts in self.answers.receive(block and bool(self.waiting)):
+        for ticket, F, brake, counts in self.answers.receive(False):
             swarms, agents = self.sent.pop(ticket)
             self.counts += counts
             ex.take[swarms] = 0

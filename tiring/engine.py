@@ -96,13 +96,21 @@ class RunSettings:
 
 def swarm_state(shape, params: Params):
     """The state (``tiring.kernels.state.SwarmState``) of ``shape`` (``BatchShape``) for the
-    method and rule of ``params``, reused for the same shape, method and rule."""
+    method and rule of ``params``, reused for the same shape, method and rule once no run uses
+    it."""
     from .kernels import cache
     from .kernels.state import SwarmState
 
     method, rule = registry.get(params.algorithm), registry.get_rule(params.rule)
     key = ("state", shape, method.name, method.origin, rule.name, rule.origin)
-    return cache.state(key, lambda: SwarmState(shape, method, rule))
+    slot = 0
+    while True:
+        # a state that a run still uses (``busy``: runs interleaved, ``run_steps``) is not
+        # handed to another: the next slot of the same shape is
+        state = cache.state(key + (slot,), lambda: SwarmState(shape, method, rule))
+        if not state.busy:
+            return state
+        slot += 1
 
 
 def _stage(params: Params):
@@ -287,6 +295,29 @@ def run_batch(swarm_params: Sequence[Params], seeds: Sequence[int], *, arch=None
 
 def run_checked(run: Checked, progress: Callable[[int, int], None] | None = None) -> dict:
     """``run_batch``'s results for a checked run (``check_run``, ``check_simulation``)."""
+    return run_to_end(run_steps(run, progress))
+
+
+def run_to_end(steps):
+    """The value of ``steps`` (a generator of ``run_steps``), run to its end in this thread:
+    where it yields a wait, wait."""
+    try:
+        while True:
+            wait = next(steps)
+            if wait is not None:
+                wait(None)
+    except StopIteration as stop:
+        return stop.value
+
+
+def run_steps(run: Checked, progress: Callable[[int, int], None] | None = None):
+    """``run_checked`` as a generator, so that one thread can interleave several runs
+    (``tiring.sweep`` does, in-process): it yields None after every chunk, and a callable
+    ``wait(timeout)`` where the method's stage waits for work outside this process (CBC's OSQP
+    answers, ``tiring.stage``: ``advance_steps``); ``wait`` returns once the run can go on, or
+    after ``timeout`` seconds (None: no limit). Resume it with ``next`` in either case; it
+    returns ``run_checked``'s results. A run's results do not depend on what runs beside it or
+    when it is resumed: its state is its own (``swarm_state``) and so are its OSQP problems."""
     swarm_params, seeds, precision = run.params, run.seeds, run.precision
     S, N = len(swarm_params), swarm_params[0].n_agents
     pos0 = np.empty((S, N, 2))
@@ -307,7 +338,7 @@ def run_checked(run: Checked, progress: Callable[[int, int], None] | None = None
     batch = Batch(list(swarm_params), seeds, pos0, vel0, mode)
     settings = RunSettings(precision, run.record_every, progress)
     while True:
-        out = _run(batch, K, settings)
+        out = yield from _run(batch, K, settings)
         if out is not None:
             return out
         K = grow_neighbour_capacity(K, N, S)  # a neighbour list overflowed: grow, redo the batch
@@ -446,8 +477,8 @@ def _results(state, swarm_params, float_type, S_real, record_every, records, **e
 
 
 def _run(batch: Batch, K: int, settings: RunSettings):
-    """One attempt at the batch with neighbour capacity K: the results, or None when a list
-    overflowed K."""
+    """One attempt at the batch with neighbour capacity K, a generator (``run_steps``): returns
+    the results, or None when a list overflowed K."""
     pos0, vel0, mode = batch.pos0, batch.vel0, batch.mode
     precision, record_every, progress = settings.precision, settings.record_every, settings.progress
     # Taichi's kernel decorators swallow any exception (a bare except in
@@ -460,23 +491,45 @@ def _run(batch: Batch, K: int, settings: RunSettings):
     records = ([pos0.copy()[:, None]], [vel0.copy()[:, None]])
     done, chunk = 0, stage.chunk or first_chunk(S_real, state.N)
     t_start = time.perf_counter()
-    while done < total:
-        n = min(chunk, total - done, CHUNK_MAX)
-        # a launch covers steps done .. done+n-1, recording states (done, done+n]
-        base = done // record_every + 1 if record_every else 0
+    state.busy = True
+    try:
+        while done < total:
+            n = min(chunk, total - done, CHUNK_MAX)
+            # a launch covers steps done .. done+n-1, recording states (done, done+n]
+            base = done // record_every + 1 if record_every else 0
+            elapsed = yield from _advance(stage, n, done + n, record_every or 0, base)
+            t0 = time.perf_counter()
+            if not _after_launch(state, batch, K, range(done, done + n), record_every, records):
+                return None
+            elapsed += time.perf_counter() - t0
+            done += n
+            if progress is not None:
+                progress(done, total)
+            if stage.chunk is None:
+                chunk = next_chunk(chunk, elapsed)
+            yield None
+        return _results(state, swarm_params, float_type, S_real, record_every, records,
+                        wall_seconds=time.perf_counter() - t_start, neighbour_mode=mode,
+                        neighbour_capacity=K, **stage.extra(S_real))
+    finally:
+        state.busy = False
+
+
+def _advance(stage, n: int, target: int, record_every: int, record_base: int):
+    """The stage's ``advance`` of one chunk as a generator: its ``advance_steps`` where it has
+    one (yielding its waits), else ``advance``. Returns the seconds spent in the stage, waits
+    left out (what ``next_chunk`` sizes launches by)."""
+    steps = getattr(stage, "advance_steps", None)
+    t0 = time.perf_counter()
+    if steps is None:
+        stage.advance(n, target, record_every, record_base)
+        return time.perf_counter() - t0
+    spent = 0.0
+    for wait in steps(n, target, record_every, record_base):
+        spent += time.perf_counter() - t0
+        yield wait
         t0 = time.perf_counter()
-        stage.advance(n, done + n, record_every or 0, base)
-        if not _after_launch(state, batch, K, range(done, done + n), record_every, records):
-            return None
-        elapsed = time.perf_counter() - t0
-        done += n
-        if progress is not None:
-            progress(done, total)
-        if stage.chunk is None:
-            chunk = next_chunk(chunk, elapsed)
-    return _results(state, swarm_params, float_type, S_real, record_every, records,
-                    wall_seconds=time.perf_counter() - t_start, neighbour_mode=mode,
-                    neighbour_capacity=K, **stage.extra(S_real))
+    return spent + time.perf_counter() - t0
 
 
 def simulate(params: Params, seeds: Iterable[int], *, arch=None, precision=None, record_every=None,

@@ -179,9 +179,10 @@ def approx(n) -> str:
     return f"{'-' if n < 0 else ''}{text[0]}.{text[1:3]}e+{len(text) - 1}"
 
 
-def fits(params, swarms: int, precision: str = "f32") -> bool:
-    """Whether ``swarms`` swarms of ``params`` fit in ``memory_limit()``."""
-    return swarms * swarm_bytes(params, precision) <= memory_limit()
+def fits(params, swarms: int, precision: str = "f32", beside: int = 0) -> bool:
+    """Whether ``swarms`` swarms of ``params`` fit in ``memory_limit()``, beside batches that
+    take ``beside`` bytes."""
+    return beside + swarms * swarm_bytes(params, precision) <= memory_limit()
 
 
 def check_batch(params, swarms: int, precision: str = "f32", field: str = "n_agents") -> None:

@@ -34,6 +34,7 @@ import struct
 import subprocess
 import sys
 import threading
+import time
 
 from .errors import SimulationError
 
@@ -101,6 +102,9 @@ class Inline:
         done, self._done = self._done, []
         return done
 
+    def wait(self, timeout: float | None) -> None:
+        """Every answer is ready at once (``send`` computed it): nothing to wait for."""
+
     def close(self) -> None:
         pass
 
@@ -123,20 +127,33 @@ class Worker:
 
     def receive(self, block: bool) -> list:
         """As ``Inline.receive``; with ``block`` and requests pending, waits for at least one."""
-        pairs = list(zip(self.children, self.runs))
-        fds = [child.fd_in for child in self.children]
-        block = block and self.pending > 0
-        while True:
-            wait = block and not any(child.inbox[run] for child, run in pairs)
-            ready, _, _ = select.select(fds, [], [], None if wait else 0)
-            if not ready:
-                break
-            for child in self.children:
-                if child.fd_in in ready:
-                    child.read_one()
-        done = [answer for child, run in pairs for answer in child.take(run)]
+        if block:
+            self.wait(None)
+        while self._read(0.0):
+            pass
+        done = [answer for child, run in zip(self.children, self.runs) for answer in child.take(run)]
         self.pending -= len(done)
         return done
+
+    def wait(self, timeout: float | None) -> None:
+        """Return once an answer to this run is back (``receive`` then has it), or after
+        ``timeout`` seconds (None: no limit); at once when none is pending."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        pairs = list(zip(self.children, self.runs))
+        while self.pending > 0 and not any(child.inbox[run] for child, run in pairs):
+            left = None if deadline is None else deadline - time.monotonic()
+            if left is not None and left <= 0:
+                return
+            self._read(left)
+
+    def _read(self, timeout: float | None) -> bool:
+        """Read one answer from each child that has one within ``timeout`` seconds (into its
+        run's inbox, whichever run it is for); whether any had one."""
+        ready, _, _ = select.select([child.fd_in for child in self.children], [], [], timeout)
+        for child in self.children:
+            if child.fd_in in ready:
+                child.read_one()
+        return bool(ready)
 
     def close(self) -> None:
         """Drop this run's problems in the children (answers still in flight are discarded)."""

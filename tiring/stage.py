@@ -7,6 +7,11 @@ state and has:
 
     chunk: int | None    steps per launch (None: the engine adapts them to the launch time)
     advance(n, target, record_every, record_base)   run the steps done .. target - 1 (n of them)
+    advance_steps(n, target, record_every, record_base)   optional: ``advance`` as a generator
+                             that yields ``wait(timeout)`` (a callable that returns once the
+                             stage can go on, or after ``timeout`` seconds; None: no limit)
+                             wherever it would wait for work outside this process, so the
+                             engine can run other batches meanwhile (``engine.run_steps``)
     extra(S_real) -> dict    entries the stage adds to the results ([S_real] arrays or scalars)
     control(pos, vel, ustar) -> u [B, N, 2] float64   one application of F and the clip to the
                              B swarms loaded first (pos, vel, ustar: those, float64)

@@ -8,7 +8,9 @@ one engine batch (a launch group, ``launch_swarms``), on Dask each task is one b
 
 - in-process (default): Taichi in this process uses every core; consecutive tasks of one
   algorithm and N share a launch until it holds LAUNCH_SWARMS_PER_THREAD swarms per thread
-  (``launch_swarms``), so small tasks still fill a many-core machine;
+  (``launch_swarms``), so small tasks still fill a many-core machine; the heaviest tasks run
+  first, and a launch that only waits for OSQP answers lets the next run beside it
+  (``_run_in_process``);
 - ``workers=K``: a Dask ``LocalCluster`` of K single-threaded, spawned process workers, each with
   ``TIRING_CPU_THREADS = cores // K`` (read by ``tiring.runtime``); each worker starts Taichi once,
   lazily, at its first task;
@@ -76,8 +78,16 @@ def run_task(payload: dict, progress=None) -> dict:
     """Simulate one task; returns metrics [cells, C, Z] (C = 1 for 'none', broadcast later): every
     metric the store has (NaN for a rule's window metric this task's rule does not have). The
     task's plug-ins are loaded first (``tiring.plugins.ensure``: a worker process)."""
+    from .engine import run_to_end
+
+    return run_to_end(task_steps(payload, progress))
+
+
+def task_steps(payload: dict, progress=None):
+    """``run_task`` as a generator of ``engine.run_steps``'s yields (``_run_in_process``
+    interleaves launches with them); returns ``run_task``'s dict."""
     from . import plugins, runtime
-    from .engine import run_batch
+    from .engine import check_run, run_steps
     from .params import Params
 
     plugins.ensure(payload.get("plugins"))
@@ -94,7 +104,8 @@ def run_task(payload: dict, progress=None) -> dict:
             swarm_params.extend([p] * len(seeds))
             swarm_seeds.extend(seeds)
     t0 = time.perf_counter()
-    out = run_batch(swarm_params, swarm_seeds, arch=payload["arch"], precision=payload["precision"], progress=progress)
+    run = check_run(swarm_params, swarm_seeds, arch=payload["arch"], precision=payload["precision"])
+    out = yield from run_steps(run, progress)
     wall = time.perf_counter() - t0
     shape = (len(payload["cells"]), len(cauts), len(seeds))
     values = store_values(out, payload.get("metrics", METRICS), payload.get("counters", ()), len(swarm_params))
@@ -236,10 +247,16 @@ class _Writer:
         self.g, self.st, self.claims, self.bar = g, st, claims, bar
         self.tasks_run = self.simulations_run = 0
         self.failures = []
+        self.live = []  # in-process launches running (_Live), oldest first
+        self.done_sims = 0  # simulations done in the store when the last task was written
         self.backend_known = st.attrs.get("backend") is not None
 
     def label(self, t) -> str:
         return f"{self.g.name}: {t.algorithm} N={int(self.g.n_agents[t.m])}"
+
+    def show(self, label: str) -> None:
+        """The display at the store's simulations done plus the live launches' progress."""
+        self.bar.update(self.done_sims + sum(r.moved for r in self.live), label)
 
     def claim(self, t):
         """``t`` restricted to its cells still not done, claimed; None when another writer holds
@@ -328,29 +345,136 @@ def _split(group, res) -> list[dict]:
     return out
 
 
-def _run_in_process(w, tasks, arch, precision) -> int:
-    """Claim and run ``tasks`` in this process, a launch group at a time; returns how many ran."""
-    ran = 0
-    for group in _launch_groups(w, tasks, launch_swarms()):
-        base = _done_simulations(w.g, w.st.done())
-        # while the launch runs, the display moves through its first task only: each task's end
-        # (written, marked done) then has its own line, in order
-        first = group[0].simulations
-        w.bar.update(base, w.label(group[0]))
+LIVE_LAUNCHES = 4  # in-process launches alive at once at most (one runs, the others wait)
+
+
+def _heaviest_first(g, tasks) -> list:
+    """``tasks`` with the algorithm and N of the most work per simulation first (N^2 x steps,
+    the crowded all-pairs cost), the grid's order kept within one algorithm and N and between
+    equals: a long task that ends waiting on answers (CBC's held swarms) then has the rest of
+    the sweep to run beside it (``_run_in_process``)."""
+    heaviest: dict = {}
+    for t in tasks:
+        N = int(g.n_agents[t.m])
+        steps = max(g.base_params(t.algorithm, N, float(g.radius[r]), float(g.sensing[l])).n_steps
+                    for r, l in t.cells)
+        heaviest[(t.a, t.m)] = max(heaviest.get((t.a, t.m), 0), N * N * steps)
+    return sorted(tasks, key=lambda t: -heaviest[(t.a, t.m)])
+
+
+class _Live:
+    """One launch group running in this process: its claimed tasks, its run (``task_steps``),
+    the wait it yielded last (None: it can go on), the seconds spent in it, its results."""
+
+    def __init__(self, w, group, arch, precision):
+        from .memory import swarm_bytes
+
         t0 = group[0]
+        self.group = group
+        self.label = w.label(t0)
+        self.first, self.moved = t0.simulations, 0.0
         launch = grid_mod.Task(t0.index, t0.algorithm, t0.a, t0.m, [c for t in group for c in t.cells],
                                sum(t.simulations for t in group))
-        payload = task_payload(w.g, launch, arch, precision)
+        p = w.g.base_params(t0.algorithm, int(w.g.n_agents[t0.m]), float(w.g.radius[0]),
+                            float(w.g.sensing[0]))
+        self.params, self.swarms = p, launch.simulations
+        self.bytes = launch.simulations * swarm_bytes(p, precision)
+        self.steps = task_steps(task_payload(w.g, launch, arch, precision), progress=self._moved)
+        self.wait, self.result, self.seconds = None, None, 0.0
+        self.w = w
+
+    def _moved(self, done: int, total: int) -> None:
+        # the display moves through a launch's first task only: each task's end (written,
+        # marked done) then has its own line, in order
+        self.moved = self.first * done / max(total, 1)
+        self.w.show(self.label)
+
+    def step(self) -> None:
+        """Resume the run until its next yield, or its end (``result``)."""
+        t0 = time.perf_counter()
         try:
-            res = run_task(payload, progress=lambda d, n: w.bar.update(base + first * d / max(n, 1)))
-        except BaseException:
-            for t in group:
-                w.claims.release(t.index)
-            raise
-        for t, part in zip(group, _split(group, res)):
-            w.finish(t, part)
-        ran += len(group)
+            self.wait = next(self.steps)
+        except StopIteration as stop:
+            self.wait, self.result = None, stop.value
+            self.result["seconds"] = self.seconds + time.perf_counter() - t0
+        finally:
+            self.seconds += time.perf_counter() - t0
+
+    def pause(self, timeout: float | None) -> None:
+        """Wait (the wait it yielded) for at most ``timeout`` seconds, counted as its own."""
+        t0 = time.perf_counter()
+        self.wait(timeout)
+        self.seconds += time.perf_counter() - t0
+
+    def release(self) -> None:
+        self.steps.close()
+        for t in self.group:
+            self.w.claims.release(t.index)
+
+
+def _run_in_process(w, tasks, arch, precision) -> int:
+    """Claim and run ``tasks`` in this process, a launch group at a time, the heaviest first
+    (``_heaviest_first``); returns how many ran. While every launch that runs waits for answers
+    from outside this process (CBC's held swarms near a run's end, ``tiring.cbc_stage``), the
+    next group starts beside them (up to LIVE_LAUNCHES at once, as memory allows), and they
+    take turns, a chunk at a time: the cores the waiting leaves idle go on with the sweep. A
+    launch's results do not depend on what runs beside it (``engine.run_steps``). The seconds
+    stored for a task are those spent in its own launch, waits while nothing else could run
+    included."""
+    from .memory import fits
+
+    groups = _launch_groups(w, _heaviest_first(w.g, tasks), launch_swarms())
+    live: list[_Live] = w.live
+    queued = None  # the next group, claimed, when it did not fit beside the live ones
+    more, ran = True, 0
+    w.done_sims = _done_simulations(w.g, w.st.done())
+    try:
+        while live or more or queued:
+            for r in live:
+                if r.wait is not None:
+                    r.step()  # goes on where its answers are back, else yields its wait again
+            going = [r for r in live if r.wait is None and r.result is None]
+            if going:
+                going[0].step()
+            elif (queued or more) and len(live) < LIVE_LAUNCHES:
+                if queued is None:
+                    group = next(groups, None)
+                    more = group is not None
+                    queued = _Live(w, group, arch, precision) if more else None
+                if queued is not None and (not live or fits(queued.params, queued.swarms,
+                                                            precision, sum(r.bytes for r in live))):
+                    live.append(queued)
+                    w.show(queued.label)
+                    queued = None
+                elif queued is not None:
+                    _wait_any(live)
+            elif live:
+                _wait_any(live)
+            for r in [r for r in live if r.result is not None]:
+                live.remove(r)
+                for t, part in zip(r.group, _split(r.group, r.result)):
+                    w.finish(t, part)
+                w.done_sims = _done_simulations(w.g, w.st.done())
+                ran += len(r.group)
+    except BaseException:
+        for r in live + ([queued] if queued is not None else []):
+            r.release()
+        raise
     return ran
+
+
+def _wait_any(live) -> None:
+    """Wait until one of the live launches, all waiting, may go on (the only one: as long as it
+    takes; several: a short wait on each in turn)."""
+    waiting = [r for r in live if r.wait is not None]
+    if len(waiting) == 1:
+        waiting[0].pause(None)
+        return
+    for r in waiting:
+        r.pause(WAIT_TURN_SECONDS)
+
+
+WAIT_TURN_SECONDS = 0.005  # with several launches waiting, the wait on each in turn
 
 
 def _run_on_dask(w, tasks, client, arch, precision) -> int:

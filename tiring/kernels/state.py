@@ -54,6 +54,8 @@ class SwarmState:
     """The fields of one batch (module docstring) for ``shape`` (``BatchShape``), the ``method``
     and the ``rule`` (``tiring.registry``) it runs."""
 
+    busy = False  # a run is using it (tiring.engine: swarm_state, _run)
+
     def __init__(self, shape: BatchShape, method, rule):
         S, N, H, K, R = shape.S, shape.N, shape.H, shape.K, shape.R
         self.S, self.N, self.H, self.K, self.R = S, N, H, K, R
