@@ -405,11 +405,13 @@ HELD = textwrap.dedent("""\
     """)
 
 
-def test_waiting_launches_let_the_next_run_beside_them(tmp_path, monkeypatch):
+def test_waiting_launches_let_the_next_run_beside_them(tmp_path, monkeypatch, capsys):
     """In-process, a launch that waits for its OSQP answers (every QP sent to the child
     processes, so every swarm holds at every step) lets the next group start and run beside it,
     and the store equals the one launch at a time run bit for bit; every task's seconds are its
-    own (they add up to no more than the sweep's)."""
+    own (they add up to no more than the sweep's), and the progress lines never go back."""
+    import re
+
     from tiring import cbc_stage
 
     monkeypatch.setattr(cbc_stage, "CHECK_TOLERANCE", {"f64": -1.0, "f32": -1.0})
@@ -429,8 +431,12 @@ def test_waiting_launches_let_the_next_run_beside_them(tmp_path, monkeypatch):
         monkeypatch.setattr(sweep, "LIVE_LAUNCHES", live)
         together.clear()
         stores[live] = str(tmp_path / f"live{live}.zarr")
-        summary = sweep.run_grid(str(grid_file), stores[live], progress=False)
+        capsys.readouterr()
+        summary = sweep.run_grid(str(grid_file), stores[live], progress=True)
         assert summary["complete"] and summary["tasks_run"] == 2
+        shown = [int(n.replace(",", "")) for n in
+                 re.findall(r": ([0-9,]+)/8 sims", capsys.readouterr().err)]
+        assert len(shown) >= 2 and shown == sorted(shown) and shown[-1] == 8, shown
         assert max(together) == min(live, 2)  # two tasks
         seconds = S.open_results(stores[live]).load()["task_seconds"].values
         assert np.nansum(seconds) <= summary["seconds"]

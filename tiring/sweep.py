@@ -283,7 +283,8 @@ class _Writer:
             self.backend_known = True
         self.tasks_run += 1
         self.simulations_run += t.simulations
-        self.bar.mark(_done_simulations(g, st.done()), self.label(t))
+        self.done_sims = _done_simulations(g, st.done())
+        self.bar.mark(self.done_sims + sum(r.moved for r in self.live), self.label(t))
 
     def fail(self, t, error) -> None:
         self.failures.append((t, error))
@@ -454,7 +455,6 @@ def _run_in_process(w, tasks, arch, precision) -> int:
                 live.remove(r)
                 for t, part in zip(r.group, _split(r.group, r.result)):
                     w.finish(t, part)
-                w.done_sims = _done_simulations(w.g, w.st.done())
                 ran += len(r.group)
     except BaseException:
         for r in live + ([queued] if queued is not None else []):
