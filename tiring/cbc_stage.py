@@ -32,7 +32,9 @@ sees the same solves in the same order), but they no longer stop the kernels. At
 N = 40 cell the run's end is set by one deadlocked swarm (c_r = 246, seed 1): 3 939 held steps,
 3 930 of them within 12 059 steps, one agent each: 510 s of OSQP that must run one after the
 other; no placement of the answers shortens that chain, so the cell is not faster in children
-(benchmarks/README.md, "CBC's OSQP answers beside the launches").
+(benchmarks/README.md, "CBC's OSQP answers beside the launches"). What a sweep does instead is
+run its next tasks beside the chain: ``advance_steps`` yields where ``advance`` would wait, and
+``tiring.sweep`` starts the next launch meanwhile.
 What fails the check in practice: RVO2's linear program (tiring.kernels.halfplane) treats lines
 within 1e-5 rad as parallel, so it can ignore a constraint that crosses another inside the box,
 or call a thin feasible sliver infeasible. QPs at the feasibility boundary (feasible or
