@@ -459,6 +459,7 @@ def _run_in_process(w, tasks, arch, precision) -> int:
     except BaseException:
         for r in live + ([queued] if queued is not None else []):
             r.release()
+        live.clear()
         raise
     return ran
 
