@@ -308,8 +308,13 @@ def _fits(g, t, swarms: int) -> bool:
     choice of launch size, not a check: the grid's own tasks were checked when it loaded)."""
     from .memory import fits
 
-    p = g.base_params(t.algorithm, int(g.n_agents[t.m]), float(g.radius[0]), float(g.sensing[0]))
-    return fits(p, swarms)
+    return fits(_launch_params(g, t), swarms)
+
+
+def _launch_params(g, t):
+    """The Params a launch of task ``t``'s algorithm and N is sized by (memory): the grid's first
+    r and l_r."""
+    return g.base_params(t.algorithm, int(g.n_agents[t.m]), float(g.radius[0]), float(g.sensing[0]))
 
 
 def _launch_groups(w, tasks, target: int):
@@ -347,6 +352,7 @@ def _split(group, res) -> list[dict]:
 
 
 LIVE_LAUNCHES = 4  # in-process launches alive at once at most (one runs, the others wait)
+WAIT_TURN_SECONDS = 0.005  # with several launches waiting, the wait on each in turn
 
 
 def _heaviest_first(g, tasks) -> list:
@@ -376,10 +382,8 @@ class _Live:
         self.first, self.moved = t0.simulations, 0.0
         launch = grid_mod.Task(t0.index, t0.algorithm, t0.a, t0.m, [c for t in group for c in t.cells],
                                sum(t.simulations for t in group))
-        p = w.g.base_params(t0.algorithm, int(w.g.n_agents[t0.m]), float(w.g.radius[0]),
-                            float(w.g.sensing[0]))
-        self.params, self.swarms = p, launch.simulations
-        self.bytes = launch.simulations * swarm_bytes(p, precision)
+        self.params, self.swarms = _launch_params(w.g, t0), launch.simulations
+        self.bytes = launch.simulations * swarm_bytes(self.params, precision)
         self.steps = task_steps(task_payload(w.g, launch, arch, precision), progress=self._moved)
         self.wait, self.result, self.seconds = None, None, 0.0
         self.w = w
@@ -397,9 +401,10 @@ class _Live:
             self.wait = next(self.steps)
         except StopIteration as stop:
             self.wait, self.result = None, stop.value
-            self.result["seconds"] = self.seconds + time.perf_counter() - t0
         finally:
             self.seconds += time.perf_counter() - t0
+        if self.result is not None:
+            self.result["seconds"] = self.seconds
 
     def pause(self, timeout: float | None) -> None:
         """Wait (the wait it yielded) for at most ``timeout`` seconds, counted as its own."""
@@ -473,9 +478,6 @@ def _wait_any(live) -> None:
         return
     for r in waiting:
         r.pause(WAIT_TURN_SECONDS)
-
-
-WAIT_TURN_SECONDS = 0.005  # with several launches waiting, the wait on each in turn
 
 
 def _run_on_dask(w, tasks, client, arch, precision) -> int:
