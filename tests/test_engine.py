@@ -212,3 +212,32 @@ def test_swarm_block_gives_every_thread_work(monkeypatch):
         assert b & (b - 1) == 0 and (S // b >= 2 * threads or b == 1)
     monkeypatch.setattr(runtime, "cpu_thread_count", lambda: None)
     assert runtime.swarm_block(4096) is None
+
+
+def _pool_span(swarms: int, block: int, threads: int) -> int:
+    """Brute force: Taichi's pool hands blocks of ``block`` swarms out in order, each to the
+    thread that is free first (the lowest such thread on a tie); the swarms each cost 1. Returns
+    when the last thread finishes."""
+    free = [0] * threads
+    for first in range(0, swarms, block):
+        t = min(range(threads), key=lambda k: (free[k], k))
+        free[t] += min(block, swarms - first)
+    return max(free)
+
+
+def test_idle_share_matches_the_pool():
+    """``runtime.idle_share``: the idle share of a swarm loop's threads equals the brute-force
+    pool's, for batches with and without padding and partial last blocks; quick-paper's task of
+    240 swarms on 2 threads leaves 1/16, two of them none."""
+    from tiring import engine, runtime
+
+    for threads in (1, 2, 3, 4, 16):
+        for swarms in list(range(1, 70)) + [240, 480, 720, 1000]:
+            for slots in (swarms, engine.padded_size(swarms, 20)):
+                b = runtime.block_for(slots, threads)
+                span = _pool_span(swarms, b, threads)
+                want = 1 - swarms / (threads * span)
+                assert runtime.idle_share(swarms, slots, threads) == pytest.approx(want, abs=1e-12), \
+                    (threads, swarms, slots)
+    assert runtime.idle_share(240, 240, 2) == pytest.approx(1 / 16)
+    assert runtime.idle_share(480, 480, 2) == 0.0

@@ -169,10 +169,28 @@ def swarm_block(S: int) -> int | None:
     such blocks per thread the power of two that gives each thread that many (at least 1);
     None (Taichi's default) on a GPU."""
     threads = cpu_thread_count()
-    if threads is None:
-        return None
+    return None if threads is None else block_for(S, threads)
+
+
+def block_for(S: int, threads: int) -> int:
+    """``swarm_block`` for ``S`` swarm slots on ``threads`` CPU threads."""
     per = max(1, S // (SWARM_BLOCKS_PER_THREAD * threads))
     return min(SWARM_BLOCK, 1 << (per.bit_length() - 1))
+
+
+def idle_share(swarms: int, slots: int, threads: int) -> float:
+    """The share of ``threads`` threads' time that a swarm loop over ``slots`` slots, ``swarms``
+    of them stepping (the rest padding, which costs nothing), leaves idle at its end when every
+    swarm costs the same. Taichi's pool hands out the blocks (``block_for(slots, threads)``) one
+    at a time in order, each to the first free thread: the full blocks go round the threads, so
+    the busiest holds ceil(full / threads) of them, and the last, partial block goes to a thread
+    with floor(full / threads). A sweep task of 240 swarms on 2 threads is 15 blocks of 16: one
+    thread idles for a block at the end of every launch, 1/16 of the time; two such tasks, 30
+    blocks, leave none (``tiring.sweep._launch_groups``)."""
+    b = block_for(slots, threads)
+    full, part = divmod(swarms, b)
+    span = max(-(-full // threads) * b, (full // threads) * b + part)
+    return 1.0 - swarms / (threads * span) if span else 0.0
 
 
 def cpu_thread_count() -> int | None:
