@@ -214,71 +214,30 @@ def test_swarm_block_gives_every_thread_work(monkeypatch):
     assert runtime.swarm_block(4096) is None
 
 
-def _pool_span(costs, threads: int) -> int:
-    """Brute force: Taichi's pool hands the blocks (their costs, in loop order) out one at a
-    time, each to the thread that is free first (the lowest such thread on a tie). Returns when
-    the last thread finishes."""
+def _pool_span(swarms: int, block: int, threads: int) -> int:
+    """Brute force: Taichi's pool hands blocks of ``block`` swarms out in order, each to the
+    thread that is free first (the lowest such thread on a tie); the swarms each cost 1. Returns
+    when the last thread finishes."""
     free = [0] * threads
-    for c in costs:
+    for first in range(0, swarms, block):
         t = min(range(threads), key=lambda k: (free[k], k))
-        free[t] += c
+        free[t] += min(block, swarms - first)
     return max(free)
 
 
-@pytest.mark.parametrize("threads", [1, 2, 3, 4, 16])
-def test_swarm_order_shares_the_swarms_out_evenly(threads, monkeypatch):
-    """``runtime.swarm_loop`` and ``swarm_order``: every active swarm is visited once, in
-    ascending order, in one contiguous run per block; the brute-force pool then ends within one
-    swarm's time of the even share (the swarms costing the same), where blocks of the slots in
-    order may leave a thread idle for a block (240 swarms on 2 threads: 15 blocks of 16, 128
-    swarms' time against 120); a GPU (no block) visits the slots in order."""
+def test_idle_share_matches_the_pool():
+    """``runtime.idle_share``: the idle share of a swarm loop's threads equals the brute-force
+    pool's, for batches with and without padding and partial last blocks; quick-paper's task of
+    240 swarms on 2 threads leaves 1/16, two of them none."""
     from tiring import engine, runtime
 
-    monkeypatch.setattr(runtime, "cpu_thread_count", lambda: threads)
-    for S in list(range(1, 70)) + [240, 480, 720, 1000, 4096]:
-        for slots in sorted({S, engine.padded_size(S, 20)}):
-            b, L = runtime.swarm_block(slots), runtime.swarm_loop(slots)
-            assert L >= slots and L % (b * threads) == 0 and L < slots + b * threads
-            order = runtime.swarm_order(S, L, b)
-            assert order.shape == (L,) and order.dtype == np.int32
-            visited = order[order >= 0]
-            assert np.array_equal(visited, np.arange(S)), (S, slots)
-            blocks = order.reshape(-1, b)
-            runs = (blocks >= 0).sum(axis=1)
-            assert runs.max() - runs.min() <= 1
-            for k, run in enumerate(runs):  # each block: a run of slots, then nothing
-                assert np.all(blocks[k, run:] == -1)
-                assert np.all(np.diff(blocks[k, :run]) == 1)
-            assert _pool_span(runs, threads) <= -(-S // threads) + 1, (S, slots)
-    monkeypatch.setattr(runtime, "cpu_thread_count", lambda: 2)
-    in_order = [min(16, 240 - first) for first in range(0, 240, 16)]
-    assert _pool_span(in_order, 2) == 128  # the slots' own blocks
-    order = runtime.swarm_order(240, runtime.swarm_loop(240), runtime.swarm_block(240))
-    assert _pool_span((order.reshape(-1, 16) >= 0).sum(axis=1), 2) == 120
-    assert np.array_equal(runtime.swarm_order(3, 5, None), [0, 1, 2, -1, -1])
-
-
-@pytest.mark.parametrize("algorithm", ["potential", "orca", "cbc"])
-def test_swarm_order_changes_no_result(algorithm, monkeypatch):
-    """The swarm loops visit the swarms spread over the blocks (``runtime.swarm_order``); with
-    the slots in their own order, in blocks, every metric of every swarm is the same bits (run and
-    CBC kernels; 37 swarms: 40 slots, 5 blocks of 8 spread over 6 on 2 threads)."""
-    from tiring import runtime
-
-    rng = np.random.default_rng(4)
-    base = Params(algorithm=algorithm, n_agents=8, radius=0.1, sensing=0.6, t_end=20, window=10)
-    swarm_params = [base.replace(cautiousness=float(rng.uniform(0.05, 0.9))) for _ in range(37)]
-    seeds = list(range(37))
-    spread = tiring.run_batch(swarm_params, seeds)
-    real = runtime.swarm_order
-
-    def in_order(active, loop, block):
-        out = real(active, loop, block)
-        out[:] = -1
-        out[:active] = np.arange(active)
-        return out
-
-    monkeypatch.setattr(runtime, "swarm_order", in_order)
-    slots = tiring.run_batch(swarm_params, seeds)
-    for m in ("lam", "fatness", "tangentness", "collisions", "min_distance", "ring_radius", "speed"):
-        assert np.array_equal(spread[m], slots[m], equal_nan=True), m
+    for threads in (1, 2, 3, 4, 16):
+        for swarms in list(range(1, 70)) + [240, 480, 720, 1000]:
+            for slots in (swarms, engine.padded_size(swarms, 20)):
+                b = runtime.block_for(slots, threads)
+                span = _pool_span(swarms, b, threads)
+                want = 1 - swarms / (threads * span)
+                assert runtime.idle_share(swarms, slots, threads) == pytest.approx(want, abs=1e-12), \
+                    (threads, swarms, slots)
+    assert runtime.idle_share(240, 240, 2) == pytest.approx(1 / 16)
+    assert runtime.idle_share(480, 480, 2) == 0.0

@@ -368,14 +368,20 @@ def test_external_kill_at_any_moment_then_resume(grid_file, reference, tmp_path)
     _assert_same(_values(reference), _values(out))
 
 
-@pytest.mark.parametrize("target, launches", [(1, [2, 2, 1, 1, 1, 1]), (12, [4, 2, 2]), (10**6, [4, 4])])
-def test_launches_gather_tasks_and_change_nothing(target, launches, grid_file, reference, tmp_path,
-                                                  monkeypatch):
+@pytest.mark.parametrize("target, threads, launches", [
+    (1, 1, [2, 2, 1, 1, 1, 1]), (12, 1, [4, 2, 2]), (10**6, 1, [4, 4]),
+    # 2 threads: a task of 6 swarms is blocks of 4 (4 + 2) and leaves a thread idle a quarter of
+    # the launch (runtime.idle_share), 12 swarms too, 18 a tenth: potential's four go together
+    (1, 2, [4, 4]), (12, 2, [4, 4])])
+def test_launches_gather_tasks_and_change_nothing(target, threads, launches, grid_file, reference,
+                                                  tmp_path, monkeypatch):
     """In-process launches gather consecutive tasks of one algorithm and N up to the swarms the
-    threads need (here forced), and the store equals the task-at-a-time reference exactly."""
+    threads need (here forced), and on until their swarm blocks share out evenly over the
+    threads; the store equals the task-at-a-time reference exactly."""
     cells = []
     real = sweep.task_steps
     monkeypatch.setattr(sweep, "launch_swarms", lambda: target)
+    monkeypatch.setattr(sweep, "launch_threads", lambda: threads)
     monkeypatch.setattr(sweep, "task_steps",
                         lambda payload, progress=None: cells.append(len(payload["cells"]))
                         or real(payload, progress))
@@ -516,3 +522,27 @@ def test_task_batch_memory_checked(tmp_path, monkeypatch):
     # one c_r value and 3 swarms a task: every task is 3 swarms, which fit
     g = G.loads(TINY.replace("task_swarms = 6", "task_swarms = 3").replace("count = 2", "count = 1"))
     assert max(t.simulations for t in g.tasks()) == 3
+
+
+def test_quick_paper_cells_go_two_to_a_launch_on_two_threads():
+    """quick-paper's tasks are cells of 240 swarms, 15 blocks of 16: on 2 threads the N = 20
+    cells go two to a launch (30 blocks, none idle), while a lone cell of its algorithm and N
+    (Figure 7's N = 5, 10, 40) runs alone; on 1 thread every task is a launch of its own."""
+
+    class Claimer:
+        def __init__(self, g):
+            self.g = g
+
+        def claim(self, t):
+            return t
+
+    g = G.load("quick-paper")
+    order = sweep._heaviest_first(g, g.tasks())
+    for threads in (1, 2):
+        groups = list(sweep._launch_groups(Claimer(g), order, 8 * threads, threads))
+        assert [t for grp in groups for t in grp] == order
+        for grp in groups:
+            n_agents = int(g.n_agents[grp[0].m])
+            want = 2 if threads == 2 and n_agents == 20 else 1
+            assert len(grp) == want, (grp[0].algorithm, n_agents)
+            assert sum(t.simulations for t in grp) == 240 * want

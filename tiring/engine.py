@@ -174,8 +174,7 @@ def load_swarm_data(state, params_list: Sequence[Params], float_type, active: in
         stacked = np.ascontiguousarray(np.stack([np.asarray(a).astype(float_type) for a in agents], axis=2))
     else:
         stacked = np.zeros((1, 1, 1, 2), dtype=float_type)
-    order = runtime.swarm_order(S if active is None else active, state.swarm_loop, state.swarm_block)
-    cache.kernel(("load",), make_load_kernel)(state, *tables, stacked, len(agents), order)
+    cache.kernel(("load",), make_load_kernel)(state, *tables, stacked, len(agents))
 
 
 def swarm_fields(state) -> dict:

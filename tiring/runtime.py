@@ -14,10 +14,7 @@ still ran on one thread, 48 on 1.5. One swarm per block is no better: neighbouri
 at every step (potential N = 20: 14-27% more CPU). So the engine's swarm loops take their block
 from ``swarm_block``: 16 swarms (a 64-byte line of i32 or two of f64 per block, none shared) where
 a batch has at least 2 such blocks per thread, fewer for small batches, so that every thread gets
-work (benchmarks/README.md "Swarms to threads"). Blocks of slots in order could leave a thread
-idle for a block at the end of every launch (a sweep task of 240 swarms is 15 blocks of 16), so
-the loops run over ``swarm_loop`` indices, a whole number of blocks per thread, and
-``swarm_order`` spreads the swarms over them. ``TIRING_CPU_THREADS`` sets the thread count
+work (benchmarks/README.md "Swarms to threads"). ``TIRING_CPU_THREADS`` sets the thread count
 (default: every core Taichi sees).
 
 Offline cache. Taichi's kernel cache does not key on every compile setting (a kernel built with
@@ -31,8 +28,6 @@ import contextlib
 import hashlib
 import os
 import sys
-
-import numpy as np
 
 from .errors import ConfigError
 
@@ -183,38 +178,19 @@ def block_for(S: int, threads: int) -> int:
     return min(SWARM_BLOCK, 1 << (per.bit_length() - 1))
 
 
-def swarm_loop(S: int) -> int:
-    """The length L of the engine's swarm loops over a state of ``S`` slots (after ``ensure``):
-    on CPU, the blocks of ``swarm_block(S)`` swarms that S needs, rounded up to a multiple of
-    the threads, so that every thread gets as many (``swarm_order`` shares the swarms out over
-    them); S on a GPU."""
-    threads = cpu_thread_count()
-    if threads is None:
-        return S
-    b = block_for(S, threads)
-    return -(-S // (b * threads)) * b * threads
-
-
-def swarm_order(active: int, loop: int, block: int | None) -> np.ndarray:
-    """The slot each index of a swarm loop of ``loop`` indices in blocks of ``block`` visits, or
-    -1 (none): the ``active`` swarms (slots 0 .. active-1; padding slots after them never
-    step) in ascending order, in contiguous runs, one per block, whose lengths differ by at most
-    one. [loop] int32.
-
-    Taichi's pool hands the loop's blocks out one at a time to the first free thread. A batch of
-    240 swarms in blocks of 16 is 15 blocks: on 2 threads one thread idled for a block at the
-    end of every launch, 1/16 of the time. Spread over 16 blocks of 15, every thread gets 8. A
-    swarm's values do not depend on which thread or when it runs (one swarm per iteration)."""
-    order = np.full(loop, -1, dtype=np.int32)
-    if block is None:
-        order[:active] = np.arange(active, dtype=np.int32)
-        return order
-    blocks = loop // block
-    runs = np.full(blocks, active // blocks) + (np.arange(blocks) < active % blocks)
-    first = np.concatenate([[0], np.cumsum(runs)[:-1]])
-    for k in range(blocks):
-        order[k * block:k * block + runs[k]] = np.arange(first[k], first[k] + runs[k])
-    return order
+def idle_share(swarms: int, slots: int, threads: int) -> float:
+    """The share of ``threads`` threads' time that a swarm loop over ``slots`` slots, ``swarms``
+    of them stepping (the rest padding, which costs nothing), leaves idle at its end when every
+    swarm costs the same. Taichi's pool hands out the blocks (``block_for(slots, threads)``) one
+    at a time in order, each to the first free thread: the full blocks go round the threads, so
+    the busiest holds ceil(full / threads) of them, and the last, partial block goes to a thread
+    with floor(full / threads). A sweep task of 240 swarms on 2 threads is 15 blocks of 16: one
+    thread idles for a block at the end of every launch, 1/16 of the time; two such tasks, 30
+    blocks, leave none (``tiring.sweep._launch_groups``)."""
+    b = block_for(slots, threads)
+    full, part = divmod(swarms, b)
+    span = max(-(-full // threads) * b, (full // threads) * b + part)
+    return 1.0 - swarms / (threads * span) if span else 0.0
 
 
 def cpu_thread_count() -> int | None:

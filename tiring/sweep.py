@@ -8,7 +8,8 @@ one engine batch (a launch group, ``launch_swarms``), on Dask each task is one b
 
 - in-process (default): Taichi in this process uses every core; consecutive tasks of one
   algorithm and N share a launch until it holds LAUNCH_SWARMS_PER_THREAD swarms per thread
-  (``launch_swarms``), so small tasks still fill a many-core machine; the heaviest tasks run
+  (``launch_swarms``), so small tasks still fill a many-core machine, and until its swarm blocks
+  share out evenly over the threads (``_launch_groups``); the heaviest tasks run
   first, and a launch that only waits for OSQP answers lets the next run beside it
   (``_run_in_process``);
 - ``workers=K``: a Dask ``LocalCluster`` of K single-threaded, spawned process workers, each with
@@ -296,11 +297,14 @@ LAUNCH_SWARMS_PER_THREAD = 8  # in-process launches gather tasks until every thr
 
 def launch_swarms() -> int:
     """Swarms an in-process launch should hold to keep every CPU thread busy: the engine hands
-    swarms to threads in blocks that give every thread at least two (``runtime.swarm_block``), so
-    LAUNCH_SWARMS_PER_THREAD per thread leaves a thread idle only for part of its last block."""
-    from . import runtime
+    swarms to threads in blocks that give every thread at least two (``runtime.swarm_block``);
+    ``_launch_groups`` then gathers more where the blocks would not share out evenly."""
+    return LAUNCH_SWARMS_PER_THREAD * launch_threads()
 
-    return LAUNCH_SWARMS_PER_THREAD * (runtime.cpu_threads() or runtime.cores())
+
+def launch_threads() -> int:
+    """The CPU threads an in-process launch runs on (TIRING_CPU_THREADS, else every core)."""
+    return runtime.cpu_threads() or runtime.cores()
 
 
 def _fits(g, t, swarms: int) -> bool:
@@ -317,22 +321,39 @@ def _launch_params(g, t):
     return g.base_params(t.algorithm, int(g.n_agents[t.m]), float(g.radius[0]), float(g.sensing[0]))
 
 
-def _launch_groups(w, tasks, target: int):
+LAUNCH_IDLE_MAX = 1 / 32  # a launch's swarm blocks may leave at most this share of the threads idle
+LAUNCH_GROW_MAX = 4  # ... else it gathers up to this many times the swarms that reached its target
+
+
+def _launch_groups(w, tasks, target: int, threads: int):
     """Claimed tasks in launch groups: consecutive tasks of one algorithm and N are gathered (each
-    still claimed, written and marked done on its own) until a group holds ``target`` swarms or
-    the next one would not pass the memory check. Tasks stay the grid's partition: only launches
-    grow with the core count, and a swarm's values do not depend on the batch it runs in."""
+    still claimed, written and marked done on its own) until a group holds ``target`` swarms and
+    its swarm blocks share out evenly over the ``threads`` CPU threads (``runtime.idle_share`` at
+    most LAUNCH_IDLE_MAX: quick-paper's cells of 240 swarms go two to a launch on 2 threads), or
+    it holds LAUNCH_GROW_MAX times the swarms that reached the target, or the next task would not
+    pass the memory check. Tasks stay the grid's partition: only launches grow with the core
+    count, and a swarm's values do not depend on the batch it runs in."""
+    from .engine import padded_size
+
+    def full(swarms: int, reached: int, n_agents: int) -> bool:
+        return reached > 0 and (
+            swarms >= LAUNCH_GROW_MAX * reached
+            or runtime.idle_share(swarms, padded_size(swarms, n_agents), threads) <= LAUNCH_IDLE_MAX)
+
     group: list = []
-    swarms = 0
+    swarms = reached = 0  # reached: the swarms when the group first held ``target``
     for t in tasks:
-        if group and ((t.a, t.m) != (group[0].a, group[0].m) or swarms >= target
+        n_agents = int(w.g.n_agents[t.m])
+        if group and ((t.a, t.m) != (group[0].a, group[0].m) or full(swarms, reached, n_agents)
                       or not _fits(w.g, t, swarms + t.simulations)):
             yield group
-            group, swarms = [], 0
+            group, swarms, reached = [], 0, 0
         t = w.claim(t)
         if t is not None:
             group.append(t)
             swarms += t.simulations
+            if not reached and swarms >= target:
+                reached = swarms
     if group:
         yield group
 
@@ -429,7 +450,7 @@ def _run_in_process(w, tasks, arch, precision) -> int:
     included."""
     from .memory import fits
 
-    groups = _launch_groups(w, _heaviest_first(w.g, tasks), launch_swarms())
+    groups = _launch_groups(w, _heaviest_first(w.g, tasks), launch_swarms(), launch_threads())
     live: list[_Live] = w.live
     queued = None  # the next group, claimed, when it did not fit beside the live ones
     more, ran = True, 0

@@ -96,31 +96,29 @@ def make_run_kernel(mode: str, force: bool, rule):
                 agent_f: f64_3, agent_i: i32_3):
         n_iter, target, record_every, record_base = steps[0], steps[1], steps[2], steps[3]
         ti.loop_config(block_dim=state.swarm_block)  # tiring.runtime.swarm_block
-        for t in range(state.swarm_loop):
-            s = state.swarm_order[t]  # the slot, or -1 (tiring.runtime.swarm_order)
-            if s >= 0:
-                resumable = swarm_io[s, RESUME] != 0 and state.cbc_hold[s] != 0
-                for _ in range(n_iter + 1):  # + 1: the resumed step
-                    k = state.step[s]
-                    go = False
-                    if resumable:
-                        resume_held(state, s, swarm_io, agent_f, agent_i)
-                        resumable = False
+        for s in range(state.S):
+            resumable = swarm_io[s, RESUME] != 0 and state.cbc_hold[s] != 0
+            for _ in range(n_iter + 1):  # + 1: the resumed step
+                k = state.step[s]
+                go = False
+                if resumable:
+                    resume_held(state, s, swarm_io, agent_f, agent_i)
+                    resumable = False
+                    go = True
+                elif k < state.n_steps[s] and k < target and state.failed_step[s] < 0 \
+                        and state.cbc_hold[s] == 0:
+                    build_neighbours(state, s)
+                    desired_inputs(state, s, k)
+                    if inputs(state, s, force) != 0:
+                        state.cbc_hold[s] = 1  # wait for the host (the next launch resumes)
+                    else:
                         go = True
-                    elif k < state.n_steps[s] and k < target and state.failed_step[s] < 0 \
-                            and state.cbc_hold[s] == 0:
-                        build_neighbours(state, s)
-                        desired_inputs(state, s, k)
-                        if inputs(state, s, force) != 0:
-                            state.cbc_hold[s] = 1  # wait for the host (the next launch resumes)
-                        else:
-                            go = True
-                    if go:
-                        move(state, s, k, record_every, record_base)
-                swarm_io[s, HOLD] = state.cbc_hold[s]
-                swarm_io[s, STEP] = state.step[s]
-                if state.cbc_hold[s] != 0:
-                    export_held(state, s, agent_f, agent_i)
+                if go:
+                    move(state, s, k, record_every, record_base)
+            swarm_io[s, HOLD] = state.cbc_hold[s]
+            swarm_io[s, STEP] = state.step[s]
+            if state.cbc_hold[s] != 0:
+                export_held(state, s, agent_f, agent_i)
 
     return advance
 
@@ -133,15 +131,13 @@ def make_solve_kernel(mode: str):
     @ti.kernel
     def solve_only(state: ti.template(), do_clip: ti.i32):
         ti.loop_config(block_dim=state.swarm_block)  # tiring.runtime.swarm_block
-        for t in range(state.swarm_loop):
-            s = state.swarm_order[t]  # the slot, or -1 (tiring.runtime.swarm_order)
-            if s >= 0:
-                build_neighbours(state, s)
-                cbc.pair_constraints(state, s)
-                for i in range(state.N):
-                    f = cbc.avoid_paired(state, s, i, state.ustar[s, i])
-                    if do_clip != 0:
-                        f = clip(f, state.a_max[s])
-                    state.u[s, i] = f
+        for s in range(state.S):
+            build_neighbours(state, s)
+            cbc.pair_constraints(state, s)
+            for i in range(state.N):
+                f = cbc.avoid_paired(state, s, i, state.ustar[s, i])
+                if do_clip != 0:
+                    f = clip(f, state.a_max[s])
+                state.u[s, i] = f
 
     return solve_only

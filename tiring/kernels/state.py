@@ -18,8 +18,6 @@ Every array has the swarm dimension first. Shapes and units:
   collision scan:  scan_d (closest pair at the last scan), travel (farthest move since) ([S] float)
   rec_pos, rec_vel: [S, R, N] vec2, recorded states of the current chunk (R = 1 when unused)
   respawned:       [S, N] i32, 1 for the agents that respawned in the current collision pass
-  swarm_order:     [L] i32, the slot each index of the engine's swarm loops visits, or -1
-                   (L = swarm_loop >= S; ``tiring.runtime.swarm_order``)
 Then the fields only one part of the engine uses, each group commented where it is made: the
 spatial hash's grid and its collision pass's buffers, the all-pairs mode's Verlet pair lists, and
 the scratch fields that the batch's method and rule declare (``tiring.registry.Scratch``, docs/METHODS.md): only
@@ -65,8 +63,6 @@ class SwarmState:
         self.is64 = shape.is64
         self.method, self.rule = method.name, rule.name
         self.swarm_block = runtime.swarm_block(S)  # the swarm loops' block (tiring.runtime)
-        self.swarm_loop = runtime.swarm_loop(S)  # their length, and the slot of each index:
-        self.swarm_order = ti.field(ti.i32, shape=self.swarm_loop)  # runtime.swarm_order
         self._common_fields(S, N, H, K, R)
         self._hash_fields(S, N, shape.hash_table_size)
         self._pair_fields(S, N)
@@ -181,9 +177,8 @@ class SwarmState:
 
 
 def make_load_kernel():
-    """Kernel ``load(state, floats, ints, f64s, agents, count, order)``: a batch's start in one
-    launch (one compiled kernel per state, where a ``from_numpy`` per field compiled one per
-    field). ``order`` [L] i32 is the swarm loops' ``swarm_order``.
+    """Kernel ``load(state, floats, ints, f64s, agents, count)``: a batch's start in one launch
+    (one compiled kernel per state, where a ``from_numpy`` per field compiled one per field).
 
     floats [S, len(LOAD_FLOAT)] (the state's float type), ints [S, len(LOAD_INT)] i32 and f64s
     [S, len(LOAD_F64)] f64 hold the per-swarm fields in the order of ``SwarmState.LOAD_*``.
@@ -194,10 +189,7 @@ def make_load_kernel():
 
     @ti.kernel
     def load(state: ti.template(), floats: ti.types.ndarray(), ints: ti.types.ndarray(),
-             f64s: ti.types.ndarray(), agents: ti.types.ndarray(), count: ti.i32,
-             order: ti.types.ndarray()):
-        for t in range(state.swarm_loop):
-            state.swarm_order[t] = order[t]
+             f64s: ti.types.ndarray(), agents: ti.types.ndarray(), count: ti.i32):
         for s in range(state.S):
             for j, f in ti.static(enumerate(state.load_fields[0])):
                 f[s] = floats[s, j]

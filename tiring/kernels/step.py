@@ -156,24 +156,22 @@ def make_run_kernel(method, mode: str, rule):
     @ti.kernel
     def run(state: ti.template(), n_steps: ti.i32, record_every: ti.i32, record_base: ti.i32):
         ti.loop_config(block_dim=state.swarm_block)  # tiring.runtime.swarm_block
-        for t in range(state.swarm_loop):
-            s = state.swarm_order[t]  # the slot, or -1 (tiring.runtime.swarm_order)
-            if s >= 0:
-                for _ in range(n_steps):
-                    k = state.step[s]
-                    if k < state.n_steps[s] and state.failed_step[s] < 0:
-                        # pass 1: every agent's input from the same, current state
-                        if ti.static(needs_neighbours):
-                            build_neighbours(state, s)
-                        desired(state, s, k)
-                        if ti.static(has_listed and state.pair_lists):
-                            listed(state, s)
-                        else:
-                            for i in range(state.N):
-                                state.u[s, i] = clip(avoid(state, s, i, state.ustar[s, i]),
-                                                     state.a_max[s])
-                        # pass 2: move, then collisions, delay buffer, metrics
-                        advance(state, s, k, record_every, record_base)
+        for s in range(state.S):
+            for _ in range(n_steps):
+                k = state.step[s]
+                if k < state.n_steps[s] and state.failed_step[s] < 0:
+                    # pass 1: every agent's input from the same, current state
+                    if ti.static(needs_neighbours):
+                        build_neighbours(state, s)
+                    desired(state, s, k)
+                    if ti.static(has_listed and state.pair_lists):
+                        listed(state, s)
+                    else:
+                        for i in range(state.N):
+                            state.u[s, i] = clip(avoid(state, s, i, state.ustar[s, i]),
+                                                 state.a_max[s])
+                    # pass 2: move, then collisions, delay buffer, metrics
+                    advance(state, s, k, record_every, record_base)
 
     return run
 
@@ -187,11 +185,9 @@ def make_control_kernel(method, mode: str, rule=None):
     @ti.kernel
     def control(state: ti.template()):
         ti.loop_config(block_dim=state.swarm_block)  # tiring.runtime.swarm_block
-        for t in range(state.swarm_loop):
-            s = state.swarm_order[t]  # the slot, or -1 (tiring.runtime.swarm_order)
-            if s >= 0:
-                build_neighbours(state, s)
-                for i in range(state.N):
-                    state.u[s, i] = clip(avoid(state, s, i, state.ustar[s, i]), state.a_max[s])
+        for s in range(state.S):
+            build_neighbours(state, s)
+            for i in range(state.N):
+                state.u[s, i] = clip(avoid(state, s, i, state.ustar[s, i]), state.a_max[s])
 
     return control
