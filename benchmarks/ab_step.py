@@ -22,9 +22,9 @@ whether the two final states (pos, vel, u, counters) are bit-identical.
 import argparse
 import importlib.util
 import os
-import resource
 import statistics
 import sys
+import time
 
 import numpy as np
 
@@ -38,11 +38,6 @@ SNAPSHOT = ("pos", "vel", "hist", "step", "u", "ustar", "min_d2", "scan_d", "tra
             "sum_radius", "sum_speed", "n_samples", "close_pairs", "close_count")
 COMPARE = ("pos", "vel", "u", "collisions", "min_d2", "nbr_count", "sum_phi", "sum_tau",
            "sum_radius", "sum_speed", "n_samples")
-
-
-def cpu():
-    r = resource.getrusage(resource.RUSAGE_SELF)
-    return r.ru_utime + r.ru_stime
 
 
 def number(text):
@@ -183,10 +178,10 @@ def main():
         for name in (("A", "B") if r % 2 == 0 else ("B", "A")):
             reload()
             ti.sync()
-            t0 = cpu()
+            t0 = time.process_time()
             kernels[name](sw, a.steps)
             ti.sync()
-            times[name].append(cpu() - t0)
+            times[name].append(time.process_time() - t0)
     ns = {k: [t / (S * p.n_agents * a.steps) * 1e9 for t in v] for k, v in times.items()}
     paired = [x / y for x, y in zip(times["A"], times["B"])]
     print(f"{a.method} {a.start} settle {a.settle:g} s, {S} swarms x {a.steps} steps, "

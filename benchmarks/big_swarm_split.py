@@ -20,7 +20,6 @@ agent-step; the lists of every variant are compared with the serial search's.
 
 import argparse
 import os
-import resource
 import sys
 import time
 
@@ -30,11 +29,6 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import tiring  # noqa: E402
 from tiring import engine, runtime  # noqa: E402
-
-
-def cpu():
-    r = resource.getrusage(resource.RUSAGE_SELF)
-    return r.ru_utime + r.ru_stime
 
 
 def kernels(blocks):
@@ -118,18 +112,18 @@ def main():
     for _ in range(a.rounds):
         reload()
         ti.sync()
-        w0, c0 = time.perf_counter(), cpu()
+        w0, c0 = time.perf_counter(), time.process_time()
         run(state, a.steps, 0, 0)
         ti.sync()
-        t = (time.perf_counter() - w0, cpu() - c0)
+        t = (time.perf_counter() - w0, time.process_time() - c0)
         best["engine"] = min(best.get("engine", t), t)
         for name, kern in search.items():
             ti.sync()
-            w0, c0 = time.perf_counter(), cpu()
+            w0, c0 = time.perf_counter(), time.process_time()
             for _ in range(a.steps):
                 kern(state)
             ti.sync()
-            t = (time.perf_counter() - w0, cpu() - c0)
+            t = (time.perf_counter() - w0, time.process_time() - c0)
             best[name] = min(best.get(name, t), t)
     n = p.n_agents * a.steps
     print(f"N = {p.n_agents}, {a.steps} steps, threads {threads}, load {os.getloadavg()[0]:.1f}; "

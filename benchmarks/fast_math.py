@@ -10,8 +10,8 @@ floating-point operation IEEE-exact (no reassociation, no fused multiply-adds), 
 results the same bits on every CPU (README "Reproducibility"); tiring runs with it on.
 """
 import os
-import resource
 import sys
+import time
 
 import numpy as np
 
@@ -21,11 +21,6 @@ import tiring  # noqa: E402
 from tiring import bench, runtime  # noqa: E402
 
 SWARMS, T_END, REPEATS = 128, 100.0, 3
-
-
-def cpu():
-    r = resource.getrusage(resource.RUSAGE_SELF)
-    return r.ru_utime + r.ru_stime
 
 
 def main(setting, methods):
@@ -45,9 +40,9 @@ def main(setting, methods):
             tiring.simulate(p.replace(t_end=1.0, window=0.5), range(SWARMS), precision="f64", **init)
             best = float("inf")
             for _ in range(REPEATS):
-                c0 = cpu()
+                c0 = time.process_time()
                 res = tiring.simulate(p, range(SWARMS), precision="f64", **init)
-                best = min(best, cpu() - c0)
+                best = min(best, time.process_time() - c0)
             rate = SWARMS * p.n_agents * p.n_steps / best
             print(f"fast_math {setting} {method} {start}: {rate:.3g} agent-steps per CPU second, "
                   f"lambda {np.mean(res.lam):.6f}", flush=True)

@@ -14,7 +14,6 @@ then per size the median and fastest wall seconds per swarm and the median CPU-s
 
 import argparse
 import os
-import resource
 import statistics
 import sys
 import time
@@ -24,11 +23,6 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 import tiring  # noqa: E402
-
-
-def cpu():
-    r = resource.getrusage(resource.RUSAGE_SELF)
-    return r.ru_utime + r.ru_stime
 
 
 def batch(S: int, t_end: float, same):
@@ -53,9 +47,9 @@ def main():
     runs = {S: [] for S in sizes}
     for k in range(a.rounds):
         for S in sizes if k % 2 == 0 else sizes[::-1]:
-            t0, c0 = time.perf_counter(), cpu()
+            t0, c0 = time.perf_counter(), time.process_time()
             tiring.run_batch(*batch(S, a.t_end, a.same))
-            wall, used = time.perf_counter() - t0, cpu() - c0
+            wall, used = time.perf_counter() - t0, time.process_time() - c0
             runs[S].append((wall / S, used / wall))
             print(f"round {k} S {S}: wall {wall:.2f} s, per swarm {wall / S * 1000:.2f} ms, "
                   f"{used / wall:.3f} CPU-s per wall s", flush=True)

@@ -15,8 +15,8 @@ CPU time of the process, not wall time: the machine is shared.
 
 import argparse
 import os
-import resource
 import sys
+import time
 
 import numpy as np
 
@@ -68,11 +68,6 @@ def build(algorithm, phases):
                 sw.step[s] = k + 1
 
     return run
-
-
-def cpu():
-    r = resource.getrusage(resource.RUSAGE_SELF)
-    return r.ru_utime + r.ru_stime
 
 
 def main():
@@ -133,10 +128,10 @@ def main():
                 for q, kern in enumerate(kernels):
                     reload()
                     ti.sync()
-                    t0 = cpu()
+                    t0 = time.process_time()
                     kern(sw, a.steps)
                     ti.sync()
-                    t = cpu() - t0
+                    t = time.process_time() - t0
                     best[q] = t if best[q] is None else min(best[q], t)
             costs, prev = {}, 0.0
             for q, t in enumerate(best):

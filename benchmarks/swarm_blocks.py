@@ -13,7 +13,6 @@ first run left out of the timing.
 
 import argparse
 import os
-import resource
 import sys
 import time
 
@@ -24,11 +23,6 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 import tiring  # noqa: E402
 from tiring import grid as G, runtime  # noqa: E402
 from tiring.kernels import cache  # noqa: E402
-
-
-def cpu():
-    r = resource.getrusage(resource.RUSAGE_SELF)
-    return r.ru_utime + r.ru_stime
 
 
 def main():
@@ -52,9 +46,9 @@ def main():
         for b, st in states.items():
             st.busy = b != block
         runtime.SWARM_BLOCK = block
-        t0, c0 = time.perf_counter(), cpu()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = tiring.run_batch(params, seeds)
-        wall, used = time.perf_counter() - t0, cpu() - c0
+        wall, used = time.perf_counter() - t0, time.process_time() - c0
         if block not in states:
             states[block] = next(s for k, s in cache._states.items()
                                  if s not in states.values() and s.S == len(params))
