@@ -94,6 +94,10 @@ class Method:
     scratch: tuple = ()  # Scratch fields
     counters: tuple = ()  # Counter declarations
     stage: object = "tiring.stage:KernelStage"  # class of the stage that runs the method
+    # True: c_r enters only the terms of an agent's neighbours (avoid, any stage and scratch), so
+    # with l_r = 0 (no neighbours, ever) a run's results do not depend on it and a sweep runs one
+    # of the runs that differ only in c_r (tiring.twins); False (a plug-in's default): always run
+    caut_via_neighbours: bool = False
     # built-ins only (tiring.plugins refuses it): ti.func listed_inputs(state, s), every agent's
     # clipped F into state.u, avoid's bit for bit, for neighbour lists built by the pair pass
     # (tiring.kernels.pairs: the all-pairs mode with pair lists), which also lists their pairs
@@ -131,6 +135,9 @@ class Rule:
     metrics: tuple = ()  # WindowMetric declarations
     sample: object = None  # ti.func sample(state, s): adds each metric's value to state.<metric>[s]
     scratch: tuple = ()  # Scratch fields
+    # whether desired or sample may read state.caut (a plug-in's default: True); the built-in
+    # rule does not, which tiring.twins needs to treat runs that differ only in c_r as one
+    reads_caut: bool = True
     origin: str = "builtin"
 
     def desired_func(self):
@@ -219,6 +226,13 @@ def _check_scratch(where, items, reserved_extra=()):
     return seen
 
 
+def _check_flags(where: str, entry, names) -> None:
+    for name in names:
+        v = getattr(entry, name)
+        if not isinstance(v, bool):
+            raise _error(f"{where}: {name}", f"expected True or False, got {v!r}")
+
+
 def check_method(m) -> None:
     """ConfigError (one line) unless ``m`` is a complete, consistent ``Method``."""
     if not isinstance(m, Method):
@@ -240,8 +254,7 @@ def check_method(m) -> None:
         raise _error(f"{where}: t_end", f"expected seconds > 0, got {m.t_end!r}")
     for name in ("caut_meaning", "label", "caut_short", "origin"):
         _check_text(f"{where}: {name}", getattr(m, name), allow_empty=(name != "caut_meaning"))
-    if not isinstance(m.needs_neighbours, bool):
-        raise _error(f"{where}: needs_neighbours", f"expected True or False, got {m.needs_neighbours!r}")
+    _check_flags(where, m, ("needs_neighbours", "caut_via_neighbours"))
     _check_func(f"{where}: avoid", m.avoid)
     _check_func(f"{where}: listed_inputs", m.listed_inputs, optional=True)
     _check_ref(f"{where}: stage", m.stage)
@@ -267,8 +280,7 @@ def check_rule(r) -> None:
     _check_text(f"{where}: label", r.label)
     _check_text(f"{where}: origin", r.origin)
     _check_func(f"{where}: desired", r.desired)
-    if not isinstance(r.needs_neighbours, bool):
-        raise _error(f"{where}: needs_neighbours", f"expected True or False, got {r.needs_neighbours!r}")
+    _check_flags(where, r, ("needs_neighbours", "reads_caut"))
     taken = _check_scratch(f"{where}: scratch", r.scratch)
     if not isinstance(r.metrics, (tuple, list)):
         raise _error(f"{where}: metrics", f"expected a tuple of tiring.WindowMetric, got {r.metrics!r}")
@@ -538,30 +550,33 @@ def _builtins():
     methods = [
         Method(name="none", avoid=f"{avoid}.none:avoid", caut_min=-math.inf, caut_max=math.inf,
                caut_scale="linear", t_end=12000.0, caut_meaning="unused", label="None",
-               caut_short="unused", needs_neighbours=False),
+               caut_short="unused", needs_neighbours=False, caut_via_neighbours=True),
         Method(name="potential", avoid=f"{avoid}.potential:avoid", caut_min=0.0, caut_max=1.0,
                caut_scale="linear", t_end=32000.0, caut_meaning="repulsive force multiplier",
                label="Potential", caut_short="force multiplier", needs_neighbours=True,
+               caut_via_neighbours=True,
                scratch=close_pairs, listed_inputs=f"{avoid}.potential:listed_inputs"),
         Method(name="gyro", avoid=f"{avoid}.gyro:avoid", caut_min=0.0, caut_max=1.0,
                caut_scale="linear", t_end=32000.0, caut_meaning="steering force multiplier",
-               label="Gyro", caut_short="force multiplier", needs_neighbours=True),
+               label="Gyro", caut_short="force multiplier", needs_neighbours=True,
+               caut_via_neighbours=True),
         Method(name="cbc", avoid=f"{avoid}.cbc:avoid", caut_min=1e-5, caut_max=1e5,
                caut_scale="log", t_end=12000.0,
                caut_meaning="factor slowing the approach to the barrier", label="CBC",
                caut_short="barrier factor", needs_neighbours=True, scratch=cbc_scratch,
+               caut_via_neighbours=True,
                counters=(Counter("brakes", "CBC brakes (infeasible QPs), agent-steps"),
                          Counter("fallbacks", "CBC agent-steps finished by the OSQP fallback")),
                stage="tiring.cbc_stage:CBCStage"),
         Method(name="orca", avoid=f"{avoid}.orca:avoid",
                caut_min=0.1, caut_max=10.0, caut_scale="log", t_end=12000.0,
                caut_meaning="time horizon, seconds", label="ORCA", caut_short="time horizon, s",
-               needs_neighbours=True, scratch=orca_scratch,
+               needs_neighbours=True, scratch=orca_scratch, caut_via_neighbours=True,
                listed_inputs=f"{avoid}.orca:listed_inputs",
                counters=(Counter("lp3", "ORCA agent-steps that needed linear program 3"),)),
     ]
     rules = [Rule(name=DEFAULT_RULE, desired="tiring.kernels.common:desired_inputs",
-                  label="Ring (delayed attraction)")]
+                  label="Ring (delayed attraction)", reads_caut=False)]
     return methods, rules
 
 

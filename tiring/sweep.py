@@ -87,7 +87,7 @@ def run_task(payload: dict, progress=None) -> dict:
 def task_steps(payload: dict, progress=None):
     """``run_task`` as a generator of ``engine.run_steps``'s yields (``_run_in_process``
     interleaves launches with them); returns ``run_task``'s dict."""
-    from . import plugins, runtime
+    from . import plugins, runtime, twins
     from .engine import check_run, run_steps
     from .params import Params
 
@@ -105,14 +105,16 @@ def task_steps(payload: dict, progress=None):
             swarm_params.extend([p] * len(seeds))
             swarm_seeds.extend(seeds)
     t0 = time.perf_counter()
-    run = check_run(swarm_params, swarm_seeds, arch=payload["arch"], precision=payload["precision"])
+    first, twin = twins.distinct(swarm_params, swarm_seeds)  # twins run once (tiring.twins)
+    run = check_run([swarm_params[i] for i in first], [swarm_seeds[i] for i in first],
+                    arch=payload["arch"], precision=payload["precision"])
     out = yield from run_steps(run, progress)
     wall = time.perf_counter() - t0
     shape = (len(payload["cells"]), len(cauts), len(seeds))
-    values = store_values(out, payload.get("metrics", METRICS), payload.get("counters", ()), len(swarm_params))
+    values = store_values(out, payload.get("metrics", METRICS), payload.get("counters", ()), len(first))
     return {
         "index": payload["index"],
-        "values": {m: v.reshape(shape) for m, v in values.items()},
+        "values": {m: v[twin].reshape(shape) for m, v in values.items()},
         "seconds": wall,
         "backend": runtime.actual_arch(),
         "provenance": runtime.provenance(payload["precision"]),
