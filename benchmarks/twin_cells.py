@@ -23,16 +23,7 @@ from tiring import grid, sweep, twins  # noqa: E402
 
 def task_runs(g, task):
     """(runs, distinct runs) of a task."""
-    ps, seeds = [], []
-    cauts = g.cautiousness[task.a] if task.algorithm != "none" else [None]
-    for r, l in task.cells:
-        for c in cauts:
-            p = g.base_params(task.algorithm, int(g.n_agents[task.m]), float(g.radius[r]),
-                              float(g.sensing[l]))
-            if c is not None:
-                p = p.replace(cautiousness=float(c))
-            ps += [p] * len(g.seeds)
-            seeds += list(g.seeds)
+    ps, seeds = sweep.task_runs(sweep.task_payload(g, task, "cpu", "f64"))
     return len(ps), len(twins.distinct(ps, seeds)[0])
 
 

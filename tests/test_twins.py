@@ -20,13 +20,7 @@ def _task_values(g, task, monkeypatch, grouped: bool):
 
 def _runs(g, task):
     """(runs, distinct runs) of a task, counted by tiring.twins on its Params."""
-    ps, seeds = [], []
-    for r, l in task.cells:
-        for c in g.cautiousness[task.a]:
-            p = g.base_params(task.algorithm, int(g.n_agents[task.m]), float(g.radius[r]),
-                              float(g.sensing[l])).replace(cautiousness=float(c))
-            ps += [p] * len(g.seeds)
-            seeds += list(g.seeds)
+    ps, seeds = sweep.task_runs(sweep.task_payload(g, task, "cpu", "f64"))
     return len(ps), len(twins.distinct(ps, seeds)[0])
 
 

@@ -84,26 +84,34 @@ def run_task(payload: dict, progress=None) -> dict:
     return run_to_end(task_steps(payload, progress))
 
 
-def task_steps(payload: dict, progress=None):
-    """``run_task`` as a generator of ``engine.run_steps``'s yields (``_run_in_process``
-    interleaves launches with them); returns ``run_task``'s dict."""
-    from . import plugins, runtime, twins
-    from .engine import check_run, run_steps
+def task_runs(payload: dict) -> tuple[list, list]:
+    """(Params, seed) of each of a task's runs, in store order (cell, c_r, seed): two lists."""
     from .params import Params
 
-    plugins.ensure(payload.get("plugins"))
     alg = payload["algorithm"]
     seeds = payload["seeds"]
-    cauts = payload["cautiousness"] or [None]
     swarm_params, swarm_seeds = [], []
     for radius, sensing in payload["cells"]:
-        for c in cauts:
+        for c in payload["cautiousness"] or [None]:
             kw = dict(payload["params"])
             if c is not None:
                 kw["cautiousness"] = c
             p = Params(algorithm=alg, n_agents=payload["n_agents"], radius=radius, sensing=sensing, **kw)
             swarm_params.extend([p] * len(seeds))
             swarm_seeds.extend(seeds)
+    return swarm_params, swarm_seeds
+
+
+def task_steps(payload: dict, progress=None):
+    """``run_task`` as a generator of ``engine.run_steps``'s yields (``_run_in_process``
+    interleaves launches with them); returns ``run_task``'s dict."""
+    from . import plugins, runtime, twins
+    from .engine import check_run, run_steps
+
+    plugins.ensure(payload.get("plugins"))
+    seeds = payload["seeds"]
+    cauts = payload["cautiousness"] or [None]
+    swarm_params, swarm_seeds = task_runs(payload)
     t0 = time.perf_counter()
     first, twin = twins.distinct(swarm_params, swarm_seeds)  # twins run once (tiring.twins)
     run = check_run([swarm_params[i] for i in first], [swarm_seeds[i] for i in first],
