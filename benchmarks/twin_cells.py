@@ -3,9 +3,9 @@ with a store of the same grid made without them.
 
     python benchmarks/twin_cells.py [--grid quick-paper] [--store results/quick-paper-zen5-b4e1ea6.zarr]
 
-Runs every task whose runs have twins (for quick-paper: the 16 l_r = 0 cells, 3 840 runs of which
-160 distinct, at paper length) as a sweep runs it, and checks every value against the store,
-bit for bit. Prints each task's wall time, the runs it simulated, and the mismatches (none
+Runs every task whose runs have twins (for quick-paper: the 16 l_r = 0 cells and the 4 cells of
+r = 0.25, l_r = 1/3 < 2r, 4 800 runs of which 200 distinct, at paper length) as a sweep runs it,
+and checks every value against the store, bit for bit. Prints each task's wall time, the runs it simulated, and the mismatches (none
 expected).
 """
 import argparse

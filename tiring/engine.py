@@ -284,7 +284,8 @@ def run_batch(swarm_params: Sequence[Params], seeds: Sequence[int], *, arch=None
     """Run S = len(swarm_params) swarms; swarm s uses ``swarm_params[s]`` and ``seeds[s]``.
 
     Returns a dict of numpy arrays [S] (every name in ``tiring.result.METRICS``) plus ``dt``,
-    ``delay_steps`` and, with ``record_every``, ``times [T]``, ``positions [S, T, N, 2]`` and
+    ``delay_steps``, ``max_neighbours`` (int: the largest neighbour count any agent had at any
+    step, 0 when none ever had one) and, with ``record_every``, ``times [T]``, ``positions [S, T, N, 2]`` and
     ``velocities [S, T, N, 2]``. ``progress(done, total)`` is called between launches with the
     steps done by the longest swarm.
     """
@@ -458,6 +459,9 @@ def _results(state, swarm_params, float_type, S_real, record_every, records, **e
         "speed": fields["sum_speed"] / n_samples,
         "dt": np.array([p.time_step for p in swarm_params]),
         "delay_steps": np.array([p.delay_steps for p in swarm_params]),
+        # the largest neighbour count any agent had at any step (0: no agent ever had one;
+        # tiring.twins relies on it)
+        "max_neighbours": fields["nbr_need"].astype(np.int64),
     }
     declared = set(state.COUNTERS)
     for name in registry.counters_of([state.method]):

@@ -113,16 +113,27 @@ def task_steps(payload: dict, progress=None):
     cauts = payload["cautiousness"] or [None]
     swarm_params, swarm_seeds = task_runs(payload)
     t0 = time.perf_counter()
+    metrics, counters = payload.get("metrics", METRICS), payload.get("counters", ())
+
+    def simulated(runs):
+        run = check_run([swarm_params[i] for i in runs], [swarm_seeds[i] for i in runs],
+                        arch=payload["arch"], precision=payload["precision"])
+        out = yield from run_steps(run, progress)
+        return out, store_values(out, metrics, counters, len(runs))
+
     first, twin = twins.distinct(swarm_params, swarm_seeds)  # twins run once (tiring.twins)
-    run = check_run([swarm_params[i] for i in first], [swarm_seeds[i] for i in first],
-                    arch=payload["arch"], precision=payload["precision"])
-    out = yield from run_steps(run, progress)
+    out, values = yield from simulated(first)
+    values = {m: v[twin] for m, v in values.items()}
+    redo = twins.unconfirmed(swarm_params, first, twin, out["max_neighbours"])
+    if redo:  # twins whose first run met a neighbour after all: simulated themselves
+        _, again = yield from simulated(redo)
+        for m, v in again.items():
+            values[m][redo] = v
     wall = time.perf_counter() - t0
     shape = (len(payload["cells"]), len(cauts), len(seeds))
-    values = store_values(out, payload.get("metrics", METRICS), payload.get("counters", ()), len(first))
     return {
         "index": payload["index"],
-        "values": {m: v[twin].reshape(shape) for m, v in values.items()},
+        "values": {m: v.reshape(shape) for m, v in values.items()},
         "seconds": wall,
         "backend": runtime.actual_arch(),
         "provenance": runtime.provenance(payload["precision"]),
