@@ -104,8 +104,8 @@ def distinct(swarm_params, seeds) -> tuple[list[int], np.ndarray]:
 def unconfirmed(swarm_params, first, twin, max_neighbours) -> list[int]:
     """The runs still to simulate after the ``first`` runs of ``distinct`` ran: every run whose
     group's first run is ``caut_isolated`` and had a neighbour after all (``max_neighbours``
-    [len(first)] int, the engine's count per simulated run), itself excepted. [] in every
-    run whose agents never met."""
+    [len(first)] int, the engine's count per simulated run), itself excepted; [] where no such
+    first run met a neighbour."""
     met = np.asarray(max_neighbours) > 0
     return [i for i, g in enumerate(twin)
             if first[g] != i and met[g] and caut_isolated(swarm_params[first[g]])]
